@@ -1,0 +1,1 @@
+"""Simulation of raw FMCW recordings, and writers of every format mmphase reads."""
