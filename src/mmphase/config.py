@@ -167,7 +167,10 @@ class RadarConfig:
         for name, value in positives.items():
             if not (math.isfinite(value) and value > 0):
                 raise ConfigError(f"{where}{name} must be positive, got {value}")
-        for name, value in {"idle time": self.idle_time_s, "ADC start": self.adc_start_time_s}.items():
+        for name, value in {
+            "idle time": self.idle_time_s,
+            "ADC start": self.adc_start_time_s,
+        }.items():
             if not (math.isfinite(value) and value >= 0):
                 raise ConfigError(f"{where}{name} must be >= 0, got {value}")
         if self.num_samples < 1:
@@ -429,9 +432,7 @@ def _sdk_number(token: str, line_no: int, command: str, source: str) -> float:
     try:
         return float(int(token, 0)) if token.lower().startswith(("0x", "0b")) else float(token)
     except ValueError:
-        raise ConfigError(
-            f"{source}:{line_no}: {command}: {token!r} is not a number"
-        ) from None
+        raise ConfigError(f"{source}:{line_no}: {command}: {token!r} is not a number") from None
 
 
 def parse_sdk_cfg(
@@ -687,7 +688,9 @@ def parse_mmwave_json(obj: Mapping[str, Any], source: str = "<json>") -> RadarCo
     for index in range(chirp_start, chirp_end + 1):
         match = [c for c in chirps if c[0] <= index <= c[1]]
         if not match:
-            raise ConfigError(f"{source}: the frame uses chirp {index} but no rlChirps entry has it")
+            raise ConfigError(
+                f"{source}: the frame uses chirp {index} but no rlChirps entry has it"
+            )
         _, _, pid, mask = match[-1]
         if mask & ~tx_mask:
             raise ConfigError(
