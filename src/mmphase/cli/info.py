@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 
 from mmphase.cli.common import add_config_argument, load_config_from_args
 
@@ -34,12 +35,46 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     add_config_argument(parser)
     parser.add_argument("--json", action="store_true", help="print one JSON object instead")
+    parser.add_argument(
+        "--capture",
+        nargs="+",
+        type=Path,
+        metavar="FILE",
+        help="also check a raw ADC recording (adc_data.bin, a *_Raw_0.bin series or several "
+        "files): whole frames it holds and the partial tail that is dropped",
+    )
+    parser.add_argument(
+        "--packet-headers",
+        choices=("no", "yes", "auto"),
+        default="no",
+        help="the recording has mmWave Studio record headers (unverified format); auto "
+        "detects them (default: no)",
+    )
     parser.set_defaults(run=run)
+
+
+def _capture_summary(args: argparse.Namespace, config) -> dict:
+    from mmphase.capture import open_capture
+
+    mode = {"no": False, "yes": True, "auto": "auto"}[args.packet_headers]
+    source = args.capture[0] if len(args.capture) == 1 else args.capture
+    with open_capture(source, config, packet_headers=mode) as capture:
+        return {
+            "files": [str(p) for p in capture.paths],
+            "n_frames": capture.n_frames,
+            "total_bytes": capture.total_bytes,
+            "dropped_bytes": capture.dropped_bytes,
+            "packet_headers": capture.packet_headers,
+            "duration_s": capture.n_frames * config.frame_period_s,
+            "warnings": list(capture.warnings),
+        }
 
 
 def run(args: argparse.Namespace) -> int:
     config = load_config_from_args(args)
     summary = config.summary()
+    if args.capture:
+        summary["capture"] = _capture_summary(args, config)
     if args.json:
         json.dump(summary, sys.stdout, indent=2)
         sys.stdout.write("\n")
@@ -58,6 +93,18 @@ def run(args: argparse.Namespace) -> int:
         print(f"  {label:<30} {value:{fmt}} {unit}")
     frames = "endless" if config.num_frames == 0 else str(config.num_frames)
     print(f"  {'frames':<30} {frames}")
+    if args.capture:
+        cap = summary["capture"]
+        print(f"capture: {', '.join(cap['files'])}")
+        print(
+            f"  {'whole frames':<30} {cap['n_frames']} "
+            f"({cap['n_frames'] * config.frame_bytes} B, {cap['duration_s']:.3f} s)"
+        )
+        print(f"  {'dropped partial tail':<30} {cap['dropped_bytes']} B")
+        if cap["packet_headers"]:
+            print(f"  {'packet headers':<30} yes")
     for warning in summary["warnings"]:
+        print(f"warning: {warning}", file=sys.stderr)
+    for warning in summary.get("capture", {}).get("warnings", []):
         print(f"warning: {warning}", file=sys.stderr)
     return 0
