@@ -1,1 +1,81 @@
-"""Simulation of raw FMCW recordings, and writers of every format mmphase reads."""
+"""Simulation of raw FMCW recordings, and writers of every format mmphase reads.
+
+Public API
+----------
+- :class:`Scenario` (with :class:`Scene`, :class:`Motion`, :class:`Noise`,
+  :class:`Sensors`), :func:`get_scenario`, :func:`list_scenarios`,
+  :func:`load_scenario`, :func:`scenario_to_toml`, :func:`make_scenario`,
+  :func:`reflectors_at`;
+- scene parts :class:`Reflector`, :class:`ExtendedObject`, :class:`Walker`,
+  :class:`PlatformReturn`, :class:`Ghost`; motion parts :class:`SpeedProfile`,
+  :class:`Vibration`;
+- :class:`Synthesizer` / :func:`synthesize_frames` (frame cubes in memory) and
+  :func:`simulate` (a recording directory) returning :class:`SimulationResult`;
+- :data:`WAVEFORMS` / :func:`get_waveform`: named radar configurations.
+
+Example
+-------
+>>> import dataclasses
+>>> from mmphase.sim import get_scenario, SpeedProfile
+>>> s = get_scenario("paper")
+>>> s = dataclasses.replace(s, motion=dataclasses.replace(s.motion,
+...     speed=SpeedProfile.constant(0.25)))
+>>> s.config.frame_bytes
+2236416
+"""
+
+from mmphase.sim.recording import FILE_NAMES, SimulationResult, simulate
+from mmphase.sim.scenario import (
+    Impairments,
+    Noise,
+    Scenario,
+    Sensors,
+    get_scenario,
+    list_scenarios,
+    load_scenario,
+    loads_scenario,
+    make_scenario,
+    reflectors_at,
+    scenario_from_dict,
+    scenario_to_dict,
+    scenario_to_toml,
+)
+from mmphase.sim.scene import ExtendedObject, Ghost, PlatformReturn, Reflector, Scene, Walker
+from mmphase.sim.synth import Synthesizer, quantize, sample_times, synthesize_frames
+from mmphase.sim.trajectory import Motion, PlatformPath, SpeedProfile, Vibration
+from mmphase.sim.waveforms import WAVEFORMS, get_waveform
+
+__all__ = [
+    "FILE_NAMES",
+    "WAVEFORMS",
+    "ExtendedObject",
+    "Ghost",
+    "Impairments",
+    "Motion",
+    "Noise",
+    "PlatformPath",
+    "PlatformReturn",
+    "Reflector",
+    "Scenario",
+    "Scene",
+    "Sensors",
+    "SimulationResult",
+    "SpeedProfile",
+    "Synthesizer",
+    "Vibration",
+    "Walker",
+    "get_scenario",
+    "get_waveform",
+    "list_scenarios",
+    "load_scenario",
+    "loads_scenario",
+    "make_scenario",
+    "quantize",
+    "reflectors_at",
+    "sample_times",
+    "scenario_from_dict",
+    "scenario_to_dict",
+    "scenario_to_toml",
+    "simulate",
+    "synthesize_frames",
+]

@@ -1,0 +1,216 @@
+"""Live-stream benchmark: latency, the paper's data rate, and a stress test on loopback.
+
+Runs `mmphase replay` (a separate process, like the DCA1000) into an in-process
+:class:`mmphase.stream.live.LiveStream` with the real estimator, over 127.0.0.1:
+
+1. latency: 0.39 MB frames (the `default` scene with 64 loops) at their real rate
+   (10 FPS), 2 packets dropped in 3 frames and 1 % reordered: rows, incomplete frames,
+   median / p95 latency (last packet of a frame -> its estimate);
+2. the paper's configuration (`paper` scene: 2.24 MB frames at 5 FPS, 0.78 Gb/s during
+   the chirps) at its real rate, no impairments: packets lost, latency;
+3. stress: the sender at increasing data rates (`--mbps`, no frame pacing), receiver
+   alone (frames consumed by a no-op) and receiver + estimator: achieved input rate,
+   packets lost, frames dropped by the (slower) estimator. The figure reported is the
+   highest achieved input rate with no packet lost.
+
+Usage::
+
+    python benchmarks/bench_stream.py            # everything (about 1 min)
+    python benchmarks/bench_stream.py --quick    # fewer frames and rates
+    python benchmarks/bench_stream.py --json out.json
+
+Note: sender, receiver and estimator share this machine's cores; on a 2-core machine
+the sender's own CPU use bounds the stress figure (it is then a lower bound).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from mmphase.config import load_config
+from mmphase.stream.live import LiveStream, estimate_live, frame_estimator
+from mmphase.velocity import make_estimator
+
+
+def _simulate(out: Path, scenario_name: str, frames: int, loops: int | None = None) -> Path:
+    from mmphase.sim import get_scenario, simulate
+    from mmphase.sim.scenario import replace_config
+
+    scenario = get_scenario(scenario_name)
+    if loops is not None:
+        scenario = replace_config(scenario, scenario.config.replace(loops_per_frame=loops))
+    simulate(scenario, out, frames=frames, seed=1)
+    return out
+
+
+def _replay(rec: Path, port: int, *extra: str) -> subprocess.Popen:
+    args = [
+        sys.executable,
+        "-m",
+        "mmphase",
+        "replay",
+        str(rec),
+        "--config",
+        str(rec / "radar.cfg"),
+        "--dest",
+        f"127.0.0.1:{port}",
+        *extra,
+    ]
+    return subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+
+
+def run_once(
+    rec: Path,
+    *,
+    frames: int,
+    replay_args: list[str],
+    estimator: bool = True,
+    idle_exit_s: float = 0.6,
+) -> dict:
+    """One replay into one live stream; returns the figures."""
+    config = load_config(rec / "radar.cfg").replace(num_frames=0)
+    with LiveStream(config, "127.0.0.1", 0, warn=lambda m: None) as stream:
+        stream.start()
+        proc = _replay(rec, stream.address[1], "--frames", str(frames), "--loop", *replay_args)
+        inner = frame_estimator(make_estimator(config)) if estimator else (lambda f: _NONE)
+        waits: list[float] = []
+        computes: list[float] = []
+
+        def estimate(frame):
+            t0 = time.perf_counter()
+            result = inner(frame)
+            waits.append((t0 - frame.last_packet_time) * 1e3)
+            computes.append((time.perf_counter() - t0) * 1e3)
+            return result
+
+        rows = list(estimate_live(stream.frames(idle_exit_s=idle_exit_s), estimate, config))
+        out = proc.stdout.read()
+        proc.wait()
+        stats = stream.stats()
+    sent = json.loads(out.strip().splitlines()[-1])
+    latency = np.array([r.latency_ms for r in rows if np.isfinite(r.latency_ms)])
+    expected_incomplete = set(sent["dropped_frames"])
+    return {
+        "frame_bytes": config.frame_bytes,
+        "frames_sent": sent["frames"],
+        "rows": len(rows),
+        "sent_mbps": sent["mbps"],
+        "packets_sent": sent["packets"] - sent["dropped"],
+        "packets_received": stats["packets"],
+        "packets_lost": sent["packets"] - sent["dropped"] - stats["packets"],
+        "incomplete": stats["frames_incomplete"],
+        "incomplete_as_expected": {r.frame for r in rows if not r.complete} == expected_incomplete
+        if len(rows) == sent["frames"]
+        else None,
+        "dropped_by_estimator": stats["dropped_by_consumer"],
+        "latency_median_ms": float(np.median(latency)) if latency.size else float("nan"),
+        "latency_p95_ms": float(np.percentile(latency, 95)) if latency.size else float("nan"),
+        "assembly_wait_median_ms": float(np.nanmedian(waits)) if waits else float("nan"),
+        "estimate_median_ms": float(np.median(computes)) if computes else float("nan"),
+        "rcvbuf_bytes": stats["rcvbuf_bytes"],
+    }
+
+
+class _None:
+    velocity_mps = velocity_std_mps = float("nan")
+    n_reflectors = 0
+    status = "skipped"
+
+
+_NONE = _None()
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--quick", action="store_true", help="fewer frames and rates")
+    parser.add_argument("--json", type=Path, default=None, help="also write the results here")
+    args = parser.parse_args(argv)
+    results: dict = {"cpu_count": os.cpu_count()}
+    with tempfile.TemporaryDirectory() as tmp:
+        small = _simulate(Path(tmp) / "small", "default", 10, loops=64)
+        n = 30 if args.quick else 60
+        fb = load_config(small / "radar.cfg").frame_bytes
+        per = fb / 1456
+        drops = [int(f * per) + k for f in (5, 17, 29) for k in (11, 12)]
+        r = run_once(
+            small,
+            frames=n,
+            replay_args=[
+                "--rate",
+                "1",
+                "--reorder",
+                "0.01",
+                "--seed",
+                "1",
+                "--drop",
+                ",".join(map(str, drops)),
+            ],
+        )
+        results["latency_0.4MB"] = r
+        print(
+            f"latency, {fb / 1e6:.2f} MB frames at 10 FPS, {n} frames, 2 packets dropped in "
+            f"3 frames, 1 % reordered: {r['rows']} rows, {r['incomplete']} incomplete "
+            f"(as expected: {r['incomplete_as_expected']}), median latency "
+            f"{r['latency_median_ms']:.1f} ms, p95 {r['latency_p95_ms']:.1f} ms"
+        )
+
+        paper = _simulate(Path(tmp) / "paper", "paper", 10 if args.quick else 25)
+        n = 10 if args.quick else 25
+        r = run_once(paper, frames=n, replay_args=["--rate", "1"])
+        results["paper_real_rate"] = r
+        print(
+            f"paper config, {r['frame_bytes'] / 1e6:.2f} MB frames at 5 FPS, {n} frames: "
+            f"{r['rows']} rows, {r['packets_lost']} packets lost, {r['incomplete']} "
+            f"incomplete, median latency {r['latency_median_ms']:.1f} ms, "
+            f"p95 {r['latency_p95_ms']:.1f} ms"
+        )
+
+        rates = [200, 600, 1000, 0] if args.quick else [200, 400, 600, 800, 1000, 1500, 0]
+        n = 100 if args.quick else 300
+        stress = []
+        print(
+            "\n| input requested | achieved Mb/s | estimator | packets lost | frames dropped "
+            "by estimator |\n| ---: | ---: | --- | ---: | ---: |"
+        )
+        for with_est in (False, True):
+            for mbps in rates:
+                extra = ["--rate", "0"] + (["--mbps", str(mbps)] if mbps else [])
+                r = run_once(small, frames=n, replay_args=extra, estimator=with_est)
+                r.update(requested_mbps=mbps or None, estimator=with_est)
+                stress.append(r)
+                print(
+                    f"| {mbps or 'unpaced'} | {r['sent_mbps']:.0f} | "
+                    f"{'yes' if with_est else 'no'} | {r['packets_lost']} | "
+                    f"{r['dropped_by_estimator']} |"
+                )
+        results["stress"] = stress
+        for with_est in (False, True):
+            ok = [
+                r["sent_mbps"]
+                for r in stress
+                if r["estimator"] is with_est and r["packets_lost"] == 0
+            ]
+            best = max(ok) if ok else 0.0
+            key = "max_lossless_mbps_with_estimator" if with_est else "max_lossless_mbps"
+            results[key] = best
+            print(
+                f"highest sustained input rate with no packet lost "
+                f"({'receiver + estimator' if with_est else 'receiver alone'}): "
+                f"{best:.0f} Mb/s (DCA1000: ~600 Mb/s)"
+            )
+    if args.json is not None:
+        args.json.write_text(json.dumps(results, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,311 @@
+"""``mmphase estimate``: per-frame ego velocity of a raw ADC recording."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+from mmphase.cli.common import add_config_argument
+from mmphase.errors import CaptureError, ConfigError
+
+DESCRIPTION = """\
+Estimate the platform's forward velocity in every frame of a raw ADC recording.
+
+phase (default): the phase of static reflectors along slow time (mm/s precision);
+doppler: the paper's baseline, the peak Doppler-FFT bin of the strongest range bin;
+doppler-interp: the same with sub-bin interpolation.
+
+Output columns: frame,time_s,velocity_mps,velocity_std_mps,n_reflectors,status
+(velocity empty when a frame has no usable reflector; status says why)."""
+
+EPILOG = """\
+examples:
+  mmphase estimate rec/adc_data.bin --config rec/radar.cfg --out est.csv
+  mmphase estimate rec/ --out est.csv                 (DIR/adc_data.bin + DIR/radar.cfg)
+  mmphase estimate rec/ --method doppler --out doppler.csv
+  mmphase estimate rec/ --peaks 8 --min-range 0.8 --reflectors refl.csv --out est.jsonl
+"""
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "estimate",
+        help="per-frame ego velocity (phase method or Doppler baselines)",
+        description=DESCRIPTION,
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument(
+        "recording",
+        nargs="+",
+        type=Path,
+        metavar="RECORDING",
+        help="adc_data.bin (or several files read back to back, or <prefix>_Raw_0.bin), "
+        "or a directory written by `mmphase simulate` (adc_data.bin + radar.cfg)",
+    )
+    add_config_argument(parser, required=False)
+    parser.add_argument(
+        "--method",
+        choices=("phase", "doppler", "doppler-interp"),
+        default="phase",
+        help="estimator (default: phase)",
+    )
+    parser.add_argument(
+        "--out",
+        "-o",
+        type=Path,
+        default=None,
+        metavar="OUT",
+        help="output table (default: CSV on stdout)",
+    )
+    parser.add_argument(
+        "--format",
+        choices=("csv", "jsonl", "parquet"),
+        default=None,
+        help="output format (default: from the OUT suffix, else csv)",
+    )
+    parser.add_argument(
+        "--reflectors",
+        type=Path,
+        default=None,
+        metavar="OUT",
+        help="also write per-reflector details (range, angle, radial "
+        "velocity, SNR, used) to this table",
+    )
+    g = parser.add_argument_group("method options")
+    g.add_argument(
+        "--peaks", type=int, default=5, help="candidate reflectors per frame (default: 5)"
+    )
+    g.add_argument(
+        "--detector",
+        choices=("peaks", "cfar"),
+        default="peaks",
+        help="candidates from the strongest local maxima or CA-CFAR (default: peaks)",
+    )
+    g.add_argument(
+        "--min-range",
+        type=float,
+        default=0.5,
+        metavar="M",
+        help="blank ranges below this, m (leakage, the platform; default: 0.5)",
+    )
+    g.add_argument(
+        "--max-range",
+        type=float,
+        default=None,
+        metavar="M",
+        help="ignore ranges beyond this, m (default: 95%% of the max range)",
+    )
+    g.add_argument(
+        "--gate-bins",
+        type=float,
+        default=3.0,
+        help="static-reflector track gate, range bins (default: 3)",
+    )
+    g.add_argument(
+        "--min-snr",
+        type=float,
+        default=10.0,
+        metavar="DB",
+        help="minimum peak SNR over the noise floor, dB (default: 10)",
+    )
+    g.add_argument(
+        "--max-angle",
+        type=float,
+        default=60.0,
+        metavar="DEG",
+        help="ignore reflectors further off boresight, degrees (default: 60)",
+    )
+    g.add_argument(
+        "--window",
+        choices=("hann", "hamming", "blackman", "rect"),
+        default="hann",
+        help="range window (default: hann)",
+    )
+    g.add_argument(
+        "--profile-loops",
+        type=int,
+        default=16,
+        help="loops averaged for the range profile (default: 16)",
+    )
+    g.add_argument(
+        "--no-angle",
+        action="store_true",
+        help="phase method: treat every reflector as on boresight (v = -v_r)",
+    )
+    g.add_argument(
+        "--no-elevation",
+        action="store_true",
+        help="phase method: do not estimate elevation from elevated TX",
+    )
+    g.add_argument(
+        "--doppler-angle",
+        action="store_true",
+        help="Doppler baselines: convert with the angle of arrival too (default: "
+        "v = -v_r as in the paper)",
+    )
+    r = parser.add_argument_group("input")
+    r.add_argument("--start", type=int, default=0, help="first frame (default: 0)")
+    r.add_argument(
+        "--frames", type=int, default=None, metavar="N", help="estimate at most N frames"
+    )
+    r.add_argument(
+        "--packet-headers",
+        choices=("auto", "yes", "no"),
+        default="no",
+        help="mmWave Studio record headers in the files (default: no)",
+    )
+    r.add_argument("--workers", type=int, default=None, help="FFT threads")
+    parser.add_argument(
+        "--quiet", "-q", action="store_true", help="no summary and no progress bar on stderr"
+    )
+    parser.set_defaults(run=run)
+
+
+def _resolve_inputs(args: argparse.Namespace) -> tuple[list[Path], Path]:
+    paths = list(args.recording)
+    config = args.config
+    if len(paths) == 1 and paths[0].is_dir():
+        d = paths[0]
+        data = d / "adc_data.bin"
+        if not data.exists():
+            raw0 = sorted(d.glob("*_Raw_0.bin"))
+            if not raw0:
+                raise CaptureError(f"{d}: no adc_data.bin or *_Raw_0.bin in the directory")
+            data = raw0[0]
+        paths = [data]
+        if config is None:
+            for name in ("radar.cfg", "radar.mmwave.json", "adc_data.cfg"):
+                if (d / name).exists():
+                    config = d / name
+                    break
+    if config is None:
+        raise ConfigError("no --config given (and no radar.cfg beside the recording)")
+    for p in paths:
+        if not p.exists():
+            raise CaptureError(f"{p}: recording not found")
+        if p.is_dir():
+            raise CaptureError(f"{p}: a directory; give the .bin file or one directory only")
+    return paths, config
+
+
+def _single_threaded_blas() -> None:
+    """One BLAS thread unless the user chose: the per-frame products are small, and
+    OpenBLAS threads spinning on a loaded machine cost more than they give."""
+    if "numpy" in sys.modules:
+        return
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+
+
+def run(args: argparse.Namespace) -> int:
+    _single_threaded_blas()
+    import numpy as np
+
+    from mmphase.capture import open_capture
+    from mmphase.config import load_config
+    from mmphase.tables import (
+        ESTIMATE_COLUMNS,
+        REFLECTOR_COLUMNS,
+        TableWriter,
+        csv_line,
+        reflector_rows,
+    )
+    from mmphase.velocity import estimate_capture
+
+    paths, config_path = _resolve_inputs(args)
+    config = load_config(config_path, layout=args.layout)
+    for option, value in (("--peaks", args.peaks), ("--profile-loops", args.profile_loops)):
+        if value < 1:
+            raise ConfigError(f"{option} must be >= 1, got {value}")
+    if args.frames is not None and args.frames < 0:
+        raise ConfigError(f"--frames must be >= 0, got {args.frames}")
+    headers = {"auto": "auto", "yes": True, "no": False}[args.packet_headers]
+    options = dict(
+        min_range_m=args.min_range,
+        max_range_m=args.max_range,
+        window=args.window,
+        profile_loops=args.profile_loops,
+        min_snr_db=args.min_snr,
+        workers=args.workers,
+    )
+    if args.method == "phase":
+        options.update(
+            peaks=args.peaks,
+            detector=args.detector,
+            gate_bins=args.gate_bins,
+            max_angle_deg=args.max_angle,
+            angle=not args.no_angle,
+            elevation=not args.no_elevation,
+        )
+    else:
+        options.update(doppler_angle=args.doppler_angle)
+
+    with open_capture(
+        paths if len(paths) > 1 else paths[0], config, packet_headers=headers
+    ) as capture:
+        if not args.quiet:
+            for w in capture.warnings:
+                print(f"warning: {w}", file=sys.stderr)
+            for w in config.warnings():
+                print(f"warning: {w}", file=sys.stderr)
+        stop = None if args.frames is None else args.start + args.frames
+        if args.start >= len(capture):
+            raise CaptureError(f"--start {args.start}: the recording has {len(capture)} frames")
+        rows = estimate_capture(
+            capture,
+            config,
+            args.method,
+            progress=not args.quiet,
+            start=args.start,
+            stop=stop,
+            **options,
+        )
+        out_writer = refl_writer = None
+        to_stdout = args.out is None or str(args.out) == "-"
+        n_frames, n_good, v_sum = 0, 0, 0.0
+        statuses: dict[str, int] = {}
+        try:
+            if not to_stdout:
+                out_writer = TableWriter(args.out, ESTIMATE_COLUMNS, args.format)
+            else:
+                if args.format not in (None, "csv"):
+                    raise ConfigError("--format jsonl/parquet needs --out")
+                sys.stdout.write(",".join(ESTIMATE_COLUMNS) + "\n")
+            if args.reflectors is not None:
+                refl_writer = TableWriter(args.reflectors, REFLECTOR_COLUMNS)
+            for est in rows:
+                if out_writer is not None:
+                    out_writer.write(est)
+                else:
+                    sys.stdout.write(csv_line(est.row(), ESTIMATE_COLUMNS))
+                if refl_writer is not None:
+                    for r in reflector_rows(est):
+                        refl_writer.write(r)
+                n_frames += 1
+                if np.isfinite(est.velocity_mps):
+                    n_good += 1
+                    v_sum += est.velocity_mps
+                statuses[est.status] = statuses.get(est.status, 0) + 1
+        except BaseException:
+            for w in (out_writer, refl_writer):
+                if w is not None:
+                    w.abort()
+            raise
+        for w in (out_writer, refl_writer):
+            if w is not None:
+                w.close()
+    if not args.quiet:
+        summary = ", ".join(f"{k} {n}" for k, n in sorted(statuses.items()))
+        mean = f"{v_sum / n_good:+.4f} m/s" if n_good else "n/a"
+        print(
+            f"estimate ({args.method}): {n_frames} frames ({summary}); mean velocity {mean}"
+            + ("" if to_stdout else f"; wrote {args.out}"),
+            file=sys.stderr,
+        )
+        if n_frames and n_good < n_frames:
+            pct = 100.0 * (n_frames - n_good) / n_frames
+            print(f"note: {pct:.0f}% of frames have no estimate", file=sys.stderr)
+    return 0

@@ -1,0 +1,104 @@
+"""``mmphase imu``: the IMU baseline (an MPU6050-like log to forward velocity)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from mmphase.cli.common import add_config_argument, load_config_from_args
+
+
+def _still(text: str):
+    if ":" in text:
+        a, _, b = text.partition(":")
+        return (float(a), float(b))
+    return float(text)
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "imu",
+        help="the IMU baseline: an MPU6050-like log to forward velocity",
+        description="Calibrate gyro bias and gravity on the initial still period, track "
+        "attitude with the gyro when the platform turns, integrate the forward "
+        "acceleration; optional zero-velocity updates. With --config the output is per "
+        "radar frame (frame,time_s,velocity_mps, mean over each frame's active chirps), "
+        "otherwise per IMU sample (time_s,velocity_mps).",
+    )
+    parser.add_argument("log", type=Path, metavar="IMU.csv", help="IMU log (time_s,ax_mps2,...)")
+    parser.add_argument("--out", type=Path, required=True, metavar="OUT.csv")
+    add_config_argument(parser, required=False)
+    parser.add_argument(
+        "--forward-axis",
+        default="x",
+        metavar="AXIS",
+        help="body forward axis: x (default), -x, y, ... or 1,0,0",
+    )
+    parser.add_argument(
+        "--still",
+        type=_still,
+        default=None,
+        metavar="END|START:END",
+        help="initial still period in seconds of the IMU clock (default: detected)",
+    )
+    parser.add_argument(
+        "--orientation",
+        choices=("auto", "gyro", "fixed"),
+        default="auto",
+        help="gyro tilt compensation: auto (only when gravity tilts > 2 deg in body "
+        "axes), always (gyro), or never (fixed)",
+    )
+    parser.add_argument(
+        "--zupt",
+        action="store_true",
+        help="zero-velocity updates at later still intervals (removes drift; offline only)",
+    )
+    parser.add_argument(
+        "--time-offset",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="added to radar times to get IMU times (default 0: the IMU is on the radar clock)",
+    )
+    parser.add_argument(
+        "--frames", type=int, default=None, metavar="N", help="number of radar frames"
+    )
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from mmphase.evaluate import write_velocity_csv
+    from mmphase.imu import imu_forward_velocity, read_imu_csv
+    from mmphase.truth import per_frame_truth
+
+    log = read_imu_csv(args.log)
+    result = imu_forward_velocity(
+        log,
+        still_s=args.still,
+        forward_axis=args.forward_axis,
+        orientation=args.orientation,
+        zupt=args.zupt,
+    )
+    s0, s1 = result.still_s
+    print(
+        f"IMU {args.log}: {log.time_s.size} samples; still period {s0:.3f}-{s1:.3f} s, "
+        f"gyro bias ({', '.join(f'{b:.5f}' for b in result.gyro_bias_radps)}) rad/s, "
+        f"orientation {result.orientation} (max tilt "
+        f"{np.degrees(result.max_tilt_rad):.2f} deg)"
+        + (f", {len(result.zupt_intervals)} zero-velocity update(s)" if args.zupt else ""),
+        file=sys.stderr,
+    )
+    if args.config is not None:
+        config = load_config_from_args(args)
+        truth = per_frame_truth(
+            result.signal, config, frames=args.frames, time_offset_s=args.time_offset
+        )
+        write_velocity_csv(args.out, truth.time_s, truth.velocity_mps, truth.frame)
+        print(f"wrote {args.out}: {truth.frame.size} frames", file=sys.stderr)
+    else:
+        write_velocity_csv(args.out, result.time_s, result.velocity_mps)
+        print(f"wrote {args.out}: {result.time_s.size} samples", file=sys.stderr)
+    return 0

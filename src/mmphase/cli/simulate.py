@@ -1,0 +1,116 @@
+"""``mmphase simulate``: write a simulated recording (capture, configs, truth, Vicon, IMU)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "simulate",
+        help="simulate a raw ADC recording with ground truth, Vicon and IMU files",
+        description="Simulate a TDM-MIMO FMCW radar (AWR1843BOOST + DCA1000) driving through "
+        "a scene and write DIR/adc_data.bin, radar.cfg, radar.mmwave.json, groundtruth.csv, "
+        "vicon.csv, imu.csv and simulation.json.",
+    )
+    parser.add_argument("directory", type=Path, nargs="?", metavar="DIR", help="output directory")
+    parser.add_argument(
+        "--scenario",
+        default="default",
+        metavar="NAME|PATH.toml",
+        help="built-in scenario name (see --list) or a scenario TOML file (default: default)",
+    )
+    parser.add_argument("--frames", type=int, default=None, metavar="N", help="number of frames")
+    parser.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (default 0)")
+    parser.add_argument("--list", action="store_true", help="list the built-in scenarios and exit")
+    parser.add_argument(
+        "--snr-db",
+        type=float,
+        default=None,
+        metavar="DB",
+        help="override the per-sample SNR of the reference return (1 m, reflectivity 1)",
+    )
+    parser.add_argument(
+        "--iq-order",
+        choices=("IQ", "QI"),
+        default=None,
+        help="sample order in adc_data.bin: IQ (I first, Studio default) or QI (SDK SampleSwap 1)",
+    )
+    parser.add_argument(
+        "--speed",
+        type=float,
+        default=None,
+        metavar="MPS",
+        help="replace the speed profile by a constant forward speed, m/s",
+    )
+    parser.add_argument(
+        "--speed-scale",
+        type=float,
+        default=None,
+        metavar="K",
+        help="multiply the scenario's speed profile by K",
+    )
+    parser.add_argument(
+        "--adc-bits", type=int, choices=(12, 14, 16), default=None, help="override the ADC bits"
+    )
+    parser.add_argument(
+        "--write-scenario",
+        type=Path,
+        default=None,
+        metavar="PATH.toml",
+        help="also write the (overridden) scenario as TOML to this path",
+    )
+    parser.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from mmphase.errors import MmphaseError
+    from mmphase.sim import SpeedProfile, get_scenario, list_scenarios, scenario_to_toml, simulate
+
+    if args.list:
+        rows = list_scenarios()
+        width = max(len(name) for name, _ in rows)
+        for name, description in rows:
+            print(f"{name:<{width}}  {description}")
+        return 0
+    if args.directory is None:
+        raise MmphaseError("give an output directory DIR (or --list)")
+    scenario = get_scenario(args.scenario)
+    if args.frames is not None and args.frames < 1:
+        raise MmphaseError(f"--frames must be >= 1, got {args.frames}")
+    if args.snr_db is not None:
+        scenario = scenario.replace(noise=dataclasses.replace(scenario.noise, snr_db=args.snr_db))
+    config_changes = {}
+    if args.iq_order is not None:
+        config_changes["iq_swap"] = args.iq_order == "QI"
+    if args.adc_bits is not None:
+        config_changes["adc_bits"] = args.adc_bits
+    if config_changes:
+        scenario = scenario.replace(config=scenario.config.replace(**config_changes))
+    motion = scenario.motion
+    if args.speed is not None:
+        motion = dataclasses.replace(motion, speed=SpeedProfile.constant(args.speed))
+    if args.speed_scale is not None:
+        motion = dataclasses.replace(motion, speed=motion.speed.scaled(args.speed_scale))
+    scenario = scenario.replace(motion=motion)
+    if args.write_scenario is not None:
+        args.write_scenario.write_text(scenario_to_toml(scenario), encoding="utf-8")
+
+    result = simulate(
+        scenario, args.directory, frames=args.frames, seed=args.seed, progress=not args.quiet
+    )
+    if not args.quiet:
+        v = result.velocity_mps
+        c = result.config
+        print(
+            f"wrote {result.directory}: scenario {scenario.name}, {result.frames} frames "
+            f"({c.frame_bytes} bytes each), truth {v.min():.3f}..{v.max():.3f} m/s, "
+            f"vicon time offset {result.time_offset_s:.3f} s",
+            file=sys.stderr,
+        )
+    return 0

@@ -1,0 +1,334 @@
+"""``mmphase stream``: live velocity from a DCA1000 UDP stream, one row per frame."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from mmphase.cli.common import add_config_argument, load_config_from_args
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "stream",
+        help="live velocity from a DCA1000 raw-data stream",
+        description="Receive the DCA1000's raw ADC stream (UDP), assemble frames by byte "
+        "count, estimate each frame with the same estimator as `mmphase estimate` and "
+        "write one row per frame as soon as it is ready (CSV and JSON lines on stdout). "
+        "Says `listening on H:P` on stderr when ready; Ctrl-C stops it cleanly.",
+    )
+    add_config_argument(parser)
+    parser.add_argument(
+        "--host",
+        default="0.0.0.0",
+        help="local address to listen on (default 0.0.0.0; the DCA1000 sends to 192.168.33.30)",
+    )
+    parser.add_argument(
+        "--data-port",
+        type=int,
+        default=4098,
+        metavar="P",
+        help="UDP data port (default 4098; 0 = any free port)",
+    )
+    parser.add_argument(
+        "--frames",
+        type=int,
+        default=None,
+        metavar="N",
+        help="stop after N frames (default: the config's number of frames; until Ctrl-C "
+        "when it is 0 = endless)",
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        metavar="OUT.csv",
+        help="CSV of the estimates, one flushed line per frame",
+    )
+    parser.add_argument(
+        "--method",
+        choices=("phase", "doppler", "doppler-interp"),
+        default="phase",
+        help="estimator (default phase)",
+    )
+    parser.add_argument(
+        "--max-loss",
+        type=float,
+        default=0.02,
+        metavar="F",
+        help="estimate a frame with holes zero-filled only when it misses at "
+        "most this fraction of its bytes, else status 'incomplete' "
+        "(default 0.05)",
+    )
+    parser.add_argument(
+        "--publish",
+        default=None,
+        metavar="udp://H:P",
+        help="also send each estimate as a JSON datagram to H:P",
+    )
+    parser.add_argument(
+        "--no-json", action="store_true", help="do not print the JSON lines on stdout"
+    )
+    parser.add_argument(
+        "--timeout",
+        type=float,
+        default=None,
+        metavar="S",
+        help="finish open frames after S s without packets (default 2 frame periods, >= 0.1 s)",
+    )
+    parser.add_argument(
+        "--idle-exit",
+        type=float,
+        default=None,
+        metavar="S",
+        help="stop when no packet came for S s (after the first)",
+    )
+    parser.add_argument(
+        "--queue",
+        type=int,
+        default=4,
+        metavar="N",
+        help="frames waiting for the estimator at most; beyond, the oldest "
+        "is dropped with a warning (default 4)",
+    )
+    parser.add_argument(
+        "--rcvbuf",
+        type=int,
+        default=None,
+        metavar="BYTES",
+        help="UDP receive buffer to ask for (default 2 frames, >= 4 MiB)",
+    )
+    g = parser.add_argument_group("method options (the same as `mmphase estimate`, same defaults)")
+    g.add_argument("--peaks", type=int, default=5, help="candidate reflectors per frame (5)")
+    g.add_argument(
+        "--detector",
+        choices=("peaks", "cfar"),
+        default="peaks",
+        help="candidates from local maxima or CA-CFAR (peaks)",
+    )
+    g.add_argument(
+        "--min-range", type=float, default=0.5, metavar="M", help="blank ranges below this, m (0.5)"
+    )
+    g.add_argument(
+        "--max-range",
+        type=float,
+        default=None,
+        metavar="M",
+        help="ignore ranges beyond this, m (95%% of the max range)",
+    )
+    g.add_argument(
+        "--gate-bins", type=float, default=3.0, help="static-reflector track gate, range bins (3)"
+    )
+    g.add_argument(
+        "--min-snr",
+        type=float,
+        default=10.0,
+        metavar="DB",
+        help="minimum peak SNR over the noise floor, dB (10)",
+    )
+    g.add_argument(
+        "--max-angle",
+        type=float,
+        default=60.0,
+        metavar="DEG",
+        help="ignore reflectors further off boresight, degrees (60)",
+    )
+    g.add_argument(
+        "--window",
+        choices=("hann", "hamming", "blackman", "rect"),
+        default="hann",
+        help="range window (hann)",
+    )
+    g.add_argument(
+        "--profile-loops", type=int, default=16, help="loops averaged for the range profile (16)"
+    )
+    g.add_argument(
+        "--no-angle",
+        action="store_true",
+        help="phase method: treat every reflector as on boresight",
+    )
+    g.add_argument(
+        "--no-elevation", action="store_true", help="phase method: no elevation from elevated TX"
+    )
+    g.add_argument(
+        "--doppler-angle",
+        action="store_true",
+        help="Doppler baselines: convert with the angle of arrival too",
+    )
+    g.add_argument("--workers", type=int, default=None, help="FFT threads")
+    control = parser.add_argument_group("DCA1000 control (--control)")
+    control.add_argument(
+        "--control",
+        action="store_true",
+        help="configure the DCA1000 and start/stop its recording over the "
+        "config port (the radar itself is started separately)",
+    )
+    control.add_argument(
+        "--board",
+        default="192.168.33.180:4096",
+        metavar="H:P",
+        help="the DCA1000's config address (default 192.168.33.180:4096)",
+    )
+    control.add_argument(
+        "--config-port",
+        type=int,
+        default=4096,
+        metavar="P",
+        help="local config port the board answers to (default 4096)",
+    )
+    control.add_argument(
+        "--packet-delay-us",
+        type=float,
+        default=25.0,
+        metavar="US",
+        help="inter-packet delay to configure (default 25 us)",
+    )
+    control.add_argument(
+        "--control-timeout",
+        type=float,
+        default=1.0,
+        metavar="S",
+        help="how long to wait for each answer of the board (default 1 s)",
+    )
+    parser.set_defaults(run=run)
+
+
+def _method_options(args: argparse.Namespace) -> dict:
+    """The estimator options, built exactly as `mmphase estimate` builds them."""
+    from mmphase.errors import ConfigError
+
+    for option, value in (("--peaks", args.peaks), ("--profile-loops", args.profile_loops)):
+        if value < 1:
+            raise ConfigError(f"{option} must be >= 1, got {value}")
+    options = dict(
+        min_range_m=args.min_range,
+        max_range_m=args.max_range,
+        window=args.window,
+        profile_loops=args.profile_loops,
+        min_snr_db=args.min_snr,
+        workers=args.workers,
+    )
+    if args.method == "phase":
+        options.update(
+            peaks=args.peaks,
+            detector=args.detector,
+            gate_bins=args.gate_bins,
+            max_angle_deg=args.max_angle,
+            angle=not args.no_angle,
+            elevation=not args.no_elevation,
+        )
+    else:
+        options.update(doppler_angle=args.doppler_angle)
+    return options
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+
+    from mmphase.errors import StreamError
+    from mmphase.stream.control import (
+        DCA1000Client,
+        FpgaConfig,
+        PacketConfig,
+        parse_address,
+    )
+    from mmphase.stream.live import (
+        CsvRowWriter,
+        LiveStream,
+        UdpPublisher,
+        estimate_live,
+        frame_estimator,
+    )
+    from mmphase.velocity import make_estimator
+
+    config = load_config_from_args(args)
+    if args.frames is not None and args.frames < 1:
+        raise StreamError(f"--frames must be >= 1, got {args.frames}")
+    if not 0 <= args.max_loss <= 1:
+        raise StreamError(f"--max-loss must be in [0, 1], got {args.max_loss}")
+    publish = None
+    if args.publish:
+        if not args.publish.startswith("udp://"):
+            raise StreamError(f"--publish takes udp://HOST:PORT, got {args.publish!r}")
+        publish = UdpPublisher(parse_address(args.publish, 0))
+    estimator = make_estimator(config, method=args.method, **_method_options(args))
+    # a radar configured for N frames sends N frames: stop there unless told otherwise
+    max_frames = args.frames if args.frames is not None else (config.num_frames or None)
+    estimate = frame_estimator(estimator)
+
+    stream = LiveStream(
+        config,
+        args.host,
+        args.data_port,
+        queue_size=args.queue,
+        timeout_s=args.timeout,
+        rcvbuf_bytes=args.rcvbuf,
+    )
+    writer = None
+    client = None
+    rows = 0
+    incomplete = 0
+    latencies: list[float] = []
+    interrupted = False
+    try:
+        host, port = stream.address
+        print(f"listening on {host}:{port}", file=sys.stderr, flush=True)
+        stream.start()
+        if args.control:
+            bind_host = args.host
+            client = DCA1000Client(
+                parse_address(args.board, 4096),
+                bind=(bind_host, args.config_port),
+                timeout_s=args.control_timeout,
+            )
+            version = client.start(
+                FpgaConfig.for_radar(config), PacketConfig(delay_us=args.packet_delay_us)
+            )
+            print(f"DCA1000 FPGA {version}: recording started", file=sys.stderr, flush=True)
+        if args.out is not None:
+            writer = CsvRowWriter(args.out)
+        frames = stream.frames(idle_exit_s=args.idle_exit)
+        try:
+            for row in estimate_live(
+                frames, estimate, config, max_frames=max_frames, max_loss=args.max_loss
+            ):
+                rows += 1
+                incomplete += not row.complete
+                if row.latency_ms == row.latency_ms:
+                    latencies.append(row.latency_ms)
+                if writer is not None:
+                    writer.write(row)
+                if not args.no_json:
+                    sys.stdout.write(row.json() + "\n")
+                    sys.stdout.flush()
+                if publish is not None:
+                    publish.send(row)
+        except KeyboardInterrupt:
+            interrupted = True
+    finally:
+        stream.stop()
+        if client is not None:
+            try:
+                client.record_stop()
+            except StreamError as exc:
+                print(f"warning: {exc}", file=sys.stderr)
+            client.close()
+        if writer is not None:
+            writer.close()
+        if publish is not None:
+            publish.close()
+        stream.close()
+    stats = stream.stats()
+    latencies.sort()
+    median = latencies[len(latencies) // 2] if latencies else float("nan")
+    print(
+        f"{rows} frames ({incomplete} incomplete), {stats['packets']} packets, "
+        f"{stats['lost_packets_estimate']} lost, {stats['duplicates']} duplicate, "
+        f"{stats['late']} late, {stats['garbage']} garbage, "
+        f"{stats['dropped_by_consumer']} dropped by a slow estimator; "
+        f"median latency {median:.1f} ms" + (" (interrupted)" if interrupted else ""),
+        file=sys.stderr,
+    )
+    print("stream stats: " + json.dumps(stats), file=sys.stderr)
+    return 0

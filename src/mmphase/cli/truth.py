@@ -1,0 +1,155 @@
+"""``mmphase truth``: motion capture (Vicon CSV, time_s,x,y,z CSV, TUM) to per-frame truth."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from mmphase.cli.common import add_config_argument, load_config_from_args
+
+
+def add_truth_options(parser: argparse.ArgumentParser) -> None:
+    """Options that turn a trajectory into forward velocity (shared with ``evaluate``)."""
+    parser.add_argument(
+        "--format",
+        dest="truth_format",
+        choices=("auto", "vicon", "csv", "tum"),
+        default="auto",
+        help="trajectory format (default: told by content)",
+    )
+    parser.add_argument(
+        "--forward-axis",
+        metavar="X,Y,Z",
+        default=None,
+        help="forward direction in motion-capture world axes, e.g. 0.87,0.5,0 (default: "
+        "principal direction of motion, signed so that the net motion is forward)",
+    )
+    parser.add_argument(
+        "--markers",
+        default=None,
+        metavar="NAMES",
+        help="markers of the platform's rigid body, comma-separated: full names "
+        "(mmphase:M1), marker names (M1) or a subject prefix (mmphase:); default all",
+    )
+    parser.add_argument(
+        "--max-gap",
+        type=float,
+        default=0.1,
+        metavar="S",
+        help="interpolate marker gaps up to S seconds; longer gaps give no truth (default 0.1)",
+    )
+    parser.add_argument(
+        "--smooth",
+        type=float,
+        default=0.3,
+        metavar="S",
+        help="Savitzky-Golay derivative window (order 3), seconds (default 0.3)",
+    )
+
+
+def add_align_options(parser: argparse.ArgumentParser, default: str | None) -> None:
+    parser.add_argument(
+        "--align",
+        choices=("auto", "none"),
+        default=default,
+        help="clock alignment: auto matches speed profiles against an estimate, none uses offset 0",
+    )
+    parser.add_argument(
+        "--max-offset",
+        type=float,
+        default=None,
+        metavar="S",
+        help="with --align auto, search offsets within +-S seconds (default: every offset "
+        "that overlaps half of the estimated frames)",
+    )
+    parser.add_argument(
+        "--time-offset",
+        type=float,
+        default=None,
+        metavar="S",
+        help="known offset in seconds, added to radar times to get truth times (overrides --align)",
+    )
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "truth",
+        help="motion capture to per-frame forward velocity (ground truth)",
+        description="Read a Vicon Nexus Trajectories CSV, a time_s,x,y,z CSV (m) or a TUM "
+        "trajectory; write the mean forward velocity over each radar frame's active chirps "
+        "as frame,time_s,velocity_mps (radar clock).",
+    )
+    parser.add_argument("trajectory", type=Path, metavar="TRUTH", help="motion-capture file")
+    add_config_argument(parser)
+    parser.add_argument("--out", type=Path, required=True, metavar="OUT.csv")
+    add_truth_options(parser)
+    add_align_options(parser, default=None)
+    parser.add_argument(
+        "--estimate",
+        type=Path,
+        default=None,
+        metavar="EST.csv",
+        help="a velocity estimate to align against (with --align auto, the default when given)",
+    )
+    parser.add_argument(
+        "--frames",
+        type=int,
+        default=None,
+        metavar="N",
+        help="number of radar frames (default: the estimate's frames, the config's frame "
+        "count, or every frame the trajectory covers)",
+    )
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from mmphase.errors import DataError
+    from mmphase.evaluate import Alignment, align_time_offset, read_estimates_csv
+    from mmphase.truth import (
+        ForwardVelocity,
+        per_frame_truth,
+        read_trajectory,
+        select_markers,
+        write_truth_csv,
+    )
+    from mmphase.truth import forward_velocity as to_velocity
+
+    config = load_config_from_args(args)
+    traj = select_markers(read_trajectory(args.trajectory, args.truth_format), args.markers)
+    signal: ForwardVelocity = to_velocity(
+        traj, forward_axis=args.forward_axis, max_gap_s=args.max_gap, smooth_s=args.smooth
+    )
+    for warning in traj.warnings + signal.warnings:
+        print(f"warning: {warning}", file=sys.stderr)
+    estimate = read_estimates_csv(args.estimate) if args.estimate else None
+    align = args.align or ("auto" if estimate is not None else "none")
+    if args.time_offset is not None:
+        alignment = Alignment(args.time_offset, "given")
+    elif align == "auto":
+        if estimate is None:
+            raise DataError("--align auto needs --estimate EST.csv to match speed profiles")
+        search = None if args.max_offset is None else (-args.max_offset, args.max_offset)
+        alignment = align_time_offset(signal, estimate, config, search_s=search)
+    else:
+        alignment = Alignment(0.0, "none")
+    frames = args.frames
+    if frames is None and estimate is not None:
+        frames = estimate.frame
+    truth = per_frame_truth(signal, config, frames=frames, time_offset_s=alignment.time_offset_s)
+    write_truth_csv(truth, args.out)
+    ax = ", ".join(f"{x:.4f}" for x in signal.axis)
+    n_ok = int((truth.velocity_mps == truth.velocity_mps).sum())
+    print(
+        f"{traj.format} trajectory {args.trajectory}: {len(traj.markers)} marker(s), "
+        f"{traj.time_s.size} samples over {traj.time_s[-1]:.2f} s; forward axis ({ax})",
+        file=sys.stderr,
+    )
+    extra = (
+        f" (auto: correlation {alignment.correlation:.3f} against {alignment.reference})"
+        if alignment.mode == "auto"
+        else f" ({alignment.mode})"
+    )
+    print(f"time_offset_s = {alignment.time_offset_s:.6f}{extra}", file=sys.stderr)
+    print(f"wrote {args.out}: {truth.frame.size} frames, {n_ok} with truth", file=sys.stderr)
+    return 0

@@ -1,0 +1,270 @@
+"""The demo: simulate the paper's experiment, estimate with every method, evaluate, report.
+
+:func:`run_demo` does, in ``DIR``:
+
+1. ``recording/``: :func:`mmphase.sim.simulate` of the ``paper`` scenario (AWR1843 3 TX x
+   4 RX, 5 frames/s, the platform holding 0.03, 0.06, 0.1, 0.2, 0.3, 0.45 and 0.6 m/s in
+   turn), with its ``vicon.csv`` (clock offset unknown to the pipeline), ``imu.csv`` and
+   exact ``groundtruth.csv``;
+2. ``estimates/``: ``phase``, ``doppler`` and ``doppler-interp`` per-frame velocities
+   (every frame decoded once, fed to the three estimators) and the IMU baseline ``imu``;
+3. the truth from ``vicon.csv`` (:mod:`mmphase.truth`), its clock aligned automatically
+   against the phase estimate, and :func:`mmphase.evaluate.evaluate` into ``DIR``:
+   ``metrics.json``, the figures, ``truth_aligned.csv`` and ``report.md``;
+4. ``vs-groundtruth/``: the same estimates against the simulator's exact per-frame truth
+   (no alignment), which separates the estimator's error from the truth's;
+5. ``demo.json``: run time, true and recovered clock offset, the headline numbers.
+
+``quick=True`` shortens the hold at each speed (0.6 s instead of 2.6 s) so the sweep
+fits in about 32 frames: for tests and a first look.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+METHODS = ("phase", "doppler", "doppler-interp")
+QUICK_HOLD_S = 0.6
+
+
+@dataclass
+class DemoResult:
+    """What :func:`run_demo` produced.
+
+    Attributes
+    ----------
+    directory : Path
+    report : Path
+        ``DIR/report.md``.
+    metrics : dict
+        ``DIR/metrics.json`` (against the Vicon truth).
+    metrics_groundtruth : dict
+        ``DIR/vs-groundtruth/metrics.json`` (against the exact truth).
+    summary : dict
+        ``DIR/demo.json``.
+    """
+
+    directory: Path
+    report: Path
+    metrics: dict[str, Any]
+    metrics_groundtruth: dict[str, Any]
+    summary: dict[str, Any] = field(default_factory=dict)
+
+
+def demo_scenario(name: str = "paper", *, quick: bool = False):
+    """The scenario of the demo and its frame count (covering the whole speed sweep)."""
+    import dataclasses
+
+    from mmphase.sim import get_scenario
+    from mmphase.sim.trajectory import SpeedProfile
+
+    scenario = get_scenario(name)
+    frames = scenario.frames
+    if quick:
+        knots = scenario.motion.speed.knots
+        speeds = [v for k, (_, v) in enumerate(knots) if k % 2 == 0]
+        profile = SpeedProfile.steps(
+            speeds, hold_s=QUICK_HOLD_S, accel_mps2=0.3, start_s=float(knots[0][0])
+        )
+        motion = dataclasses.replace(scenario.motion, speed=profile)
+        end = profile.knots[-1][0]
+        frames = max(8, math.ceil(end / scenario.config.frame_period_s) + 1)
+        scenario = scenario.replace(motion=motion, frames=frames)
+    return scenario, frames
+
+
+def _log(message: str) -> None:
+    print(message, file=sys.stderr, flush=True)
+
+
+def run_demo(
+    out_dir: str | os.PathLike[str],
+    *,
+    scenario: str = "paper",
+    frames: int | None = None,
+    seed: int = 0,
+    quick: bool = False,
+    methods: Sequence[str] = METHODS,
+    progress: bool = True,
+    figures: bool = True,
+    log: Callable[[str], None] = _log,
+) -> DemoResult:
+    """Run the whole demo into ``out_dir`` (see the module notes).
+
+    Parameters
+    ----------
+    out_dir : path-like
+    scenario : str
+        Built-in scenario (default ``paper``).
+    frames : int, optional
+        Frames to simulate (default: the scenario's, or what ``quick`` needs).
+    seed : int
+    quick : bool
+        Short holds (for tests).
+    methods : sequence of str
+        Radar estimators; the first is the alignment reference.
+    progress : bool
+        Progress bars on stderr (quiet when not a terminal).
+    figures : bool
+    log : callable
+        Where progress lines go (stderr by default).
+
+    Returns
+    -------
+    DemoResult
+    """
+    import numpy as np
+
+    from mmphase.capture import open_capture
+    from mmphase.evaluate import (
+        EstimateSeries,
+        evaluate,
+        read_estimates_csv,
+        write_json,
+        write_velocity_csv,
+    )
+    from mmphase.imu import imu_forward_velocity, read_imu_csv
+    from mmphase.sim import simulate
+    from mmphase.tables import write_estimates
+    from mmphase.truth import load_truth, per_frame_truth, read_truth_csv
+    from mmphase.velocity import make_estimator
+
+    t_start = time.perf_counter()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    scen, default_frames = demo_scenario(scenario, quick=quick)
+    n_frames = int(frames) if frames is not None else default_frames
+    timings: dict[str, float] = {}
+
+    # 1. simulate -----------------------------------------------------------------
+    log(f"[1/4] simulating scenario {scen.name!r}: {n_frames} frames, seed {seed} ...")
+    t0 = time.perf_counter()
+    sim = simulate(scen, out / "recording", frames=n_frames, seed=seed, progress=progress)
+    config = sim.config
+    timings["simulate_s"] = time.perf_counter() - t0
+
+    # 2. estimate -----------------------------------------------------------------
+    log(f"[2/4] estimating with {', '.join(methods)} ...")
+    t0 = time.perf_counter()
+    est_dir = out / "estimates"
+    est_dir.mkdir(exist_ok=True)
+    estimators = {m: make_estimator(config, m) for m in methods}
+    rows: dict[str, list[Any]] = {m: [] for m in methods}
+    with open_capture(sim.paths["adc"], config) as capture:
+        indices = range(len(capture))
+        if progress:
+            from tqdm import tqdm
+
+            indices = tqdm(indices, file=sys.stderr, disable=None, unit="frame", desc="estimate")
+        for i in indices:
+            raw = capture.raw_frame(i)
+            for m, est in estimators.items():
+                rows[m].append(est.process_raw(raw, i))
+    paths = {}
+    for m in methods:
+        paths[m] = est_dir / f"{m}.csv"
+        write_estimates(rows[m], paths[m])
+    timings["estimate_s"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    log("[3/4] IMU baseline ...")
+    imu = imu_forward_velocity(read_imu_csv(sim.paths["imu"]))
+    imu_frames = per_frame_truth(imu.signal, config, frames=n_frames)
+    paths["imu"] = est_dir / "imu.csv"
+    write_velocity_csv(paths["imu"], imu_frames.time_s, imu_frames.velocity_mps, imu_frames.frame)
+    timings["imu_s"] = time.perf_counter() - t0
+
+    # 3. evaluate -------------------------------------------------------------------
+    log("[4/4] truth from vicon.csv (clock aligned automatically), metrics, figures ...")
+    t0 = time.perf_counter()
+    series: list[EstimateSeries] = [read_estimates_csv(p, name) for name, p in paths.items()]
+    vicon = load_truth(sim.paths["vicon"])
+    true_offset = float(sim.time_offset_s)
+    notes = [
+        f"**Simulated data** (`mmphase demo`, scenario `{scen.name}`, seed {seed}, "
+        f"{n_frames} frames{', quick' if quick else ''}): {scen.description}.",
+        "",
+        f"Truth: `recording/vicon.csv` (Vicon Nexus export, 3 markers, 100 Hz, "
+        f"{scen.sensors.vicon_noise_m * 1e3:g} mm noise) turned into per-frame forward "
+        "velocity by `mmphase truth`; its clock offset is found by matching speed profiles "
+        f"(the simulator's true offset is {true_offset:.4f} s). The IMU baseline integrates "
+        "`recording/imu.csv` (MPU6050-like noise and biases).",
+    ]
+    result = evaluate(
+        series,
+        vicon,
+        config,
+        align="auto",
+        out_dir=out,
+        figures=figures,
+        title="mmphase demo: the paper's experiment, simulated",
+        notes=notes,
+    )
+    exact = evaluate(
+        series,
+        read_truth_csv(sim.paths["groundtruth"]),
+        config,
+        align="none",
+        out_dir=out / "vs-groundtruth",
+        figures=False,
+        title="mmphase demo against the simulator's exact ground truth",
+        notes=["**Simulated data**: the same estimates against `recording/groundtruth.csv`."],
+    )
+    timings["evaluate_s"] = time.perf_counter() - t0
+    elapsed = time.perf_counter() - t_start
+    truth_err = result.truth.velocity_mps - exact.truth.velocity_mps
+    summary = {
+        "scenario": scen.name,
+        "seed": seed,
+        "frames": n_frames,
+        "quick": quick,
+        "run_time_s": elapsed,
+        "timings_s": timings,
+        "time_offset_true_s": true_offset,
+        "time_offset_found_s": result.alignment.time_offset_s,
+        "time_offset_error_s": result.alignment.time_offset_s - true_offset,
+        "vicon_truth_mae_vs_groundtruth_mps": float(np.nanmean(np.abs(truth_err))),
+        "mae_mps": {
+            name: {
+                "vs_vicon": m["mae_mps"],
+                "vs_groundtruth": exact.metrics["estimates"][name]["mae_mps"],
+            }
+            for name, m in result.metrics["estimates"].items()
+        },
+        "report": str(result.paths["report"]),
+    }
+    write_json(summary, out / "demo.json")
+    return DemoResult(out, result.paths["report"], result.metrics, exact.metrics, summary)
+
+
+def headline(result: DemoResult) -> str:
+    """The demo's table as text: MAE / RMSE / median / p95 per method, mm/s."""
+
+    def mm(x):
+        return f"{x * 1e3:8.2f}" if x is not None else f"{'-':>8}"
+
+    s = result.summary
+    lines = [
+        f"simulated: scenario {s['scenario']}, {s['frames']} frames, seed {s['seed']}; "
+        f"clock offset found {s['time_offset_found_s']:.4f} s (true "
+        f"{s['time_offset_true_s']:.4f} s)",
+        "absolute error in mm/s against the truth from vicon.csv; last column: MAE against "
+        "the exact groundtruth.csv",
+        f"{'method':<16}{'MAE':>8}{'RMSE':>8}{'median':>8}{'p95':>8}{'cover':>8}{'MAE exact':>11}",
+    ]
+    for name, m in result.metrics["estimates"].items():
+        cover = f"{100 * m['coverage']:7.1f}%" if m["coverage"] is not None else f"{'-':>8}"
+        exact = result.metrics_groundtruth["estimates"][name]["mae_mps"]
+        lines.append(
+            f"{name:<16}{mm(m['mae_mps'])}{mm(m['rmse_mps'])}"
+            f"{mm(m['median_abs_error_mps'])}{mm(m['p95_abs_error_mps'])}{cover}"
+            f"   {mm(exact)}"
+        )
+    return "\n".join(lines)

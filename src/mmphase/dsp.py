@@ -1,0 +1,623 @@
+"""Pure array transforms of FMCW radar frames: range FFT, profiles, peaks, slow-time phase,
+Doppler spectra and angle of arrival.
+
+Nothing here knows about files, sockets or the command line. Axis order follows the
+project convention: a frame cube is ``(loop, tx, rx, sample)``; after the range transform
+``range_bin`` takes the place of ``sample``. Angles are radians, frequencies are in range
+bins (cycles per ``n_fft`` samples) unless a name says otherwise.
+
+Phase convention: with the DFT phase referenced to the centre of the ADC window (see
+:func:`dft_matrix`), the phase of a reflector's range bin is ``4 pi R / lambda_c`` plus a
+constant, ``lambda_c`` being the wavelength at the centre of the ADC window; it grows with
+range, so a receding reflector has a positive phase slope along slow time.
+
+Examples
+--------
+>>> import numpy as np
+>>> n = 64
+>>> x = np.exp(2j * np.pi * 10.0 * np.arange(n) / n).astype(np.complex64)
+>>> prof = np.abs(range_fft(x[None, :]))[0]
+>>> int(np.argmax(prof))
+10
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import scipy.fft
+
+__all__ = [
+    "AngleEstimator",
+    "angle_of_arrival",
+    "ca_cfar",
+    "coherent_phase_step",
+    "dft_at_bins",
+    "dft_matrix",
+    "doppler_peak",
+    "doppler_spectrum",
+    "fit_phase_slope",
+    "local_maxima",
+    "noise_floor",
+    "range_fft",
+    "range_profile",
+    "refine_peak",
+    "unwrap_phase",
+    "window",
+]
+
+WINDOWS = ("hann", "hamming", "blackman", "rect")
+
+
+def window(n: int, kind: str = "hann") -> np.ndarray:
+    """A symmetric window of ``n`` points, float32, normalised to unit mean.
+
+    Parameters
+    ----------
+    n : int
+        Number of samples.
+    kind : {"hann", "hamming", "blackman", "rect"}
+        Window shape. Symmetric windows keep the DFT phase at the window centre real,
+        which :func:`dft_matrix` relies on.
+
+    Returns
+    -------
+    ndarray of float32, shape ``(n,)``
+    """
+    if kind not in WINDOWS:
+        raise ValueError(f"unknown window {kind!r}; choose one of {', '.join(WINDOWS)}")
+    if kind == "rect" or n == 1:
+        w = np.ones(n)
+    else:
+        k = np.arange(n) / (n - 1)
+        if kind == "hann":
+            w = 0.5 - 0.5 * np.cos(2 * np.pi * k)
+        elif kind == "hamming":
+            w = 0.54 - 0.46 * np.cos(2 * np.pi * k)
+        else:
+            w = 0.42 - 0.5 * np.cos(2 * np.pi * k) + 0.08 * np.cos(4 * np.pi * k)
+    return (w / w.mean()).astype(np.float32)
+
+
+def range_fft(
+    cube: np.ndarray,
+    *,
+    window_kind: str = "hann",
+    remove_dc: bool = True,
+    n_fft: int | None = None,
+    workers: int | None = None,
+) -> np.ndarray:
+    """Range FFT over the last (``sample``) axis.
+
+    Parameters
+    ----------
+    cube : ndarray, shape ``(..., sample)``
+        Complex (or real) ADC samples, e.g. ``(loop, tx, rx, sample)``.
+    window_kind : str
+        Window applied over samples (:func:`window`).
+    remove_dc : bool
+        Subtract each chirp's mean before windowing (removes the DC spike and most of
+        the static leakage at bin 0).
+    n_fft : int, optional
+        FFT length (zero padding); default the number of samples.
+    workers : int, optional
+        Threads for :func:`scipy.fft.fft`.
+
+    Returns
+    -------
+    ndarray of complex64, shape ``(..., range_bin)``
+        ``range_bin`` has ``n_fft`` entries, bin ``k`` at range
+        ``k * range_resolution * n_samples / n_fft``.
+    """
+    x = np.asarray(cube)
+    x = x.astype(np.complex64, copy=remove_dc) if x.dtype != np.complex64 else x
+    if remove_dc:
+        x = x - x.mean(axis=-1, keepdims=True)
+    x = x * window(x.shape[-1], window_kind)
+    return scipy.fft.fft(x, n=n_fft, axis=-1, workers=workers).astype(np.complex64, copy=False)
+
+
+def range_profile(spectrum: np.ndarray) -> np.ndarray:
+    """Mean magnitude over every axis but the last (non-coherent range profile).
+
+    Parameters
+    ----------
+    spectrum : ndarray, shape ``(..., range_bin)``
+
+    Returns
+    -------
+    ndarray of float64, shape ``(range_bin,)``
+    """
+    s = np.asarray(spectrum)
+    return np.abs(s).reshape(-1, s.shape[-1]).mean(axis=0, dtype=np.float64)
+
+
+def noise_floor(profile: np.ndarray, lo: int = 0, hi: int | None = None) -> float:
+    """Median of a magnitude profile in ``[lo, hi)``: a robust noise-floor estimate."""
+    p = np.asarray(profile)[lo:hi]
+    return float(np.median(p)) if p.size else float("nan")
+
+
+def local_maxima(
+    profile: np.ndarray,
+    n: int,
+    *,
+    lo: int = 0,
+    hi: int | None = None,
+    min_separation: int = 2,
+    threshold: float | None = None,
+) -> np.ndarray:
+    """Indices of the ``n`` strongest local maxima of ``profile`` in ``[lo, hi)``.
+
+    Parameters
+    ----------
+    profile : ndarray, shape ``(range_bin,)``
+        Magnitude (or power) profile.
+    n : int
+        Maximum number of peaks returned.
+    lo, hi : int
+        Bins searched (near-range blanking sets ``lo``).
+    min_separation : int
+        Peaks closer than this many bins to a stronger one are dropped.
+    threshold : float, optional
+        Only peaks above this value.
+
+    Returns
+    -------
+    ndarray of int, shape ``(k,)``, ``k <= n``
+        Peak bins, strongest first.
+    """
+    p = np.asarray(profile, dtype=np.float64)
+    hi = p.size if hi is None else min(hi, p.size)
+    lo = max(lo, 0)
+    if hi - lo < 1 or n < 1:
+        return np.zeros(0, dtype=np.intp)
+    padded = np.concatenate((p[:1], p, p[-1:]))  # an edge is no maximum of itself
+    c = padded[1:-1]
+    is_max = (c > padded[:-2]) & (c >= padded[2:])
+    is_max[:lo] = False
+    is_max[hi:] = False
+    if threshold is not None:
+        is_max &= c > threshold
+    cand = np.flatnonzero(is_max)
+    cand = cand[np.argsort(-p[cand], kind="stable")]
+    chosen: list[int] = []
+    for b in cand:
+        if all(abs(int(b) - c0) >= min_separation for c0 in chosen):
+            chosen.append(int(b))
+            if len(chosen) == n:
+                break
+    return np.asarray(chosen, dtype=np.intp)
+
+
+def ca_cfar(
+    power: np.ndarray, *, guard: int = 2, train: int = 8, threshold_db: float = 12.0
+) -> np.ndarray:
+    """Cell-averaging CFAR detections on a power profile.
+
+    Parameters
+    ----------
+    power : ndarray, shape ``(range_bin,)``
+        Power (magnitude squared) profile.
+    guard, train : int
+        Guard and training cells on each side of the cell under test.
+    threshold_db : float
+        Detection threshold above the training-cell mean, dB.
+
+    Returns
+    -------
+    ndarray of bool, shape ``(range_bin,)``
+    """
+    p = np.asarray(power, dtype=np.float64)
+    n = p.size
+    kernel = np.ones(2 * (guard + train) + 1)
+    kernel[train : train + 2 * guard + 1] = 0.0
+    padded = np.pad(p, guard + train, mode="reflect")
+    sums = np.convolve(padded, kernel, mode="valid")[:n]
+    mean = sums / kernel.sum()
+    return p > mean * 10 ** (threshold_db / 10)
+
+
+def refine_peak(profile: np.ndarray, index: int) -> float:
+    """Sub-bin peak position by a parabola through the log of three bins.
+
+    Parameters
+    ----------
+    profile : ndarray, shape ``(bin,)``
+        Positive magnitudes.
+    index : int
+        A local maximum.
+
+    Returns
+    -------
+    float
+        Fractional bin in ``[index - 0.5, index + 0.5]``.
+    """
+    p = np.asarray(profile, dtype=np.float64)
+    if index <= 0 or index >= p.size - 1:
+        return float(index)
+    a, b, c = np.log(np.maximum(p[index - 1 : index + 2], 1e-30))
+    den = a - 2 * b + c
+    if den >= 0:
+        return float(index)
+    return float(index + np.clip(0.5 * (a - c) / den, -0.5, 0.5))
+
+
+def dft_matrix(
+    n_samples: int,
+    bins: Sequence[float] | np.ndarray,
+    *,
+    n_fft: int | None = None,
+    window_kind: str = "hann",
+    remove_dc: bool = True,
+) -> np.ndarray:
+    """Matrix that evaluates the windowed range DFT at (fractional) bins.
+
+    ``x @ dft_matrix(...)`` equals the range FFT of ``x`` at the given bins (for integer
+    bins, up to a constant phase per bin), with the phase referenced to the centre of the
+    window: a tone at frequency ``f`` evaluated at bin ``f`` has the phase the signal has
+    at the window centre. DC removal is folded into the matrix.
+
+    Parameters
+    ----------
+    n_samples : int
+        Samples per chirp.
+    bins : sequence of float, shape ``(k,)``
+        Bins (in units of ``n_fft``-point FFT bins).
+    n_fft : int, optional
+        FFT length the bins refer to; default ``n_samples``.
+    window_kind : str
+        Window (:func:`window`).
+    remove_dc : bool
+        Fold the subtraction of the chirp mean into the matrix.
+
+    Returns
+    -------
+    ndarray of complex64, shape ``(n_samples, k)``
+    """
+    n_fft = n_samples if n_fft is None else n_fft
+    f = np.asarray(bins, dtype=np.float64).reshape(-1)
+    t = np.arange(n_samples) - (n_samples - 1) / 2
+    w = window(n_samples, window_kind).astype(np.float64)
+    m = w[:, None] * np.exp(-2j * np.pi * t[:, None] * f[None, :] / n_fft)
+    if remove_dc:
+        m = m - m.mean(axis=0, keepdims=True)
+    return m.astype(np.complex64)
+
+
+def dft_at_bins(cube: np.ndarray, matrix: np.ndarray) -> np.ndarray:
+    """Range DFT of every chirp at a few bins: a ``(sample, k)`` matrix product.
+
+    Computed as a real float32 product on the interleaved (re, im) view of the cube,
+    which is several times faster than a complex product with few columns.
+
+    Parameters
+    ----------
+    cube : ndarray, shape ``(..., sample)``
+    matrix : ndarray of complex64, shape ``(sample, k)``
+        From :func:`dft_matrix`.
+
+    Returns
+    -------
+    ndarray of complex64, shape ``(..., k)``
+    """
+    x = np.asarray(cube)
+    n, k = matrix.shape
+    flat = np.ascontiguousarray(x.reshape(-1, x.shape[-1]), dtype=np.complex64)
+    mr = matrix.real.astype(np.float32)
+    mi = matrix.imag.astype(np.float32)
+    b = np.empty((n, 2, 2 * k), dtype=np.float32)
+    b[:, 0, :k], b[:, 0, k:] = mr, mi  # real part of x
+    b[:, 1, :k], b[:, 1, k:] = -mi, mr  # imaginary part of x
+    out = flat.view(np.float32) @ b.reshape(2 * n, 2 * k)
+    z = np.empty((out.shape[0], k), dtype=np.complex64)
+    z.real, z.imag = out[:, :k], out[:, k:]
+    return z.reshape(*x.shape[:-1], k)
+
+
+def unwrap_phase(z: np.ndarray, axis: int = 0, *, centre: bool = True) -> np.ndarray:
+    """Unwrapped phase of complex samples along ``axis``.
+
+    Parameters
+    ----------
+    z : ndarray, complex
+    axis : int
+        Slow-time axis.
+    centre : bool
+        Unwrap outwards from the middle sample in both directions (a noisy first sample
+        cannot offset the whole series by 2 pi); otherwise from the first sample.
+
+    Returns
+    -------
+    ndarray of float64, radians
+    """
+    ph = np.angle(np.asarray(z))
+    if not centre:
+        return np.unwrap(ph, axis=axis)
+    ph = np.moveaxis(ph, axis, 0)
+    mid = ph.shape[0] // 2
+    fwd = np.unwrap(ph[mid:], axis=0)
+    bwd = np.unwrap(ph[: mid + 1][::-1], axis=0)[::-1]
+    out = np.concatenate((bwd[:-1], fwd), axis=0)
+    # both halves start from ph[mid]; the result is continuous across the middle
+    return np.moveaxis(out, 0, axis)
+
+
+def coherent_phase_step(z: np.ndarray, axis: int = 0) -> np.ndarray:
+    """Phase step between consecutive slow-time samples, from the coherent sum of
+    lag-one products over the channels (pulse-pair), radians in ``(-pi, pi]``.
+
+    Parameters
+    ----------
+    z : ndarray, complex, shape ``(loop, channel)`` or ``(loop, channel, k)``
+        Slow time on ``axis``.
+
+    Returns
+    -------
+    ndarray, shape ``()`` or ``(k,)``
+    """
+    x = np.moveaxis(np.asarray(z), axis, 0)
+    prod = (np.conj(x[:-1]) * x[1:]).sum(axis=(0, 1))
+    return np.angle(prod)
+
+
+def fit_phase_slope(
+    z: np.ndarray, times: np.ndarray, step0: float | np.ndarray, *, iterations: int = 2
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Slope of the slow-time phase of reflectors seen on several channels.
+
+    The series is demodulated by a first estimate of the slope, the channels are
+    combined coherently (each rotated by its own mean phase: maximum-ratio), the residual
+    phase is unwrapped from the centre outwards in both directions and fitted by a
+    straight line; the slope of that line corrects the first estimate. This is a
+    least-squares fit of the unwrapped phase, free of the 2 pi ambiguity as long as the
+    first estimate is within half a cycle per step.
+
+    Parameters
+    ----------
+    z : ndarray of complex, shape ``(loop, channel)`` or ``(loop, channel, k)``
+        Complex value of each reflector's range bin per loop and virtual channel.
+    times : ndarray of float, shape ``(loop, channel)``
+        Time of each sample in units of the slow-time step: the loop index plus the
+        channel's TDM offset as a fraction of a loop.
+    step0 : float or ndarray, shape ``(k,)``
+        First estimate of the phase step per unit time, radians
+        (:func:`coherent_phase_step`).
+    iterations : int
+        Demodulate-and-fit passes.
+
+    Returns
+    -------
+    step : ndarray, shape ``(k,)`` (scalar-shaped ``()`` for 2-D ``z``)
+        Phase step per unit time, radians.
+    step_std : ndarray, like ``step``
+        Standard error from the fit residuals, radians.
+    channel_vector : ndarray of complex, shape ``(channel[, k])``
+        Mean of each channel after demodulation (TDM motion compensated): the array
+        vector for angle estimation.
+    phase : ndarray of float, shape ``(loop[, k])``
+        Unwrapped slow-time phase of the combined channels (demodulation added back),
+        radians, for plotting.
+    """
+    z = np.asarray(z)
+    single = z.ndim == 2
+    if single:
+        z = z[..., None]
+    n_loop, _, k = z.shape
+    t = np.asarray(times, dtype=np.float64)
+    tl = t[:, 0]
+    frac = t[0] - t[0, 0]  # per-channel offset, (channel,)
+    tc = tl - tl.mean()
+    sxx = float(tc @ tc)
+    step = np.broadcast_to(np.asarray(step0, dtype=np.float64), (k,)).copy()
+    step_std = np.full(k, np.inf)
+
+    def demod(st: np.ndarray) -> np.ndarray:
+        rot = (
+            np.exp(-1j * np.multiply.outer(tl, st))[:, None, :]
+            * np.exp(-1j * np.multiply.outer(frac, st))[None, :, :]
+        )
+        return z * rot
+
+    for _ in range(max(iterations, 1)):
+        y = demod(step)
+        a = y.mean(axis=0)  # (channel, k)
+        s = np.einsum("lck,ck->lk", y, np.conj(a))
+        resid = unwrap_phase(s, axis=0)
+        if sxx <= 0 or n_loop < 3:
+            break
+        resid = resid - resid.mean(axis=0)
+        b = tc @ resid / sxx
+        step = step + b
+        r = resid - np.multiply.outer(tc, b)
+        step_std = np.sqrt((r * r).sum(axis=0) / max(n_loop - 2, 1) / sxx)
+    y = demod(step)
+    a = y.mean(axis=0)
+    phase = unwrap_phase(np.einsum("lck,ck->lk", y, np.conj(a)), axis=0)
+    phase = phase + np.multiply.outer(tl, step)
+    if single:
+        return step[0], step_std[0], a[:, 0], phase[:, 0]
+    return step, step_std, a, phase
+
+
+class AngleEstimator:
+    """Direction of a reflector from its virtual-array vector (Bartlett beamformer).
+
+    A coarse grid of steering vectors is computed once; each estimate takes the best grid
+    point, then a fine local grid and a parabolic interpolation.
+
+    Parameters
+    ----------
+    positions : ndarray, shape ``(channel, 2)``
+        Virtual positions (azimuth x, elevation z) in half wavelengths
+        (``config.virtual_positions.reshape(-1, 2)``).
+    elevation : bool
+        Also estimate the elevation direction cosine when the array has elevation
+        (distinct z); otherwise the elevation is taken as zero.
+    grid : int
+        Points of the coarse grid over ``u = sin(az) cos(el)`` in ``[-1, 1]``.
+
+    Notes
+    -----
+    The received phase of channel ``c`` is ``-pi (x_c u + z_c w)`` (a shorter path, a
+    smaller phase), with positions in half wavelengths.
+    """
+
+    def __init__(self, positions: np.ndarray, *, elevation: bool = True, grid: int = 121) -> None:
+        pos = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
+        self.x, self.z = pos[:, 0], pos[:, 1]
+        levels = np.unique(self.z)
+        self.use_el = bool(elevation and levels.size > 1)
+        if not self.use_el:
+            levels = levels[:1]
+        # channels grouped by elevation level: the beam is separable in (u, w)
+        self.z_levels = levels
+        self.group = np.searchsorted(levels, self.z) if self.use_el else np.zeros(len(self.z), int)
+        self.grid_u = np.linspace(-1.0, 1.0, grid)
+        self.grid_w = np.linspace(-0.8, 0.8, 33) if self.use_el else np.zeros(1)
+        self.du = self.grid_u[1] - self.grid_u[0]
+        self.dw = (self.grid_w[1] - self.grid_w[0]) if self.use_el else 0.0
+        self._coarse_u = np.exp(1j * np.pi * np.multiply.outer(self.grid_u, self.x))  # (U, C)
+        self._coarse_w = np.exp(1j * np.pi * np.multiply.outer(self.grid_w, self.z_levels))
+        self._valid = np.add.outer(self.grid_u**2, self.grid_w**2) < 1.0
+        self._fine = np.arange(-4, 5) / 4.0
+
+    def _power(self, a: np.ndarray, eu: np.ndarray, ew: np.ndarray) -> np.ndarray:
+        """Beam power on a (u, w) grid from the u and w phase factors: ``(U, W)``."""
+        prod = eu * a[None, :]  # (U, C)
+        if self.use_el:
+            parts = np.stack(
+                [prod[:, self.group == g].sum(axis=1) for g in range(self.z_levels.size)], axis=1
+            )  # (U, G)
+        else:
+            parts = prod.sum(axis=1, keepdims=True) * np.exp(1j * np.pi * self.z_levels[0] * 0)
+        beam = (parts[:, None, :] * ew[None, :, :]).sum(axis=-1)  # (U, W)
+        return beam.real**2 + beam.imag**2
+
+    def estimate(self, channel_vector: np.ndarray) -> tuple[float, float, float]:
+        """Direction cosines of the strongest direction.
+
+        Parameters
+        ----------
+        channel_vector : ndarray of complex, shape ``(channel,)``
+            Complex amplitude per virtual channel, TDM motion compensated.
+
+        Returns
+        -------
+        u : float
+            Azimuth direction cosine ``sin(az) cos(el)`` (positive toward +x).
+        w : float
+            Elevation direction cosine ``sin(el)``.
+        cos_boresight : float
+            Cosine of the angle between the line of sight and the boresight,
+            ``sqrt(1 - u^2 - w^2)``.
+
+        Notes
+        -----
+        ``self.last_coherence`` is then the beam peak over the array energy
+        (``|s^H a|^2 / (C |a|^2)``, 1 for a single point scatterer, lower for a mixture
+        of directions in the range bin).
+        """
+        a = np.ascontiguousarray(channel_vector, dtype=np.complex128).reshape(-1)
+        p = np.where(self._valid, self._power(a, self._coarse_u, self._coarse_w), -1.0)
+        i, j = np.unravel_index(int(np.argmax(p)), p.shape)
+        fu = self.grid_u[i] + self._fine * self.du
+        fw = self.grid_w[j] + self._fine * self.dw if self.use_el else self.grid_w[:1]
+        eu = np.exp(1j * np.pi * np.multiply.outer(fu, self.x))
+        ew = np.exp(1j * np.pi * np.multiply.outer(fw, self.z_levels))
+        pf = self._power(a, eu, ew)
+        pf = np.where(np.add.outer(fu**2, fw**2) < 1.0, pf, 0.0)
+        ii, jj = np.unravel_index(int(np.argmax(pf)), pf.shape)
+        u = float(fu[ii]) + _parabola_offset(pf[:, jj], ii) * self.du / 4
+        w = float(fw[jj])
+        if self.use_el:
+            w += _parabola_offset(pf[ii, :], jj) * self.dw / 4
+        cos_b = float(np.sqrt(max(1.0 - u * u - w * w, 0.0)))
+        self.last_coherence = float(pf[ii, jj] / max(a.size * float(np.vdot(a, a).real), 1e-300))
+        return u, w, cos_b
+
+
+def _parabola_offset(values: np.ndarray, i: int) -> float:
+    """Vertex offset (in samples, within +-0.5) of a parabola through ``values[i-1:i+2]``."""
+    if i <= 0 or i >= len(values) - 1:
+        return 0.0
+    a, b, c = values[i - 1], values[i], values[i + 1]
+    den = a - 2 * b + c
+    if den >= 0:
+        return 0.0
+    return float(np.clip(0.5 * (a - c) / den, -0.5, 0.5))
+
+
+def angle_of_arrival(
+    channel_vector: np.ndarray, positions: np.ndarray, *, elevation: bool = True
+) -> tuple[float, float, float]:
+    """One-off :meth:`AngleEstimator.estimate` (builds the grid each call).
+
+    Parameters
+    ----------
+    channel_vector : ndarray of complex, shape ``(channel,)``
+    positions : ndarray, shape ``(channel, 2)``, half wavelengths
+    elevation : bool
+
+    Returns
+    -------
+    u, w, cos_boresight : float
+    """
+    return AngleEstimator(positions, elevation=elevation).estimate(channel_vector)
+
+
+def doppler_spectrum(
+    z: np.ndarray, *, window_kind: str = "rect", n_fft: int | None = None
+) -> np.ndarray:
+    """Doppler power spectrum over slow time, summed non-coherently over channels.
+
+    Parameters
+    ----------
+    z : ndarray of complex, shape ``(loop, channel)``
+    window_kind : str
+        Slow-time window.
+    n_fft : int, optional
+        FFT length; default the number of loops.
+
+    Returns
+    -------
+    ndarray of float64, shape ``(n_fft,)``
+        Power per Doppler bin, FFT order (bin ``k`` and ``k - n_fft`` alias; use
+        :func:`doppler_peak`).
+    """
+    x = np.asarray(z)
+    w = window(x.shape[0], window_kind)
+    spec = scipy.fft.fft(x * w[:, None], n=n_fft, axis=0)
+    return (np.abs(spec) ** 2).sum(axis=1)
+
+
+def doppler_peak(power: np.ndarray, *, interpolate: bool = False) -> float:
+    """Signed Doppler bin of the spectrum peak (in ``[-n/2, n/2)``), optionally refined
+    by a parabola through the log power of the peak and its two neighbours.
+
+    Parameters
+    ----------
+    power : ndarray, shape ``(n_fft,)``
+        From :func:`doppler_spectrum` (FFT order).
+    interpolate : bool
+        Sub-bin interpolation (circular neighbours).
+
+    Returns
+    -------
+    float
+        Signed bin; velocity is ``bin * lambda / (2 n_fft Tr)``.
+    """
+    p = np.asarray(power, dtype=np.float64)
+    n = p.size
+    k = int(np.argmax(p))
+    delta = 0.0
+    if interpolate and n >= 3:
+        a, b, c = np.log(np.maximum(p[[(k - 1) % n, k, (k + 1) % n]], 1e-300))
+        den = a - 2 * b + c
+        if den < 0:
+            delta = float(np.clip(0.5 * (a - c) / den, -0.5, 0.5))
+    signed = k if k < n / 2 else k - n
+    if signed == -n // 2 and n % 2 == 0 and delta < 0:
+        signed += n
+    return float(signed + delta)

@@ -1,0 +1,636 @@
+"""Evaluation of velocity estimates against ground truth: alignment, metrics, outputs.
+
+- :func:`read_estimates_csv` reads a velocity CSV (``frame,time_s,velocity_mps[,...]``;
+  an empty velocity means no estimate).
+- :func:`align_time_offset` finds the clock offset between radar and motion capture by
+  matching speed profiles: a coarse normalised cross-correlation over a grid of offsets,
+  then a bounded scalar minimisation (Brent, golden-section steps) of a robust mismatch
+  around the peak, for sub-frame precision. ``time_offset_s`` is *added to radar times to
+  get truth times*.
+- :func:`compute_metrics` gives the error statistics of one estimate (overall, by speed
+  band, below/above the Doppler velocity resolution).
+- :func:`evaluate` runs all of it for several estimates and writes ``metrics.json``,
+  the figures (:mod:`mmphase.plots`), ``truth_aligned.csv`` and ``report.md``.
+
+Examples
+--------
+>>> import numpy as np
+>>> m = error_metrics(np.array([0.11, 0.19, np.nan]), np.array([0.1, 0.2, 0.3]))
+>>> round(m["mae_mps"], 6), m["n_frames"], round(m["coverage"], 3)
+(0.01, 2, 0.667)
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mmphase.errors import DataError
+from mmphase.truth import ForwardVelocity, FrameTruth, per_frame_truth, write_truth_csv
+
+DEFAULT_BAND_EDGES_MPS = (0.1, 0.3)
+"""Speed-band edges, m/s: low < 0.1 <= mid < 0.3 <= high (by |true velocity|)."""
+
+BAND_NAMES = ("low", "mid", "high")
+
+HUBER_DELTA_MPS = 0.02
+"""Scale of the pseudo-Huber mismatch minimised in the fine alignment step, m/s."""
+
+
+# ====================================================================== estimates
+@dataclass(frozen=True)
+class EstimateSeries:
+    """One method's per-frame velocity.
+
+    Parameters
+    ----------
+    name : str
+        Method name (the file stem or the ``NAME=`` of ``NAME=PATH``).
+    frame : ndarray of int, shape (frame,)
+    time_s : ndarray, shape (frame,)
+        Frame start, s (radar clock).
+    velocity_mps : ndarray, shape (frame,)
+        NaN where the method gave no estimate.
+    source : str
+    """
+
+    name: str
+    frame: np.ndarray
+    time_s: np.ndarray
+    velocity_mps: np.ndarray
+    source: str = "<memory>"
+
+
+def parse_named_path(text: str) -> tuple[str | None, Path]:
+    """``NAME=PATH`` -> (NAME, PATH); a plain path -> (None, PATH)."""
+    if "=" in text:
+        name, _, rest = text.partition("=")
+        if name and rest and os.sep not in name and "/" not in name:
+            return name, Path(rest)
+    return None, Path(text)
+
+
+def read_estimates_csv(path: str | os.PathLike[str], name: str | None = None) -> EstimateSeries:
+    """Read a velocity CSV with at least ``frame`` and ``velocity_mps`` columns.
+
+    ``.jsonl`` and ``.parquet`` files are read with :func:`mmphase.tables.read_estimates`.
+
+    ``time_s`` is used when present (else ``frame`` x nothing: NaN). Extra columns
+    (``velocity_std_mps``, ``n_reflectors``, ``status``, ``complete``, ...) are ignored.
+    Raises DataError naming the file and line on a malformed number or frames that do not
+    increase.
+    """
+    p = Path(path)
+    src = str(p)
+    if p.suffix.lower() in (".jsonl", ".parquet"):
+        from mmphase.tables import read_estimates
+
+        table = read_estimates(p)
+        return EstimateSeries(
+            name or p.stem,
+            np.asarray(table["frame"], dtype=int),
+            np.asarray(table["time_s"], dtype=float),
+            np.asarray(table["velocity_mps"], dtype=float),
+            src,
+        )
+    try:
+        text = p.read_text(encoding="utf-8-sig")
+    except FileNotFoundError:
+        raise DataError(f"{src}: estimate file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DataError(f"{src}: cannot read: {exc}") from None
+    rows = [
+        (n + 1, r) for n, r in enumerate(csv.reader(io.StringIO(text))) if any(c.strip() for c in r)
+    ]
+    rows = [(n, r) for n, r in rows if not r[0].lstrip().startswith("#")]
+    if not rows:
+        raise DataError(f"{src}: empty estimate file")
+    header = [c.strip().lower() for c in rows[0][1]]
+    if "frame" not in header or "velocity_mps" not in header:
+        raise DataError(
+            f"{src}:{rows[0][0]}: expected columns frame,time_s,velocity_mps,..., "
+            f"got {','.join(rows[0][1])!r}"
+        )
+    fi, vi = header.index("frame"), header.index("velocity_mps")
+    ti = header.index("time_s") if "time_s" in header else None
+    frames, times, vel = [], [], []
+    last = None
+    for n, row in rows[1:]:
+        where = f"{src}:{n}"
+        try:
+            f = int(float(row[fi]))
+        except (ValueError, IndexError):
+            raise DataError(
+                f"{where}: frame {row[fi] if fi < len(row) else ''!r} is not a number"
+            ) from None
+        if last is not None and f <= last:
+            raise DataError(f"{where}: frame {f} does not increase (previous {last})")
+        last = f
+        cell = row[vi].strip() if vi < len(row) else ""
+        try:
+            v = float(cell) if cell else math.nan
+        except ValueError:
+            raise DataError(f"{where}: velocity_mps {cell!r} is not a number") from None
+        t = math.nan
+        if ti is not None and ti < len(row) and row[ti].strip():
+            try:
+                t = float(row[ti])
+            except ValueError:
+                raise DataError(f"{where}: time_s {row[ti]!r} is not a number") from None
+        frames.append(f)
+        times.append(t)
+        vel.append(v)
+    return EstimateSeries(
+        name or p.stem,
+        np.asarray(frames, dtype=int),
+        np.asarray(times, dtype=float),
+        np.asarray(vel, dtype=float),
+        src,
+    )
+
+
+def write_velocity_csv(
+    path: str | os.PathLike[str],
+    time_s: np.ndarray,
+    velocity_mps: np.ndarray,
+    frame: np.ndarray | None = None,
+) -> Path:
+    """Write ``[frame,]time_s,velocity_mps`` atomically (empty velocity for NaN)."""
+    out = Path(path)
+    tmp = out.with_name(out.name + ".tmp")
+    with open(tmp, "w", newline="", encoding="utf-8") as fh:
+        fh.write("frame,time_s,velocity_mps\n" if frame is not None else "time_s,velocity_mps\n")
+        for k in range(len(time_s)):
+            v = velocity_mps[k]
+            cell = f"{v:.6f}" if math.isfinite(v) else ""
+            head = f"{int(frame[k])}," if frame is not None else ""
+            fh.write(f"{head}{time_s[k]:.6f},{cell}\n")
+    os.replace(tmp, out)
+    return out
+
+
+# ====================================================================== alignment
+@dataclass(frozen=True)
+class Alignment:
+    """How the radar and truth clocks were aligned.
+
+    Attributes
+    ----------
+    time_offset_s : float
+        Added to radar times to get truth times, s.
+    mode : str
+        ``"auto"``, ``"none"`` or ``"given"``.
+    correlation : float
+        Peak normalised correlation of the speed profiles (NaN unless auto).
+    reference : str or None
+        Estimate the truth was matched against.
+    n_frames : int
+        Frames used in the match.
+    coarse_offset_s : float
+        Grid peak before refinement.
+    """
+
+    time_offset_s: float
+    mode: str
+    correlation: float = math.nan
+    reference: str | None = None
+    n_frames: int = 0
+    coarse_offset_s: float = math.nan
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "time_offset_s": self.time_offset_s,
+            "mode": self.mode,
+            "correlation": _finite_or_none(self.correlation),
+            "reference": self.reference,
+            "n_frames": self.n_frames,
+            "coarse_offset_s": _finite_or_none(self.coarse_offset_s),
+        }
+
+
+def _truth_span(truth: ForwardVelocity | FrameTruth) -> tuple[float, float]:
+    t = truth.time_s
+    return float(t[0]), float(t[-1])
+
+
+def _best_correlation(
+    truth: ForwardVelocity | FrameTruth,
+    starts: np.ndarray,
+    est: np.ndarray,
+    window: float,
+    offsets: np.ndarray,
+    need: int,
+) -> tuple[float, float, int]:
+    """Offset of ``offsets`` with the highest Pearson correlation of truth and estimate
+    over the frames that have truth there (at least ``need`` of them)."""
+    best_r, best_off, best_n = -np.inf, math.nan, 0
+    chunk = max(1, 2_000_000 // est.size)
+    for a in range(0, offsets.size, chunk):
+        offs = offsets[a : a + chunk]
+        tv = truth.frame_means(starts[None, :] + offs[:, None], window)  # (offset, frame)
+        ok = np.isfinite(tv)
+        n = ok.sum(axis=1)
+        e = np.where(ok, est[None, :], 0.0)
+        x = np.where(ok, tv, 0.0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            me = e.sum(axis=1) / n
+            mx = x.sum(axis=1) / n
+            ce = np.where(ok, e - me[:, None], 0.0)
+            cx = np.where(ok, x - mx[:, None], 0.0)
+            r = (ce * cx).sum(axis=1) / np.sqrt((ce**2).sum(axis=1) * (cx**2).sum(axis=1))
+        r = np.where((n >= need) & np.isfinite(r), r, -np.inf)
+        k = int(np.argmax(r))
+        if r[k] > best_r:
+            best_r, best_off, best_n = float(r[k]), float(offs[k]), int(n[k])
+    return best_r, best_off, best_n
+
+
+def align_time_offset(
+    truth: ForwardVelocity | FrameTruth,
+    estimate: EstimateSeries,
+    config,
+    *,
+    search_s: tuple[float, float] | None = None,
+    coarse_step_s: float | None = None,
+    min_overlap: float = 0.5,
+) -> Alignment:
+    """Offset that makes the truth's speed profile match an estimate's.
+
+    Parameters
+    ----------
+    truth : ForwardVelocity or FrameTruth
+        Truth signal on its own clock.
+    estimate : EstimateSeries
+        Per-frame estimate on the radar clock (frame start ``frame * frame_period_s``).
+    config : RadarConfig
+    search_s : (float, float), optional
+        Offsets tried, s. Default: every offset that puts at least ``min_overlap`` of the
+        estimate's frames inside the truth.
+    coarse_step_s : float, optional
+        Grid step of the first pass; default: a quarter frame period (at most 50 ms, at
+        least the truth's sample step). A second pass around the best offset uses the
+        truth's sample step (capped at a quarter frame), then Brent's method refines.
+    min_overlap : float
+        Fraction of the estimated frames that must have truth at an offset.
+
+    Returns
+    -------
+    Alignment
+
+    Raises
+    ------
+    DataError
+        When the profiles cannot be matched (too few frames, no overlap, a constant
+        profile).
+    """
+    from scipy.optimize import minimize_scalar
+
+    period, window = config.frame_period_s, config.active_frame_time_s
+    good = np.isfinite(estimate.velocity_mps)
+    if good.sum() < 5:
+        raise DataError(
+            f"{estimate.source}: fewer than 5 frames with an estimate: cannot align clocks"
+        )
+    starts = estimate.frame[good] * period
+    est = estimate.velocity_mps[good]
+    t0, t1 = _truth_span(truth)
+    if search_s is None:
+        search_s = (t0 - starts[-1], t1 - starts[0] - window)
+    lo, hi = float(search_s[0]), float(search_s[1])
+    dt = float(np.median(np.diff(truth.time_s))) if truth.time_s.size > 1 else period
+    fine_step = min(dt, period / 4)
+    if coarse_step_s is None:
+        coarse_step_s = max(fine_step, min(period / 4, 0.05))
+    need = max(5, math.ceil(min_overlap * est.size))
+    grid = np.arange(lo, hi + 0.5 * coarse_step_s, coarse_step_s)
+    if grid.size == 0:
+        raise DataError(f"empty alignment search range [{lo:.3f}, {hi:.3f}] s")
+    best_r, best_off, best_n = _best_correlation(truth, starts, est, window, grid, need)
+    if not np.isfinite(best_r):
+        raise DataError(
+            f"{getattr(truth, 'source', 'truth')}: no offset in [{lo:.3f}, {hi:.3f}] s "
+            f"overlaps {min_overlap:.0%} of the estimated frames of {estimate.source}; "
+            "give --time-offset"
+        )
+    if fine_step < coarse_step_s:  # second pass at the truth's sample step
+        fine = np.arange(best_off - 2 * coarse_step_s, best_off + 2 * coarse_step_s, fine_step)
+        r2, off2, n2 = _best_correlation(truth, starts, est, window, fine, need)
+        if r2 >= best_r:
+            best_r, best_off, best_n = r2, off2, n2
+    coarse = best_off
+    coarse_step_s = fine_step
+
+    a, b = coarse - coarse_step_s, coarse + coarse_step_s
+    both = np.isfinite(truth.frame_means(starts + a, window)) & np.isfinite(
+        truth.frame_means(starts + b, window)
+    )
+    both &= np.isfinite(truth.frame_means(starts + coarse, window))
+    if both.sum() < 5:
+        return Alignment(coarse, "auto", best_r, estimate.name, best_n, coarse)
+    s_fit, e_fit = starts[both], est[both]
+
+    def loss(offset: float) -> float:
+        err = truth.frame_means(s_fit + offset, window) - e_fit
+        return float(np.mean(HUBER_DELTA_MPS**2 * (np.sqrt(1 + (err / HUBER_DELTA_MPS) ** 2) - 1)))
+
+    res = minimize_scalar(loss, bounds=(a, b), method="bounded", options={"xatol": 1e-6})
+    offset = float(res.x) if loss(float(res.x)) <= loss(coarse) else coarse
+    return Alignment(offset, "auto", best_r, estimate.name, int(both.sum()), coarse)
+
+
+# ====================================================================== metrics
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if x is not None and math.isfinite(x) else None
+
+
+def error_metrics(estimate_mps: np.ndarray, truth_mps: np.ndarray) -> dict[str, Any]:
+    """Error statistics of one estimate over frames that have truth.
+
+    Parameters
+    ----------
+    estimate_mps, truth_mps : ndarray, shape (frame,)
+        NaN = no estimate / no truth.
+
+    Returns
+    -------
+    dict
+        ``mae_mps``, ``rmse_mps``, ``median_abs_error_mps``, ``p95_abs_error_mps``,
+        ``max_abs_error_mps``, ``bias_mps`` (mean of estimate - truth), ``std_error_mps``,
+        ``n_frames`` (frames with both), ``n_truth_frames``, ``coverage`` (fraction of the
+        frames with truth that have an estimate); statistics are None when n_frames = 0.
+    """
+    est = np.asarray(estimate_mps, dtype=float)
+    tru = np.asarray(truth_mps, dtype=float)
+    has_truth = np.isfinite(tru)
+    both = has_truth & np.isfinite(est)
+    err = est[both] - tru[both]
+    n_truth = int(has_truth.sum())
+    out: dict[str, Any] = {
+        "n_frames": int(both.sum()),
+        "n_truth_frames": n_truth,
+        "coverage": float(both.sum() / n_truth) if n_truth else None,
+    }
+    if err.size == 0:
+        for key in (
+            "mae_mps",
+            "rmse_mps",
+            "median_abs_error_mps",
+            "p95_abs_error_mps",
+            "max_abs_error_mps",
+            "bias_mps",
+            "std_error_mps",
+        ):
+            out[key] = None
+        return out
+    ae = np.abs(err)
+    out.update(
+        mae_mps=float(ae.mean()),
+        rmse_mps=float(np.sqrt(np.mean(err**2))),
+        median_abs_error_mps=float(np.median(ae)),
+        p95_abs_error_mps=float(np.percentile(ae, 95)),
+        max_abs_error_mps=float(ae.max()),
+        bias_mps=float(err.mean()),
+        std_error_mps=float(err.std()),
+    )
+    return out
+
+
+def band_masks(
+    truth_mps: np.ndarray, edges_mps: Sequence[float] = DEFAULT_BAND_EDGES_MPS
+) -> dict[str, np.ndarray]:
+    """Boolean masks of the speed bands of ``|truth|``: low, mid, high (edges in m/s)."""
+    speed = np.abs(np.asarray(truth_mps, dtype=float))
+    lo, hi = float(edges_mps[0]), float(edges_mps[1])
+    with np.errstate(invalid="ignore"):
+        return {
+            "low": speed < lo,
+            "mid": (speed >= lo) & (speed < hi),
+            "high": speed >= hi,
+        }
+
+
+def compute_metrics(
+    estimate_mps: np.ndarray,
+    truth_mps: np.ndarray,
+    *,
+    velocity_resolution_mps: float | None = None,
+    band_edges_mps: Sequence[float] = DEFAULT_BAND_EDGES_MPS,
+) -> dict[str, Any]:
+    """:func:`error_metrics` overall, per speed band and below/above the resolution.
+
+    Returns
+    -------
+    dict
+        The overall keys of :func:`error_metrics`, plus ``bands`` (``{"low": {...,
+        "range_mps": [0, 0.1]}, "mid": ..., "high": ...}``) and, when
+        ``velocity_resolution_mps`` is given, ``resolution`` (``{"velocity_resolution_mps":
+        r, "below": {...}, "above": {...}}``, split at ``|truth| < r``).
+    """
+    est = np.asarray(estimate_mps, dtype=float)
+    tru = np.asarray(truth_mps, dtype=float)
+    out = error_metrics(est, tru)
+    lo, hi = float(band_edges_mps[0]), float(band_edges_mps[1])
+    ranges = {"low": [0.0, lo], "mid": [lo, hi], "high": [hi, None]}
+    out["bands"] = {}
+    for name, mask in band_masks(tru, band_edges_mps).items():
+        m = error_metrics(est[mask], tru[mask])
+        m["range_mps"] = ranges[name]
+        out["bands"][name] = m
+    if velocity_resolution_mps is not None:
+        r = float(velocity_resolution_mps)
+        with np.errstate(invalid="ignore"):
+            below = np.abs(tru) < r
+        out["resolution"] = {
+            "velocity_resolution_mps": r,
+            "below": error_metrics(est[below], tru[below]),
+            "above": error_metrics(est[~below & np.isfinite(tru)], tru[~below & np.isfinite(tru)]),
+        }
+    return out
+
+
+# ====================================================================== evaluation
+@dataclass
+class Evaluation:
+    """Result of :func:`evaluate`.
+
+    Attributes
+    ----------
+    metrics : dict
+        What ``metrics.json`` holds.
+    alignment : Alignment
+    truth : FrameTruth
+        Truth at every frame of the estimates (radar clock, aligned).
+    estimates : list of EstimateSeries
+        Reindexed onto ``truth.frame``.
+    paths : dict
+        Written files by role (``metrics``, ``report``, figure names).
+    """
+
+    metrics: dict[str, Any]
+    alignment: Alignment
+    truth: FrameTruth
+    estimates: list[EstimateSeries]
+    paths: dict[str, Path] = field(default_factory=dict)
+
+
+def _on_frames(series: EstimateSeries, frames: np.ndarray, period: float) -> EstimateSeries:
+    v = np.full(frames.size, np.nan)
+    pos = np.searchsorted(frames, series.frame)
+    inside = (pos < frames.size) & (frames[np.minimum(pos, frames.size - 1)] == series.frame)
+    v[pos[inside]] = series.velocity_mps[inside]
+    return EstimateSeries(series.name, frames, frames * period, v, series.source)
+
+
+def evaluate(
+    estimates: Sequence[EstimateSeries],
+    truth: ForwardVelocity | FrameTruth,
+    config,
+    *,
+    align: str = "auto",
+    time_offset_s: float | None = None,
+    band_edges_mps: Sequence[float] = DEFAULT_BAND_EDGES_MPS,
+    reference: str | None = None,
+    max_offset_s: float | None = None,
+    out_dir: str | os.PathLike[str] | None = None,
+    figures: bool = True,
+    title: str = "mmphase evaluation",
+    notes: Sequence[str] = (),
+) -> Evaluation:
+    """Align, compute the metrics of every estimate, and (with ``out_dir``) write outputs.
+
+    Parameters
+    ----------
+    estimates : sequence of EstimateSeries
+        The first is the headline (top-level keys of ``metrics.json``) and, unless
+        ``reference`` names another, the one alignment matches against.
+    truth : ForwardVelocity or FrameTruth
+    config : RadarConfig
+    align : {"auto", "none"}
+        Ignored when ``time_offset_s`` is given.
+    time_offset_s : float, optional
+        Known offset (added to radar times to get truth times), s.
+    band_edges_mps : (float, float)
+    reference : str, optional
+        Name of the estimate to align against (default the first).
+    max_offset_s : float, optional
+        Search offsets within +- this, s (default: all that overlap).
+    out_dir : path-like, optional
+        Writes ``metrics.json``, ``truth_aligned.csv``, ``report.md`` and the figures.
+    figures : bool
+    title : str
+        Report title.
+    notes : sequence of str
+        Lines added to the report under the title (e.g. "simulated data").
+
+    Returns
+    -------
+    Evaluation
+    """
+    if not estimates:
+        raise DataError("no estimate to evaluate")
+    names = [e.name for e in estimates]
+    if len(set(names)) != len(names):
+        raise DataError(f"estimate names repeat ({', '.join(names)}): use NAME=PATH")
+    if time_offset_s is not None:
+        alignment = Alignment(float(time_offset_s), "given")
+    elif align == "none":
+        alignment = Alignment(0.0, "none")
+    elif align == "auto":
+        ref = estimates[0]
+        if reference is not None:
+            match = [e for e in estimates if e.name == reference]
+            if not match:
+                raise DataError(f"reference estimate {reference!r} not among {names}")
+            ref = match[0]
+        search = None if max_offset_s is None else (-max_offset_s, max_offset_s)
+        alignment = align_time_offset(truth, ref, config, search_s=search)
+    else:
+        raise DataError(f"unknown alignment {align!r}: use auto or none")
+
+    frames = np.unique(np.concatenate([e.frame for e in estimates]))
+    truth_frames = per_frame_truth(
+        truth, config, frames=frames, time_offset_s=alignment.time_offset_s
+    )
+    period = config.frame_period_s
+    series = [_on_frames(e, frames, period) for e in estimates]
+    per: dict[str, Any] = {}
+    for s in series:
+        m = compute_metrics(
+            s.velocity_mps,
+            truth_frames.velocity_mps,
+            velocity_resolution_mps=config.velocity_resolution_mps,
+            band_edges_mps=band_edges_mps,
+        )
+        m["time_offset_s"] = alignment.time_offset_s
+        m["source"] = s.source
+        per[s.name] = m
+    first = per[series[0].name]
+    metrics: dict[str, Any] = {
+        "estimate": series[0].name,
+        **{k: v for k, v in first.items() if k not in ("bands", "resolution", "source")},
+        "time_offset_s": alignment.time_offset_s,
+        "alignment": alignment.as_dict(),
+        "truth": getattr(truth, "source", "<memory>"),
+        "band_edges_mps": [float(band_edges_mps[0]), float(band_edges_mps[1])],
+        "velocity_resolution_mps": config.velocity_resolution_mps,
+        "frame_period_s": config.frame_period_s,
+        "active_frame_time_s": config.active_frame_time_s,
+        "estimates": per,
+    }
+    result = Evaluation(metrics, alignment, truth_frames, series)
+    if out_dir is not None:
+        write_outputs(result, out_dir, figures=figures, title=title, notes=notes)
+    return result
+
+
+def _json_ready(obj: Any) -> Any:
+    if isinstance(obj, Mapping):
+        return {str(k): _json_ready(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_json_ready(v) for v in obj]
+    if isinstance(obj, float | np.floating):
+        return float(obj) if math.isfinite(obj) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return obj
+
+
+def write_json(obj: Any, path: str | os.PathLike[str]) -> Path:
+    """Write JSON atomically (NaN/inf become null)."""
+    out = Path(path)
+    tmp = out.with_name(out.name + ".tmp")
+    tmp.write_text(json.dumps(_json_ready(obj), indent=2) + "\n", encoding="utf-8")
+    os.replace(tmp, out)
+    return out
+
+
+def write_outputs(
+    result: Evaluation,
+    out_dir: str | os.PathLike[str],
+    *,
+    figures: bool = True,
+    title: str = "mmphase evaluation",
+    notes: Sequence[str] = (),
+) -> dict[str, Path]:
+    """Write ``metrics.json``, ``truth_aligned.csv``, figures and ``report.md`` into a dir."""
+    from mmphase import plots, report
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths: dict[str, Path] = {}
+    paths["metrics"] = write_json(result.metrics, out / "metrics.json")
+    paths["truth"] = write_truth_csv(result.truth, out / "truth_aligned.csv")
+    if figures:
+        paths.update(plots.write_figures(result, out))
+    result.paths = paths
+    paths["report"] = report.write_report(result, out / "report.md", title=title, notes=notes)
+    return paths

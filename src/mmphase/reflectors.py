@@ -1,0 +1,210 @@
+"""Static-reflector selection: tracks of range peaks across frames.
+
+A static reflector seen from a moving platform drifts in range at its radial velocity
+``v_r = -v cos(theta)``. A :class:`ReflectorTracker` keeps one track per reflector,
+predicts each track's range in the next frame from the platform's motion (the last fused
+ego velocity and the track's direction, or the track's own radial velocity), and matches
+the new frame's peaks to the predictions within a gate of a few range bins (``+-3`` by
+default). A peak that matches a track seen before is *consistent*; a peak without a
+track starts a new one. Each track also remembers how often its velocity agreed with the
+fused consensus, so that a walker or a return riding on the platform, once seen
+disagreeing, weighs less in later frames.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Association", "ReflectorTracker", "Track"]
+
+
+@dataclass
+class Track:
+    """One reflector followed across frames.
+
+    Attributes
+    ----------
+    track_id : int
+    range_m : float
+        Range at the last update, m.
+    time_s : float
+        Time of the last update, s.
+    radial_velocity_mps : float
+        Last measured radial velocity, m/s (NaN if unknown).
+    cos_boresight : float
+        Last cosine of the angle off boresight (NaN if unknown).
+    hits : int
+        Frames in which the track was matched (including its first).
+    misses : int
+        Consecutive frames without a match.
+    agreement : float
+        Running mean (0..1) of "this reflector was a consensus inlier"; starts at 0.5.
+    """
+
+    track_id: int
+    range_m: float
+    time_s: float
+    radial_velocity_mps: float = float("nan")
+    cos_boresight: float = float("nan")
+    hits: int = 1
+    misses: int = 0
+    agreement: float = 0.5
+
+
+@dataclass(frozen=True)
+class Association:
+    """Result of matching one frame's peaks to the tracks.
+
+    Attributes
+    ----------
+    track_ids : ndarray of int, shape ``(k,)``
+        Track of each peak (new tracks get fresh ids).
+    consistent : ndarray of bool, shape ``(k,)``
+        The peak continued a track seen in an earlier frame.
+    agreement : ndarray of float, shape ``(k,)``
+        The track's agreement with past consensus (0.5 for new tracks).
+    """
+
+    track_ids: np.ndarray
+    consistent: np.ndarray
+    agreement: np.ndarray
+
+
+class ReflectorTracker:
+    """Tracks of static-reflector range peaks across frames.
+
+    Parameters
+    ----------
+    bin_m : float
+        Range-bin spacing, m.
+    gate_bins : float
+        Largest distance between a predicted track range and a peak, in bins.
+    max_misses : int
+        A track unmatched for more than this many consecutive frames is dropped.
+    agreement_rate : float
+        Update weight of the running agreement (0..1).
+    """
+
+    def __init__(
+        self,
+        bin_m: float,
+        *,
+        gate_bins: float = 3.0,
+        max_misses: int = 3,
+        agreement_rate: float = 0.3,
+    ) -> None:
+        self.bin_m = float(bin_m)
+        self.gate_bins = float(gate_bins)
+        self.max_misses = int(max_misses)
+        self.agreement_rate = float(agreement_rate)
+        self.tracks: dict[int, Track] = {}
+        self._next_id = 0
+
+    def predict(self, time_s: float, ego_velocity_mps: float | None = None) -> dict[int, float]:
+        """Predicted range of every track at ``time_s``, m.
+
+        A track moves with the platform: ``-v cos(theta)`` when the last ego velocity and
+        the track's direction are known, else its own last radial velocity, else it stays.
+        """
+        out = {}
+        for tid, tr in self.tracks.items():
+            dt = time_s - tr.time_s
+            if (
+                ego_velocity_mps is not None
+                and np.isfinite(ego_velocity_mps)
+                and np.isfinite(tr.cos_boresight)
+            ):
+                vr = -ego_velocity_mps * tr.cos_boresight
+            elif np.isfinite(tr.radial_velocity_mps):
+                vr = tr.radial_velocity_mps
+            else:
+                vr = 0.0
+            out[tid] = tr.range_m + vr * dt
+        return out
+
+    def associate(
+        self, ranges_m: np.ndarray, time_s: float, ego_velocity_mps: float | None = None
+    ) -> Association:
+        """Match peaks to tracks (greedy, nearest first, one peak per track).
+
+        Parameters
+        ----------
+        ranges_m : ndarray, shape ``(k,)``
+            Ranges of this frame's peaks, strongest first, m.
+        time_s : float
+            Time of the frame, s.
+        ego_velocity_mps : float, optional
+            Last fused forward velocity (for the prediction).
+        """
+        r = np.asarray(ranges_m, dtype=np.float64).reshape(-1)
+        k = r.size
+        ids = np.full(k, -1, dtype=np.intp)
+        consistent = np.zeros(k, dtype=bool)
+        agreement = np.full(k, 0.5)
+        pred = self.predict(time_s, ego_velocity_mps)
+        gate = self.gate_bins * self.bin_m
+        pairs = sorted((abs(r[i] - pr), i, tid) for i in range(k) for tid, pr in pred.items())
+        used_tracks: set[int] = set()
+        for dist, i, tid in pairs:
+            if dist > gate:
+                break
+            if ids[i] >= 0 or tid in used_tracks:
+                continue
+            ids[i] = tid
+            used_tracks.add(tid)
+            consistent[i] = True
+            agreement[i] = self.tracks[tid].agreement
+        for i in range(k):
+            if ids[i] < 0:
+                ids[i] = self._next_id
+                self._next_id += 1
+        return Association(ids, consistent, agreement)
+
+    def update(
+        self,
+        association: Association,
+        ranges_m: np.ndarray,
+        time_s: float,
+        radial_velocity_mps: np.ndarray,
+        cos_boresight: np.ndarray,
+        inlier: np.ndarray | None,
+    ) -> None:
+        """Store this frame's measurements in the tracks and age the others.
+
+        Parameters
+        ----------
+        association : Association
+            From :meth:`associate` for the same peaks.
+        ranges_m, radial_velocity_mps, cos_boresight : ndarray, shape ``(k,)``
+        inlier : ndarray of bool, shape ``(k,)``, optional
+            Whether each peak agreed with the fused velocity (None: no consensus this
+            frame, agreement unchanged).
+        """
+        seen = set()
+        for i, tid in enumerate(association.track_ids.tolist()):
+            seen.add(tid)
+            tr = self.tracks.get(tid)
+            if tr is None:
+                tr = Track(tid, float(ranges_m[i]), time_s)
+                self.tracks[tid] = tr
+            else:
+                tr.hits += 1
+                tr.misses = 0
+                tr.range_m = float(ranges_m[i])
+                tr.time_s = time_s
+            tr.radial_velocity_mps = float(radial_velocity_mps[i])
+            tr.cos_boresight = float(cos_boresight[i])
+            if inlier is not None:
+                tr.agreement += self.agreement_rate * (float(inlier[i]) - tr.agreement)
+        for tid in list(self.tracks):
+            if tid not in seen:
+                tr = self.tracks[tid]
+                tr.misses += 1
+                if tr.misses > self.max_misses:
+                    del self.tracks[tid]
+
+    def reset(self) -> None:
+        """Forget every track."""
+        self.tracks.clear()

@@ -1,0 +1,212 @@
+"""Write a complete simulated recording directory (what ``mmphase simulate`` does).
+
+Files (the "Recording directory" contract): ``adc_data.bin`` (headerless xWR18xx 2-lane
+complex int16, written frame by frame with :func:`mmphase.sim.rawfile.write_capture`),
+``radar.cfg`` and ``radar.mmwave.json`` (:mod:`mmphase.sim.config_writers`),
+``groundtruth.csv``, ``vicon.csv``, ``imu.csv`` (:mod:`mmphase.sim.sensors`) and
+``simulation.json`` (metadata). Every file is written as ``NAME.tmp`` and renamed.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mmphase import __version__
+from mmphase.errors import MmphaseError
+from mmphase.sim.config_writers import to_mmwave_json, to_sdk_cfg
+from mmphase.sim.rawfile import write_capture
+from mmphase.sim.scenario import Scenario, scenario_to_toml
+from mmphase.sim.sensors import (
+    MARKERS_BODY_M,
+    groundtruth_csv,
+    groundtruth_table,
+    imu_csv,
+    imu_table,
+    sensor_timing,
+    vicon_csv,
+    vicon_rotation,
+)
+from mmphase.sim.synth import Synthesizer
+
+FILE_NAMES = {
+    "adc": "adc_data.bin",
+    "cfg": "radar.cfg",
+    "mmwave_json": "radar.mmwave.json",
+    "groundtruth": "groundtruth.csv",
+    "vicon": "vicon.csv",
+    "imu": "imu.csv",
+    "metadata": "simulation.json",
+}
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """What :func:`simulate` wrote and the truth behind it.
+
+    Attributes
+    ----------
+    directory : Path
+    paths : dict of str to Path
+        Keys ``adc``, ``cfg``, ``mmwave_json``, ``groundtruth``, ``vicon``, ``imu``,
+        ``metadata``.
+    scenario : Scenario
+        As simulated (with ``frames`` set).
+    config : RadarConfig
+        The configuration written to ``radar.cfg`` (``num_frames`` = frames).
+    seed : int
+    frames : int
+    time_s : ndarray, shape ``(frames,)``
+        Frame start times on the radar clock, s.
+    velocity_mps : ndarray, shape ``(frames,)``
+        True mean forward velocity of each frame, m/s.
+    time_offset_s : float
+        Vicon time minus radar time, s.
+    """
+
+    directory: Path
+    paths: dict[str, Path]
+    scenario: Scenario
+    config: Any
+    seed: int
+    frames: int
+    time_s: np.ndarray = field(repr=False)
+    velocity_mps: np.ndarray = field(repr=False)
+    time_offset_s: float
+
+
+def _write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def _progress(iterable: Iterator[np.ndarray], total: int, enabled: bool, desc: str):
+    if not enabled:
+        return iterable
+    from tqdm import tqdm
+
+    return tqdm(iterable, total=total, desc=desc, unit="frame", file=sys.stderr, disable=None)
+
+
+def simulate(
+    scenario: Scenario,
+    out_dir: str | os.PathLike[str],
+    *,
+    frames: int | None = None,
+    seed: int = 0,
+    progress: bool = False,
+) -> SimulationResult:
+    """Simulate ``scenario`` and write a recording directory.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        What to simulate (its ``config.iq_swap`` sets the I/Q order of the file).
+    out_dir : path-like
+        Created if needed; existing files of the same names are replaced.
+    frames : int, optional
+        Number of frames (default ``scenario.frames``).
+    seed : int
+        Seed of the reflection phases and of every noise.
+    progress : bool
+        Show a progress bar on stderr (quiet when stderr is not a terminal).
+
+    Returns
+    -------
+    SimulationResult
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from mmphase.sim import get_scenario
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     r = simulate(get_scenario("default"), d, frames=2)
+    ...     sorted(p.name for p in r.paths.values())[:3], r.paths["adc"].stat().st_size
+    (['adc_data.bin', 'groundtruth.csv', 'imu.csv'], 1572864)
+    """
+    n_frames = scenario.frames if frames is None else int(frames)
+    if n_frames < 1:
+        raise MmphaseError(f"frames must be >= 1, got {n_frames}")
+    scenario = scenario.replace(frames=n_frames)
+    config = scenario.config.replace(num_frames=n_frames)
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise MmphaseError(f"{out}: cannot create the output directory: {exc.strerror}") from None
+    paths = {key: out / name for key, name in FILE_NAMES.items()}
+    timing = sensor_timing(scenario)
+    synth = Synthesizer(scenario, seed=seed)
+
+    # small files first, so a reader can look at the truth while the capture is written
+    comment = f"mmphase simulate: scenario {scenario.name}, seed {seed}, {n_frames} frames"
+    _write_text(paths["cfg"], to_sdk_cfg(config, comment=comment))
+    _write_text(paths["mmwave_json"], json.dumps(to_mmwave_json(config), indent=2) + "\n")
+    times, velocity = groundtruth_table(scenario, n_frames)
+    _write_text(paths["groundtruth"], groundtruth_csv(times, velocity))
+    _write_text(paths["vicon"], vicon_csv(scenario, synth.path, timing, seed))
+    imu_t, acc, gyro = imu_table(scenario, timing, seed)
+    _write_text(paths["imu"], imu_csv(imu_t, acc, gyro))
+
+    frames_iter = _progress(synth.frames(0, n_frames), n_frames, progress, "simulate")
+    write_capture(paths["adc"], frames_iter, config)
+
+    points = synth.point_truth(0.0)
+    meta = {
+        "mmphase_version": __version__,
+        "scenario": scenario.name,
+        "description": scenario.description,
+        "seed": int(seed),
+        "frames": n_frames,
+        "frame_period_s": config.frame_period_s,
+        "active_frame_time_s": config.active_frame_time_s,
+        "time_offset_s": timing.time_offset_s,
+        "vicon_rate_hz": scenario.sensors.vicon_rate_hz,
+        "vicon_start_s": timing.vicon_start_s,
+        "vicon_markers": {name: list(pos) for name, pos in MARKERS_BODY_M},
+        "vicon_rotation": vicon_rotation(scenario).tolist(),
+        "vicon_origin_m": list(scenario.sensors.vicon_origin_m),
+        "imu_rate_hz": scenario.sensors.imu_rate_hz,
+        "imu_start_s": timing.imu_start_s,
+        "imu_accel_bias_mps2": list(scenario.sensors.accel_bias_mps2),
+        "imu_gyro_bias_radps": list(scenario.sensors.gyro_bias_radps),
+        "motion_start_s": timing.motion_start_s if np.isfinite(timing.motion_start_s) else None,
+        "snr_db": scenario.noise.snr_db,
+        "iq_order": "QI" if config.iq_swap else "IQ",
+        "velocity_mps": {
+            "min": float(np.min(velocity)),
+            "max": float(np.max(velocity)),
+            "mean": float(np.mean(velocity)),
+        },
+        "conventions": {
+            "world": "x right, y forward (boresight at t=0), z up; radar at origin at t=0",
+            "azimuth": "positive to the right (+x); inter-RX phase step -pi sin(az) per "
+            "half wavelength of x",
+            "velocity": "forward speed along boresight (+ vibration), positive forward",
+            "vicon_time": "radar_time + time_offset_s",
+        },
+        "points_at_t0": {k: v.tolist() for k, v in points.items()},
+        "radar": config.summary(),
+        "files": {k: p.name for k, p in paths.items()},
+        "scenario_toml": scenario_to_toml(scenario),
+    }
+    _write_text(paths["metadata"], json.dumps(meta, indent=2) + "\n")
+    return SimulationResult(
+        directory=out,
+        paths=paths,
+        scenario=scenario,
+        config=config,
+        seed=int(seed),
+        frames=n_frames,
+        time_s=times,
+        velocity_mps=velocity,
+        time_offset_s=timing.time_offset_s,
+    )

@@ -1,0 +1,491 @@
+"""Ego motion of the simulated platform: speed profile, heading, vibration, and its path.
+
+Coordinates
+-----------
+The *world* frame is the radar frame at radar time 0 with heading 0: ``x`` to the right,
+``y`` forward (the boresight), ``z`` up, metres. The platform (and the radar on it)
+moves along its forward axis; its heading ``psi`` turns the forward axis
+counter-clockwise (to the left) about ``z``: forward ``(-sin psi, cos psi, 0)``, right
+``(cos psi, sin psi, 0)``. The radar is at the world origin at radar time 0.
+
+Time is the radar clock: frame ``f`` starts at ``f * frame_period_s``. The platform is at
+rest before the first knot of its speed profile (a lead-in ramp is added by
+:meth:`SpeedProfile.with_lead_in` when the profile does not start at rest), so the
+speed is continuous and the acceleration finite.
+
+Examples
+--------
+>>> p = SpeedProfile.ramp(0.0, 0.6, duration_s=6.0, start_s=0.0)
+>>> float(p.speed(3.0)), round(float(p.distance(6.0)), 9)
+(0.3, 1.8)
+>>> SpeedProfile.constant(0.2).with_lead_in(accel_mps2=0.5).knots[:2]
+((-0.4, 0.0), (0.0, 0.2))
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mmphase.errors import ConfigError
+
+VIBRATION_ONSET_S = 0.5
+"""Time over which the vibration fades in (smoothstep) after the platform starts moving, s."""
+
+_GAUSS3_X = np.array([-math.sqrt(0.6), 0.0, math.sqrt(0.6)])
+_GAUSS3_W = np.array([5.0, 8.0, 5.0]) / 9.0
+
+
+def _piecewise_linear(t: np.ndarray, knots: tuple[tuple[float, float], ...]) -> np.ndarray:
+    ts = np.array([k[0] for k in knots], dtype=float)
+    vs = np.array([k[1] for k in knots], dtype=float)
+    return np.interp(t, ts, vs)
+
+
+def _check_knots(knots: Sequence[Sequence[float]], what: str) -> tuple[tuple[float, float], ...]:
+    try:
+        out = tuple((float(t), float(v)) for t, v in knots)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{what}: knots must be pairs of numbers [time_s, value]") from None
+    if not out:
+        raise ConfigError(f"{what}: at least one knot is needed")
+    for (t0, _), (t1, _) in itertools.pairwise(out):
+        if not t1 > t0:
+            raise ConfigError(f"{what}: knot times must increase, got {t0} then {t1}")
+    for t, v in out:
+        if not (math.isfinite(t) and math.isfinite(v)):
+            raise ConfigError(f"{what}: knot ({t}, {v}) is not finite")
+    return out
+
+
+@dataclass(frozen=True)
+class SpeedProfile:
+    """Forward speed of the platform, piecewise linear in time (m/s over radar-clock s).
+
+    Parameters
+    ----------
+    knots : tuple of (time_s, speed_mps)
+        Increasing times. Before the first knot the speed is the first knot's value,
+        after the last the last one's. Use the constructors (:meth:`constant`,
+        :meth:`ramp`, :meth:`steps`, :meth:`stop_and_go`, :meth:`from_shape`) for the
+        usual shapes; all of them give a continuous speed (finite acceleration).
+
+    Notes
+    -----
+    Negative speeds (reversing) are allowed; the truth then is negative.
+    """
+
+    knots: tuple[tuple[float, float], ...]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "knots", _check_knots(self.knots, "speed profile"))
+
+    # ----------------------------------------------------------- constructors
+    @classmethod
+    def constant(cls, speed_mps: float) -> SpeedProfile:
+        """The same speed at all times (use :meth:`with_lead_in` to start from rest)."""
+        return cls(((0.0, float(speed_mps)),))
+
+    @classmethod
+    def ramp(
+        cls, start_mps: float, end_mps: float, duration_s: float, start_s: float = 0.0
+    ) -> SpeedProfile:
+        """Linear ramp from ``start_mps`` at ``start_s`` to ``end_mps`` ``duration_s`` later."""
+        if duration_s <= 0:
+            raise ConfigError(f"ramp duration must be positive, got {duration_s}")
+        return cls(((start_s, start_mps), (start_s + duration_s, end_mps)))
+
+    @classmethod
+    def steps(
+        cls,
+        speeds_mps: Sequence[float],
+        hold_s: float,
+        accel_mps2: float = 0.5,
+        start_s: float = 0.0,
+    ) -> SpeedProfile:
+        """Hold each speed for ``hold_s``, changing between them at ``accel_mps2``."""
+        if hold_s <= 0 or accel_mps2 <= 0:
+            raise ConfigError("steps need a positive hold_s and accel_mps2")
+        knots: list[tuple[float, float]] = []
+        t = float(start_s)
+        for k, v in enumerate(speeds_mps):
+            if k:
+                t += max(abs(v - knots[-1][1]) / accel_mps2, 1e-3)
+            knots.append((t, float(v)))
+            t += hold_s
+            knots.append((t, float(v)))
+        return cls(tuple(knots))
+
+    @classmethod
+    def stop_and_go(
+        cls,
+        speed_mps: float,
+        go_s: float,
+        stop_s: float,
+        cycles: int,
+        accel_mps2: float = 0.5,
+        start_s: float = 0.0,
+    ) -> SpeedProfile:
+        """``cycles`` x (stand ``stop_s``, accelerate, cruise ``go_s`` at ``speed_mps``, brake)."""
+        if cycles < 1 or go_s <= 0 or stop_s <= 0 or accel_mps2 <= 0:
+            raise ConfigError("stop-and-go needs cycles >= 1 and positive times/acceleration")
+        ramp = max(abs(speed_mps) / accel_mps2, 1e-3)
+        knots: list[tuple[float, float]] = [(float(start_s), 0.0)]
+        t = float(start_s)
+        for _ in range(cycles):
+            t += stop_s
+            knots.append((t, 0.0))
+            t += ramp
+            knots.append((t, float(speed_mps)))
+            t += go_s
+            knots.append((t, float(speed_mps)))
+            t += ramp
+            knots.append((t, 0.0))
+        return cls(tuple(knots))
+
+    @classmethod
+    def from_shape(cls, shape: str, **params: float) -> SpeedProfile:
+        """A named shape: ``constant`` (speed_mps), ``ramp`` (start_mps, end_mps,
+        duration_s, start_s), ``steps`` (speeds_mps, hold_s, accel_mps2, start_s),
+        ``stop-and-go`` (speed_mps, go_s, stop_s, cycles, accel_mps2, start_s),
+        ``triangle`` (peak_mps, duration_s, start_s; 0 -> peak -> 0)."""
+        name = shape.replace("_", "-").lower()
+        try:
+            if name == "constant":
+                return cls.constant(**params)
+            if name == "ramp":
+                return cls.ramp(**params)
+            if name == "steps":
+                return cls.steps(**params)
+            if name == "stop-and-go":
+                params = dict(params)
+                if "cycles" in params:
+                    params["cycles"] = int(params["cycles"])
+                return cls.stop_and_go(**params)
+            if name == "triangle":
+                peak = params.pop("peak_mps")
+                duration = params.pop("duration_s")
+                start = params.pop("start_s", 0.0)
+                if params:
+                    raise TypeError(f"unexpected {sorted(params)}")
+                return cls(((start, 0.0), (start + duration / 2, peak), (start + duration, 0.0)))
+        except TypeError as exc:
+            raise ConfigError(f"speed shape {shape!r}: {exc}") from None
+        raise ConfigError(
+            f"unknown speed shape {shape!r}: use constant, ramp, steps, stop-and-go or triangle"
+        )
+
+    # ----------------------------------------------------------------- queries
+    def with_lead_in(self, accel_mps2: float = 0.5) -> SpeedProfile:
+        """The same profile, preceded by a ramp from rest at ``accel_mps2`` if needed."""
+        t0, v0 = self.knots[0]
+        if v0 == 0.0:
+            return self
+        if accel_mps2 <= 0:
+            raise ConfigError(f"lead-in acceleration must be positive, got {accel_mps2}")
+        ramp = abs(v0) / accel_mps2
+        return SpeedProfile(((t0 - ramp, 0.0), *self.knots))
+
+    def shifted(self, dt_s: float) -> SpeedProfile:
+        """The profile ``dt_s`` later."""
+        return SpeedProfile(tuple((t + dt_s, v) for t, v in self.knots))
+
+    def scaled(self, factor: float) -> SpeedProfile:
+        """Every speed times ``factor``."""
+        return SpeedProfile(tuple((t, v * factor) for t, v in self.knots))
+
+    @property
+    def motion_start_s(self) -> float:
+        """First time the speed is not zero (the first knot's time when it starts moving)."""
+        for (t0, v0), (_t1, v1) in zip(self.knots, self.knots[1:], strict=False):
+            if v0 != 0.0 or v1 != 0.0:
+                return t0
+        return self.knots[0][0] if self.knots[0][1] != 0.0 else math.inf
+
+    def speed(self, t: np.ndarray | float) -> np.ndarray:
+        """Speed at times ``t`` (s), m/s."""
+        return _piecewise_linear(np.asarray(t, dtype=float), self.knots)
+
+    def acceleration(self, t: np.ndarray | float) -> np.ndarray:
+        """Acceleration at ``t``, m/s^2 (right-continuous at knots)."""
+        t = np.asarray(t, dtype=float)
+        ts = np.array([k[0] for k in self.knots])
+        vs = np.array([k[1] for k in self.knots])
+        if len(ts) == 1:
+            return np.zeros_like(t)
+        slopes = np.diff(vs) / np.diff(ts)
+        idx = np.searchsorted(ts, t, side="right") - 1
+        inside = (idx >= 0) & (idx < len(slopes))
+        return np.where(inside, slopes[np.clip(idx, 0, len(slopes) - 1)], 0.0)
+
+    def distance(self, t: np.ndarray | float) -> np.ndarray:
+        """Signed distance travelled since the first knot, m (exact: piecewise quadratic).
+
+        Before the first knot the distance is ``v0 * (t - t0)`` (negative).
+        """
+        t = np.asarray(t, dtype=float)
+        ts = np.array([k[0] for k in self.knots])
+        vs = np.array([k[1] for k in self.knots])
+        cum = np.concatenate([[0.0], np.cumsum(np.diff(ts) * (vs[:-1] + vs[1:]) / 2)])
+        idx = np.clip(np.searchsorted(ts, t, side="right") - 1, 0, len(ts) - 1)
+        dt = t - ts[idx]
+        v_here = vs[idx]
+        if len(ts) > 1:
+            slopes = np.append(np.diff(vs) / np.diff(ts), 0.0)
+            a = np.where(t >= ts[-1], 0.0, slopes[idx])
+            a = np.where(t < ts[0], 0.0, a)
+        else:
+            a = np.zeros_like(t)
+        return cum[idx] + v_here * dt + 0.5 * a * dt**2
+
+
+@dataclass(frozen=True)
+class Vibration:
+    """A sinusoidal oscillation of the radar along its boresight.
+
+    Parameters
+    ----------
+    amplitude_m : float
+        Peak displacement, m (e.g. 50e-6).
+    frequency_hz : float
+        Frequency, Hz.
+    phase_deg : float
+        Phase at radar time 0, degrees.
+    """
+
+    amplitude_m: float
+    frequency_hz: float
+    phase_deg: float = 0.0
+
+    def displacement(self, t: np.ndarray) -> np.ndarray:
+        """Displacement along boresight at ``t``, m."""
+        w = 2 * math.pi * self.frequency_hz
+        return self.amplitude_m * np.sin(w * np.asarray(t) + math.radians(self.phase_deg))
+
+    def velocity(self, t: np.ndarray) -> np.ndarray:
+        """Velocity along boresight at ``t``, m/s."""
+        w = 2 * math.pi * self.frequency_hz
+        return self.amplitude_m * w * np.cos(w * np.asarray(t) + math.radians(self.phase_deg))
+
+
+@dataclass(frozen=True)
+class Motion:
+    """Ego motion: a speed profile, a heading history and vibration.
+
+    Parameters
+    ----------
+    speed : SpeedProfile
+        Forward speed along the boresight (the truth ``velocity_mps``), before vibration.
+    heading_knots : tuple of (time_s, heading_deg)
+        Heading, piecewise linear in time; one knot = constant heading. Positive turns
+        left (counter-clockwise seen from above).
+    vibration : tuple of Vibration
+        Oscillations of the radar along its boresight, added to the path.
+    lead_in_accel_mps2 : float
+        Acceleration of the ramp from rest added before the profile when its first knot
+        is not at rest.
+    vibration_at_rest : bool
+        Vibrate all the time. By default the vibration (engine, wheels) fades in over
+        :data:`VIBRATION_ONSET_S` from the moment the platform starts moving, so the
+        platform is truly still before (and a never-moving platform does not vibrate).
+
+    Examples
+    --------
+    >>> m = Motion(SpeedProfile.constant(0.3), heading_knots=((0.0, 20.0),))
+    >>> m.effective_speed.knots[0]
+    (-0.6, 0.0)
+    """
+
+    speed: SpeedProfile
+    heading_knots: tuple[tuple[float, float], ...] = ((0.0, 0.0),)
+    vibration: tuple[Vibration, ...] = ()
+    lead_in_accel_mps2: float = 0.5
+    vibration_at_rest: bool = False
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "heading_knots", _check_knots(self.heading_knots, "heading"))
+        object.__setattr__(self, "vibration", tuple(self.vibration))
+
+    @property
+    def effective_speed(self) -> SpeedProfile:
+        """The speed profile with its lead-in from rest."""
+        return self.speed.with_lead_in(self.lead_in_accel_mps2)
+
+    @property
+    def rest_until_s(self) -> float:
+        """Radar time until which the platform is at rest (may be negative)."""
+        return self.effective_speed.motion_start_s
+
+    def heading_rad(self, t: np.ndarray | float) -> np.ndarray:
+        """Heading at ``t``, rad."""
+        return np.radians(_piecewise_linear(np.asarray(t, dtype=float), self.heading_knots))
+
+    def yaw_rate_rps(self, t: np.ndarray | float) -> np.ndarray:
+        """Yaw rate at ``t``, rad/s (right-continuous)."""
+        prof = SpeedProfile(self.heading_knots)
+        return np.radians(prof.acceleration(t))
+
+    def _vibration_envelope(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Envelope of the vibration and its derivative at ``t``."""
+        t = np.asarray(t, dtype=float)
+        if self.vibration_at_rest:
+            return np.ones_like(t), np.zeros_like(t)
+        start = self.rest_until_s
+        if not math.isfinite(start):
+            return np.zeros_like(t), np.zeros_like(t)
+        u = np.clip((t - start) / VIBRATION_ONSET_S, 0.0, 1.0)
+        env = u * u * (3 - 2 * u)  # smoothstep: the velocity stays continuous
+        denv = 6 * u * (1 - u) / VIBRATION_ONSET_S
+        return env, denv
+
+    def vibration_displacement(self, t: np.ndarray) -> np.ndarray:
+        """Sum of the vibration displacements along boresight at ``t``, m."""
+        t = np.asarray(t, dtype=float)
+        out = np.zeros(np.shape(t))
+        for v in self.vibration:
+            out = out + v.displacement(t)
+        return out * self._vibration_envelope(t)[0] if self.vibration else out
+
+    def vibration_velocity(self, t: np.ndarray) -> np.ndarray:
+        """Sum of the vibration velocities along boresight at ``t``, m/s."""
+        t = np.asarray(t, dtype=float)
+        if not self.vibration:
+            return np.zeros(np.shape(t))
+        disp = sum(v.displacement(t) for v in self.vibration)
+        vel = sum(v.velocity(t) for v in self.vibration)
+        env, denv = self._vibration_envelope(t)
+        return env * vel + denv * disp
+
+    def forward_velocity(self, t: np.ndarray | float) -> np.ndarray:
+        """Instantaneous radar velocity along its boresight (speed + vibration), m/s."""
+        t = np.asarray(t, dtype=float)
+        return self.effective_speed.speed(t) + self.vibration_velocity(t)
+
+    def forward_displacement(self, t: np.ndarray | float) -> np.ndarray:
+        """Distance travelled along the (turning) boresight + vibration, m (exact)."""
+        t = np.asarray(t, dtype=float)
+        return (
+            self.effective_speed.distance(t)
+            - float(self.effective_speed.distance(0.0))
+            + self.vibration_displacement(t)
+        )
+
+    def mean_forward_velocity(self, t0: np.ndarray, duration_s: float) -> np.ndarray:
+        """Exact mean forward velocity over ``[t0, t0 + duration_s]``, m/s."""
+        t0 = np.asarray(t0, dtype=float)
+        d = self.forward_displacement(t0 + duration_s) - self.forward_displacement(t0)
+        return d / duration_s
+
+
+def forward_axis(psi: np.ndarray) -> np.ndarray:
+    """Unit forward vectors for headings ``psi`` (rad), shape ``(..., 3)``."""
+    psi = np.asarray(psi, dtype=float)
+    return np.stack([-np.sin(psi), np.cos(psi), np.zeros_like(psi)], axis=-1)
+
+
+def right_axis(psi: np.ndarray) -> np.ndarray:
+    """Unit right vectors for headings ``psi`` (rad), shape ``(..., 3)``."""
+    psi = np.asarray(psi, dtype=float)
+    return np.stack([np.cos(psi), np.sin(psi), np.zeros_like(psi)], axis=-1)
+
+
+def _gauss3(motion: Motion, a: float, b: float) -> np.ndarray:
+    """Integral of the velocity vector (without vibration) over ``[a, b]``, m."""
+    x = a + (b - a) * (1 + _GAUSS3_X) / 2
+    v = motion.effective_speed.speed(x)[:, None] * forward_axis(motion.heading_rad(x))
+    return (b - a) / 2 * (_GAUSS3_W @ v)
+
+
+@dataclass(frozen=True)
+class PlatformPath:
+    """The platform's world position over a time span, tabulated and interpolated.
+
+    Built by :meth:`build` from a :class:`Motion`. With a constant heading the position
+    is the closed-form distance along the heading. When the heading changes, the
+    position (without vibration) is integrated on a uniform grid (3-point
+    Gauss-Legendre per step, split at knots) and interpolated with cubic Hermite
+    polynomials using the exact velocity: accurate to about 1e-7 m. Vibration is added
+    analytically along the heading.
+    The radar is at the world origin at radar time 0.
+    """
+
+    motion: Motion
+    t0_s: float
+    dt_s: float
+    positions: np.ndarray = field(repr=False)  # (n, 3) without vibration
+    velocities: np.ndarray = field(repr=False)  # (n, 3)
+
+    @classmethod
+    def build(cls, motion: Motion, start_s: float, stop_s: float, dt_s: float = 2e-3):
+        """Tabulate ``motion`` over ``[start_s, stop_s]`` (radar clock, s)."""
+        start = min(start_s, 0.0) - 2 * dt_s
+        stop = max(stop_s, 0.0) + 2 * dt_s
+        n = math.ceil((stop - start) / dt_s) + 1
+        grid = start + dt_s * np.arange(n)
+        speed = motion.effective_speed
+        vel = speed.speed(grid)[:, None] * forward_axis(motion.heading_rad(grid))
+        # Gauss-Legendre on every step
+        mids = grid[:-1, None] + dt_s * (1 + _GAUSS3_X[None, :]) / 2
+        vq = speed.speed(mids)[..., None] * forward_axis(motion.heading_rad(mids))
+        steps = (dt_s / 2) * np.einsum("q,kqd->kd", _GAUSS3_W, vq)
+        # steps with a speed or heading knot inside: integrate the two smooth pieces
+        knots = sorted({k[0] for k in speed.knots} | {k[0] for k in motion.heading_knots})
+        for tk in knots:
+            k = math.floor((tk - start) / dt_s)
+            if 0 <= k < n - 1 and grid[k] < tk < grid[k + 1]:
+                steps[k] = sum(_gauss3(motion, a, b) for a, b in ((grid[k], tk), (tk, grid[k + 1])))
+        pos = np.concatenate([np.zeros((1, 3)), np.cumsum(steps, axis=0)])
+        # radar at origin at t = 0
+        origin = cls(motion, start, dt_s, pos, vel)._hermite(np.zeros(1))[0]
+        return cls(motion, start, dt_s, pos - origin, vel)
+
+    def _hermite(self, t: np.ndarray) -> np.ndarray:
+        u = (np.asarray(t, dtype=float) - self.t0_s) / self.dt_s
+        n = len(self.positions)
+        k = np.clip(np.floor(u).astype(np.int64), 0, n - 2)
+        s = (u - k)[..., None]
+        p0, p1 = self.positions[k], self.positions[k + 1]
+        m0, m1 = self.velocities[k] * self.dt_s, self.velocities[k + 1] * self.dt_s
+        s2, s3 = s * s, s * s * s
+        return (
+            (2 * s3 - 3 * s2 + 1) * p0
+            + (s3 - 2 * s2 + s) * m0
+            + (-2 * s3 + 3 * s2) * p1
+            + (s3 - s2) * m1
+        )
+
+    def heading(self, t: np.ndarray) -> np.ndarray:
+        """Heading at ``t``, rad."""
+        return self.motion.heading_rad(t)
+
+    @property
+    def straight(self) -> bool:
+        """True when the heading never changes (positions are then in closed form)."""
+        return len({h for _, h in self.motion.heading_knots}) == 1
+
+    def position(self, t: np.ndarray) -> np.ndarray:
+        """World position of the radar at ``t`` (any shape), m, shape ``t.shape + (3,)``.
+
+        Exact (closed form) for a constant heading; Hermite-interpolated otherwise.
+        """
+        t = np.asarray(t, dtype=float)
+        if self.straight:
+            speed = self.motion.effective_speed
+            d = speed.distance(t) - float(speed.distance(0.0))
+            pos = d[..., None] * forward_axis(self.heading(t))
+        else:
+            pos = self._hermite(t)
+        if self.motion.vibration:
+            vib = self.motion.vibration_displacement(t)
+            pos = pos + vib[..., None] * forward_axis(self.heading(t))
+        return pos
+
+    def velocity(self, t: np.ndarray) -> np.ndarray:
+        """World velocity of the radar at ``t``, m/s, shape ``t.shape + (3,)``."""
+        t = np.asarray(t, dtype=float)
+        v = self.motion.forward_velocity(t)
+        return v[..., None] * forward_axis(self.heading(t))

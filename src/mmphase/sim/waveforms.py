@@ -1,0 +1,228 @@
+"""Named radar waveforms for the simulator, and the ``[radar]`` table of a scenario TOML.
+
+The ``[radar]`` table uses file-friendly units (GHz, us, MHz/us, ksps, ms); every key
+may also be given by its :class:`~mmphase.config.RadarConfig` field name in SI units
+(e.g. ``slope_hz_per_s``). ``waveform = "NAME"`` starts from a named waveform of
+:data:`WAVEFORMS` and the other keys override it.
+
+Examples
+--------
+>>> cfg = radar_from_table({"waveform": "paper", "loops": 64})
+>>> cfg.loops_per_frame, cfg.n_tx, cfg.num_samples
+(64, 3, 256)
+>>> radar_from_table(radar_to_table(cfg)) == cfg
+True
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+from mmphase.config import LaneLayout, RadarConfig
+from mmphase.errors import ConfigError
+
+
+def _waveform(
+    name: str,
+    start_ghz: float,
+    idle_us: float,
+    adc_start_us: float,
+    ramp_end_us: float,
+    slope_mhz_us: float,
+    samples: int,
+    ksps: float,
+    tx_order: tuple[int, ...],
+    loops: int,
+    period_ms: float,
+) -> RadarConfig:
+    # the same unit conversions as the SDK/Studio parsers, so that a written radar.cfg
+    # reads back to an equal RadarConfig
+    return RadarConfig(
+        start_freq_hz=start_ghz * 1e9,
+        idle_time_s=idle_us * 1e-6,
+        adc_start_time_s=adc_start_us * 1e-6,
+        ramp_end_time_s=ramp_end_us * 1e-6,
+        slope_hz_per_s=slope_mhz_us * 1e12,
+        num_samples=samples,
+        sample_rate_hz=ksps * 1e3,
+        rx_mask=0b1111,
+        chirp_tx_masks=tuple(1 << tx for tx in tx_order),
+        loops_per_frame=loops,
+        frame_period_s=period_ms * 1e-3,
+        source=f"waveform:{name}",
+    )
+
+
+WAVEFORMS: dict[str, RadarConfig] = {
+    "paper": _waveform("paper", 77, 10, 6, 32, 60, 256, 10000, (0, 2, 1), 182, 200),
+    "demo": _waveform("demo", 77, 8, 5, 32, 50, 128, 5000, (0, 2, 1), 128, 100),
+    "2tx-128": _waveform("2tx-128", 77, 10, 6, 50, 21.002, 128, 4000, (0, 2), 255, 100),
+    "3tx-64loops": _waveform("3tx-64loops", 77, 7, 5, 40, 40, 192, 6000, (0, 1, 2), 64, 150),
+}
+"""Built-in waveforms: ``paper`` (3 TX x 4 RX, 256 samples, 182 loops, 5 FPS),
+``demo`` (3 TX, 128 samples, 128 loops, 10 FPS), ``2tx-128`` (the real static capture's
+waveform: TX0/TX2, 128 samples at 4 Msps, 255 loops) and ``3tx-64loops``."""
+
+# (toml key, RadarConfig field, scale from TOML unit to SI)
+_SCALED = (
+    ("start_freq_ghz", "start_freq_hz", 1e9),
+    ("idle_us", "idle_time_s", 1e-6),
+    ("adc_start_us", "adc_start_time_s", 1e-6),
+    ("ramp_end_us", "ramp_end_time_s", 1e-6),
+    ("slope_mhz_per_us", "slope_hz_per_s", 1e12),
+    ("sample_rate_ksps", "sample_rate_hz", 1e3),
+    ("frame_period_ms", "frame_period_s", 1e-3),
+)
+_PLAIN = (
+    ("samples", "num_samples"),
+    ("loops", "loops_per_frame"),
+    ("adc_bits", "adc_bits"),
+    ("iq_swap", "iq_swap"),
+    ("is_complex", "is_complex"),
+    ("rx_gain_db", "rx_gain_db"),
+    ("num_frames", "num_frames"),
+)
+RADAR_KEYS = (
+    "waveform",
+    *tuple(k for k, _, _ in _SCALED),
+    *tuple(k for k, _ in _PLAIN),
+    "tx_order",
+    "rx",
+    "layout",
+)
+
+
+def get_waveform(name: str) -> RadarConfig:
+    """The named waveform of :data:`WAVEFORMS`."""
+    try:
+        return WAVEFORMS[name]
+    except KeyError:
+        raise ConfigError(
+            f"unknown waveform {name!r}: choose one of {', '.join(sorted(WAVEFORMS))}"
+        ) from None
+
+
+def unit_value(value: float, scale: float) -> float | None:
+    """A float ``u`` with ``u * scale == value`` exactly (None when there is none nearby)."""
+    u = value / scale
+    if u * scale == value:
+        return u
+    for direction in (math.inf, -math.inf):
+        c = u
+        for _ in range(4):
+            c = math.nextafter(c, direction)
+            if c * scale == value:
+                return c
+    return None
+
+
+def radar_from_table(table: Mapping[str, Any], where: str = "[radar]") -> RadarConfig:
+    """A :class:`RadarConfig` from a scenario's ``[radar]`` table (see the module doc).
+
+    Keys: ``waveform``, ``start_freq_ghz``, ``idle_us``, ``adc_start_us``,
+    ``ramp_end_us``, ``slope_mhz_per_us``, ``samples``, ``sample_rate_ksps``,
+    ``tx_order`` (TX of each chirp slot, e.g. ``[0, 2, 1]``), ``rx`` (enabled RX, e.g.
+    ``[0, 1, 2, 3]``), ``loops``, ``frame_period_ms``, ``adc_bits``, ``iq_swap``,
+    ``is_complex``, ``layout`` (``2lane``/``4lane``), ``rx_gain_db``, ``num_frames``;
+    or any RadarConfig field name in SI units.
+    """
+    fields: dict[str, Any] = {}
+    if "waveform" in table:
+        base = get_waveform(str(table["waveform"]))
+        fields = {f: getattr(base, f) for f in base.__dataclass_fields__ if f != "source"}
+    si_fields = set(RadarConfig.__dataclass_fields__) - {"source"}
+    scaled = {k: (f, s) for k, f, s in _SCALED}
+    plain = dict(_PLAIN)
+    for key, value in table.items():
+        if key == "waveform":
+            continue
+        if key in scaled:
+            f, s = scaled[key]
+            fields[f] = _number(value, f"{where} {key}") * s
+        elif key in plain:
+            fields[plain[key]] = value
+        elif key == "tx_order":
+            try:
+                fields["chirp_tx_masks"] = tuple(1 << int(tx) for tx in value)
+            except (TypeError, ValueError):
+                raise ConfigError(f"{where} tx_order must be a list of TX indices") from None
+        elif key == "rx":
+            try:
+                fields["rx_mask"] = sum(1 << int(rx) for rx in set(value))
+            except (TypeError, ValueError):
+                raise ConfigError(f"{where} rx must be a list of RX indices") from None
+        elif key == "layout":
+            fields["layout"] = LaneLayout.parse(value)
+        elif key in si_fields:
+            fields[key] = tuple(value) if key == "chirp_tx_masks" else value
+        else:
+            raise ConfigError(
+                f"{where}: unknown key {key!r}; expected one of {', '.join(RADAR_KEYS)}"
+            )
+    missing = [
+        f
+        for f in (
+            "start_freq_hz",
+            "idle_time_s",
+            "adc_start_time_s",
+            "ramp_end_time_s",
+            "slope_hz_per_s",
+            "num_samples",
+            "sample_rate_hz",
+            "rx_mask",
+            "chirp_tx_masks",
+            "loops_per_frame",
+        )
+        if f not in fields
+    ]
+    if missing:
+        names = {f: k for k, f, _ in _SCALED} | {f: k for k, f in _PLAIN}
+        names |= {"rx_mask": "rx", "chirp_tx_masks": "tx_order"}
+        raise ConfigError(
+            f"{where}: missing {', '.join(names.get(m, m) for m in missing)} "
+            "(or give waveform = NAME)"
+        )
+    for name in ("num_samples", "loops_per_frame", "adc_bits", "num_frames"):
+        if name in fields:
+            fields[name] = _integer(fields[name], f"{where} {name}")
+    try:
+        return RadarConfig(source=where, **fields)
+    except TypeError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+
+
+def radar_to_table(config: RadarConfig) -> dict[str, Any]:
+    """The ``[radar]`` table that :func:`radar_from_table` reads back to ``config``."""
+    out: dict[str, Any] = {}
+    for key, f, scale in _SCALED:
+        value = float(getattr(config, f))
+        u = unit_value(value, scale)
+        if u is None:
+            out[f] = value
+        else:
+            out[key] = u
+    out["samples"] = config.num_samples
+    out["tx_order"] = list(config.tx_order)
+    out["rx"] = list(config.rx_indices)
+    out["loops"] = config.loops_per_frame
+    out["num_frames"] = config.num_frames
+    out["adc_bits"] = config.adc_bits
+    out["is_complex"] = config.is_complex
+    out["iq_swap"] = config.iq_swap
+    out["layout"] = config.layout.value
+    out["rx_gain_db"] = float(config.rx_gain_db)
+    return out
+
+
+def _number(value: Any, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(f"{where}: expected a number, got {value!r}")
+    return float(value)
+
+
+def _integer(value: Any, where: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | float) or value != int(value):
+        raise ConfigError(f"{where}: expected an integer, got {value!r}")
+    return int(value)

@@ -1,0 +1,911 @@
+"""Per-frame ego-velocity estimators: the phase method and the Doppler-FFT baselines.
+
+The phase method (``method="phase"``), per frame:
+
+1. range profile from a few loops spread over the frame (windowed, DC-removed range
+   FFT, magnitude averaged over those loops and every virtual channel); near range
+   blanked (``min_range_m``);
+2. the ``peaks`` strongest local maxima (or CA-CFAR detections), refined to a fractional
+   bin;
+3. static-reflector consistency: peaks are matched to tracks of earlier frames within
+   ``gate_bins`` range bins of where the platform's own motion puts them
+   (:class:`mmphase.reflectors.ReflectorTracker`);
+4. for each kept bin, the complex value of every loop and virtual channel (a small
+   ``(sample, bin)`` matrix product instead of a full FFT), its slow-time phase
+   demodulated, combined over channels, unwrapped from the centre in both directions and
+   fitted by a line: radial velocity ``v_r = lambda dphi / (4 pi Tr)`` with ``Tr`` the
+   same-TX repeat period and ``lambda`` the ADC-window-centre wavelength;
+5. angle of arrival from the virtual array after TDM motion compensation (each TX slot
+   ``k`` is rotated back by ``4 pi v_r k Tc / lambda``), forward speed
+   ``v = -v_r / cos(theta)``;
+6. robust fusion: the largest group of mutually consistent reflectors (weighted by how
+   often each track agreed with past consensus, and by closeness to the previous
+   frame's velocity) wins; its members are averaged with inverse-variance weights.
+
+A frame without a usable reflector gets ``velocity_mps = nan`` and a ``status`` saying
+why.
+
+The Doppler baselines (``method="doppler"`` / ``"doppler-interp"``) take the strongest
+range bin, a Doppler FFT over loops summed non-coherently over channels, and the
+velocity of the peak Doppler bin (``doppler``, rectangular window, no interpolation: the
+paper's baseline) or of the parabola-interpolated peak (``doppler-interp``, Hann
+window). Both convert the radial velocity as if the reflector were on boresight
+(``v = -v_r``), which is what the paper's baseline does; ``doppler_angle=True`` applies
+the same TDM-compensated angle correction as the phase method.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from mmphase import dsp
+from mmphase.config import RadarConfig
+from mmphase.errors import CaptureError, ConfigError
+from mmphase.reflectors import ReflectorTracker
+
+__all__ = [
+    "METHODS",
+    "DopplerEstimator",
+    "Estimator",
+    "FrameEstimate",
+    "PhaseEstimator",
+    "ReflectorEstimate",
+    "estimate_capture",
+    "estimate_frames",
+    "fuse_velocities",
+    "make_estimator",
+]
+
+METHODS = ("phase", "doppler", "doppler-interp")
+
+# status strings
+OK = "ok"
+NO_REFLECTORS = "no-reflectors"
+NO_CONSENSUS = "no-consensus"
+BAD_FRAME = "bad-frame"
+
+
+@dataclass
+class ReflectorEstimate:
+    """What one reflector said in one frame.
+
+    Attributes
+    ----------
+    range_m : float
+        Range of the (fractional) peak, m.
+    range_bin : float
+        Fractional range bin.
+    angle_deg : float
+        Azimuth, degrees (positive toward +x of the virtual array), NaN if not estimated.
+    elevation_deg : float
+        Elevation, degrees (0 when the array has no elevation).
+    cos_boresight : float
+        Cosine of the angle between the line of sight and the boresight.
+    radial_velocity_mps : float
+        Radial velocity, m/s (positive: receding).
+    radial_velocity_std_mps : float
+        Standard error of ``radial_velocity_mps``, m/s.
+    velocity_mps : float
+        Forward ego speed this reflector implies, ``-v_r / cos``, m/s.
+    snr_db : float
+        Peak of the range profile over its noise floor, dB.
+    track_id : int
+        Reflector track (-1 if none).
+    consistent : bool
+        The peak continued a track from earlier frames.
+    used : bool
+        The reflector entered the fused velocity.
+    coherence : float
+        Array coherence of the angle fit (1: one point scatterer; lower: several
+        directions share the range bin), NaN when no angle was estimated.
+    """
+
+    range_m: float
+    range_bin: float
+    angle_deg: float
+    elevation_deg: float
+    cos_boresight: float
+    radial_velocity_mps: float
+    radial_velocity_std_mps: float
+    velocity_mps: float
+    snr_db: float
+    track_id: int = -1
+    consistent: bool = False
+    used: bool = False
+    coherence: float = float("nan")
+
+
+@dataclass
+class FrameEstimate:
+    """The estimate of one frame.
+
+    Attributes
+    ----------
+    frame : int
+        Frame index (0-based).
+    time_s : float
+        Frame start, s from the first frame (``frame * frame_period_s``).
+    velocity_mps : float
+        Forward ego speed, m/s; NaN when there is no estimate.
+    velocity_std_mps : float
+        Standard error of ``velocity_mps``, m/s (NaN when none).
+    n_reflectors : int
+        Reflectors fused.
+    status : str
+        ``"ok"`` or the reason there is no estimate (``"no-reflectors"``,
+        ``"no-consensus"``, ``"bad-frame"``).
+    reflectors : list of ReflectorEstimate
+        Per-reflector details.
+    method : str
+    """
+
+    frame: int
+    time_s: float
+    velocity_mps: float
+    velocity_std_mps: float
+    n_reflectors: int
+    status: str
+    reflectors: list[ReflectorEstimate] = field(default_factory=list)
+    method: str = "phase"
+
+    def row(self) -> dict[str, Any]:
+        """The CSV row: ``frame,time_s,velocity_mps,velocity_std_mps,n_reflectors,status``."""
+        return {
+            "frame": self.frame,
+            "time_s": self.time_s,
+            "velocity_mps": self.velocity_mps,
+            "velocity_std_mps": self.velocity_std_mps,
+            "n_reflectors": self.n_reflectors,
+            "status": self.status,
+        }
+
+
+# ====================================================================== front end
+class FrontEnd:
+    """Range profile and per-bin slow-time samples of one frame, from a complex cube or
+    straight from the raw int16 values (no full decode, no full FFT).
+
+    Parameters
+    ----------
+    config : RadarConfig
+    window_kind : str
+        Range window.
+    remove_dc : bool
+        Remove each chirp's mean.
+    profile_loops : int
+        Loops (spread evenly over the frame) whose range FFT makes the profile.
+    workers : int, optional
+        Threads for the profile FFT.
+    """
+
+    def __init__(
+        self,
+        config: RadarConfig,
+        *,
+        window_kind: str = "hann",
+        remove_dc: bool = True,
+        profile_loops: int = 32,
+        workers: int | None = None,
+    ) -> None:
+        self.config = config
+        self.window_kind = window_kind
+        self.remove_dc = remove_dc
+        n_loop = config.loops_per_frame
+        k = max(1, min(int(profile_loops), n_loop))
+        self.profile_idx = np.unique(np.round(np.linspace(0, n_loop - 1, k)).astype(int))
+        self.workers = workers
+        self._sub_config = config.replace(loops_per_frame=len(self.profile_idx))
+        self._raw_map = _chirp_raw_map(config)
+        self._slot_of_tx = np.asarray(config.tx_slots)
+
+    # --------------------------------------------------------------- cube path
+    def profile(self, cube: np.ndarray) -> np.ndarray:
+        """Magnitude range profile, shape ``(range_bin,)``, from the profile loops."""
+        return self._profile_of(cube[self.profile_idx])
+
+    def _profile_of(self, loops: np.ndarray) -> np.ndarray:
+        spec = dsp.range_fft(
+            loops,
+            window_kind=self.window_kind,
+            remove_dc=self.remove_dc,
+            workers=self.workers,
+        )
+        return dsp.range_profile(spec)
+
+    def bins(self, cube: np.ndarray, bins: np.ndarray) -> np.ndarray:
+        """Complex value at fractional ``bins`` of every chirp: ``(loop, tx, rx, k)``."""
+        m = dsp.dft_matrix(
+            self.config.num_samples, bins, window_kind=self.window_kind, remove_dc=self.remove_dc
+        )
+        return dsp.dft_at_bins(cube, m)
+
+    # --------------------------------------------------------------- raw path
+    def profile_raw(self, values: np.ndarray) -> np.ndarray:
+        """As :meth:`profile`, from the raw int16 values of the frame."""
+        from mmphase.capture import decode_frame
+
+        per_loop = self.config.frame_values // self.config.loops_per_frame
+        sub = np.asarray(values).reshape(self.config.loops_per_frame, per_loop)[self.profile_idx]
+        return self._profile_of(decode_frame(sub.reshape(-1), self._sub_config))
+
+    def bins_raw(self, values: np.ndarray, bins: np.ndarray) -> np.ndarray:
+        """As :meth:`bins`, from the raw int16 values (a real matrix product)."""
+        cfg = self.config
+        if self._raw_map is None:
+            from mmphase.capture import decode_frame
+
+            return self.bins(decode_frame(values, cfg), bins)
+        sample_of, imag_of, n_block = self._raw_map
+        m = dsp.dft_matrix(
+            cfg.num_samples, bins, window_kind=self.window_kind, remove_dc=self.remove_dc
+        )
+        # complex coefficient of each raw value of one RX block: 1 or 1j times the DFT row
+        mc = m[sample_of] * np.where(imag_of, 1j, 1.0)[:, None].astype(np.complex64)
+        mr = np.concatenate((mc.real, mc.imag), axis=1).astype(np.float32)  # (block, 2k)
+        raw = np.asarray(values).reshape(-1, n_block)
+        out = raw.astype(np.float32) @ mr  # (loop*slot*rx, 2k)
+        k = m.shape[1]
+        z = (out[:, :k] + 1j * out[:, k:]).astype(np.complex64)
+        z = z.reshape(cfg.loops_per_frame, cfg.chirps_per_loop, cfg.n_rx, k)
+        if tuple(self._slot_of_tx) != tuple(range(cfg.n_tx)):
+            z = z[:, self._slot_of_tx]
+        return z
+
+
+def _chirp_raw_map(config: RadarConfig) -> tuple[np.ndarray, np.ndarray, int] | None:
+    """How the raw int16 values of one RX block map to complex samples.
+
+    Decodes one chirp whose raw values are their own positions (1, 2, 3, ...) with
+    :func:`mmphase.capture.decode_frame`. When every RX occupies its own contiguous block
+    of values with the same pattern (the 2-lane layouts), returns
+    ``(sample_of, imag_of, block_len)``: raw value ``q`` of a block is the real
+    (``imag_of[q]`` False) or imaginary part of sample ``sample_of[q]``. Returns None
+    for other layouts (the estimator then decodes the cube).
+    """
+    from mmphase.capture import decode_frame
+
+    one = config.replace(loops_per_frame=1, chirp_tx_masks=(1,))
+    v = one.frame_values
+    if v >= 32767:
+        return None
+    n_rx, n = config.n_rx, config.num_samples
+    dec = decode_frame(np.arange(1, v + 1, dtype=np.int16), one).reshape(n_rx, n)
+    re = np.rint(dec.real).astype(np.intp) - 1
+    im = np.rint(dec.imag).astype(np.intp) - 1
+    owner = np.concatenate((re.reshape(-1), im.reshape(-1)))
+    if not np.array_equal(np.sort(owner), np.arange(v)):
+        return None
+    sample_of = np.empty(v, dtype=np.intp)
+    imag_of = np.empty(v, dtype=bool)
+    rx_of = np.empty(v, dtype=np.intp)
+    rr, ss = np.meshgrid(np.arange(n_rx), np.arange(n), indexing="ij")
+    for part, flag in ((re, False), (im, True)):
+        sample_of[part.reshape(-1)] = ss.reshape(-1)
+        rx_of[part.reshape(-1)] = rr.reshape(-1)
+        imag_of[part.reshape(-1)] = flag
+    block = v // n_rx
+    if not np.array_equal(rx_of, np.arange(v) // block):
+        return None
+    s0, i0 = sample_of[:block], imag_of[:block]
+    for r in range(1, n_rx):
+        if not (
+            np.array_equal(sample_of[r * block : (r + 1) * block], s0)
+            and np.array_equal(imag_of[r * block : (r + 1) * block], i0)
+        ):
+            return None
+    return s0, i0, block
+
+
+# ====================================================================== fusion
+def fuse_velocities(
+    v: np.ndarray,
+    sigma: np.ndarray,
+    *,
+    prior_weight: np.ndarray | None = None,
+    stationary: np.ndarray | None = None,
+    previous: float | None = None,
+    previous_gate_mps: float = 0.1,
+    previous_bonus: float = 0.3,
+    abs_tol_mps: float = 0.003,
+    rel_tol: float = 0.01,
+    k_sigma: float = 4.0,
+) -> tuple[float, float, np.ndarray]:
+    """Robust consensus of per-reflector forward velocities.
+
+    Every reflector proposes its velocity; the proposal whose neighbourhood
+    (``|v_j - v_i| <= tol``) carries the most weight wins. A reflector's weight is
+    ``0.5 + 0.5 * prior_weight`` (its track's past agreement with the consensus), halved
+    when it is ``stationary`` (zero radial velocity: a return that may ride on the
+    platform; when every reflector is stationary they are all halved alike, so a platform
+    at rest still gets its zero). A proposal near the previous frame's velocity gets a
+    small bonus (less than one reflector), and near-ties go to the smaller scatter. The
+    winner's neighbours are then averaged with inverse-variance weights, re-centred and
+    averaged again.
+
+    Parameters
+    ----------
+    v, sigma : ndarray, shape ``(k,)``
+        Velocities and their standard errors, m/s.
+    prior_weight : ndarray, shape ``(k,)``, optional
+        Trust in each reflector (0..1), e.g. a track's past agreement; default 1.
+    stationary : ndarray of bool, shape ``(k,)``, optional
+        Reflectors whose radial velocity is indistinguishable from zero.
+    previous : float, optional
+        Fused velocity of the previous frame, m/s.
+    previous_gate_mps, previous_bonus : float
+        Proposals within the gate of ``previous`` get the bonus (in reflector weights).
+    abs_tol_mps, rel_tol, k_sigma : float
+        Tolerance ``max(k_sigma * sqrt(s_i^2 + s_j^2), abs_tol + rel_tol |v|)``.
+
+    Returns
+    -------
+    velocity : float
+        Fused velocity (NaN when ``v`` is empty).
+    std : float
+        Standard error: the larger of the inverse-variance error and the scatter of the
+        inliers divided by ``sqrt(n)``.
+    inlier : ndarray of bool, shape ``(k,)``
+
+    Examples
+    --------
+    >>> v, s, inl = fuse_velocities([0.30, 0.301, 0.299, 1.4, 0.0], [1e-3] * 5)
+    >>> round(v, 4), inl.tolist()
+    (0.3, [True, True, True, False, False])
+    """
+    v = np.asarray(v, dtype=np.float64)
+    s = np.maximum(np.asarray(sigma, dtype=np.float64), 1e-6)
+    k = v.size
+    if k == 0:
+        return float("nan"), float("nan"), np.zeros(0, dtype=bool)
+    q = np.ones(k) if prior_weight is None else np.asarray(prior_weight, dtype=np.float64)
+    q = 0.5 + 0.5 * np.clip(q, 0.0, 1.0)
+    if stationary is not None:
+        q = np.where(np.asarray(stationary, dtype=bool), 0.5 * q, q)
+
+    def tolerance(center: float, si: np.ndarray, sj: np.ndarray) -> np.ndarray:
+        return np.maximum(k_sigma * np.sqrt(si**2 + sj**2), abs_tol_mps + rel_tol * abs(center))
+
+    tol = tolerance(float(np.median(v)), s[:, None], s[None, :])
+    close = np.abs(v[:, None] - v[None, :]) <= tol
+    support = close.astype(float) @ q
+    if previous is not None and np.isfinite(previous):
+        support = support + previous_bonus * (np.abs(v - previous) <= previous_gate_mps)
+    # near-ties: the neighbourhood with the smaller scatter wins
+    spread = (close * s[None, :]).sum(axis=1) / np.maximum(close.sum(axis=1), 1)
+    best = int(np.argmax(support - 1e-3 * spread / spread.max()))
+    inlier = close[best].copy()
+    center = float(v[best])
+    for _ in range(3):
+        w = q * inlier / s**2
+        if w.sum() <= 0:
+            break
+        center = float((w * v).sum() / w.sum())
+        inlier = np.abs(v - center) <= tolerance(center, s, np.median(s[inlier]))
+        if not inlier.any():
+            inlier[best] = True
+    w = inlier / s**2
+    internal = 1.0 / math.sqrt(w.sum())
+    n = int(inlier.sum())
+    center = float((w * v).sum() / w.sum())
+    if n > 1:
+        wn = w / w.sum()
+        scatter = math.sqrt(float((wn * (v - center) ** 2).sum()) * n / (n - 1) / n)
+    else:
+        scatter = 0.0
+    return center, max(internal, scatter), inlier
+
+
+# ====================================================================== estimators
+class Estimator:
+    """Base class: ``process(cube, frame_index)`` -> :class:`FrameEstimate`.
+
+    Parameters
+    ----------
+    config : RadarConfig
+    min_range_m : float
+        Near range blanked (leakage, the platform itself), m.
+    max_range_m : float, optional
+        Far limit, m (default: 95 % of the IF bandwidth's range).
+    window : str
+        Range window.
+    profile_loops : int
+        Loops used for the range profile.
+    min_snr_db : float
+        Peaks below this SNR over the profile's noise floor are ignored, dB.
+    workers : int, optional
+        FFT threads.
+    """
+
+    method = "base"
+
+    def __init__(
+        self,
+        config: RadarConfig,
+        *,
+        min_range_m: float = 0.5,
+        max_range_m: float | None = None,
+        window: str = "hann",
+        profile_loops: int = 32,
+        min_snr_db: float = 5.0,
+        workers: int | None = None,
+    ) -> None:
+        if not config.is_complex:
+            raise ConfigError(
+                f"{config.source}: real-only ADC output: the phase and Doppler methods need "
+                "complex (I/Q) samples (adcCfg ... 1)"
+            )
+        if config.loops_per_frame < 3:
+            raise ConfigError(
+                f"{config.source}: {config.loops_per_frame} loops per frame; velocity "
+                "estimation needs at least 3"
+            )
+        self.config = config
+        self.front = FrontEnd(
+            config, window_kind=window, profile_loops=profile_loops, workers=workers
+        )
+        self.bin_m = config.range_resolution_m
+        self.min_bin = max(1, math.ceil(min_range_m / self.bin_m))
+        top = config.max_range_m * 0.95 if max_range_m is None else max_range_m
+        self.max_bin = min(config.n_range_bins - 1, int(top / self.bin_m))
+        if self.max_bin <= self.min_bin:
+            raise ConfigError(
+                f"range gate {min_range_m} m .. {top:.2f} m holds no range bin "
+                f"(bin {self.bin_m:.4f} m)"
+            )
+        self.min_snr_db = float(min_snr_db)
+        self.lam = config.wavelength_m
+        self.tr = config.chirp_repeat_s
+        self.positions = config.virtual_positions.reshape(-1, 2)
+        self._angles: dict[bool, dsp.AngleEstimator] = {}
+        # time of each (loop, channel) sample in units of Tr
+        frac = np.asarray(config.tx_slots, dtype=np.float64) / config.chirps_per_loop
+        chan_t = np.repeat(frac, config.n_rx)
+        self.times = np.arange(config.loops_per_frame)[:, None] + chan_t[None, :]
+
+    # ---------------------------------------------------------------- API
+    def process(self, cube: np.ndarray, frame_index: int) -> FrameEstimate:
+        """Estimate one frame from its complex cube ``(loop, tx, rx, sample)``."""
+        cube = np.asarray(cube)
+        if cube.shape != self.config.cube_shape:
+            raise CaptureError(
+                f"frame {frame_index}: cube shape {cube.shape} does not match the config's "
+                f"{self.config.cube_shape} (loop, tx, rx, sample)"
+            )
+        profile = self.front.profile(cube)
+        return self._estimate(profile, lambda b: self.front.bins(cube, b), frame_index)
+
+    def process_raw(self, values: np.ndarray, frame_index: int) -> FrameEstimate:
+        """Estimate one frame from its raw int16 values (``config.frame_values``)."""
+        v = np.asarray(values).reshape(-1)
+        if v.size != self.config.frame_values:
+            raise CaptureError(
+                f"frame {frame_index}: {v.size} int16 values, a frame of "
+                f"{self.config.source} has {self.config.frame_values}"
+            )
+        profile = self.front.profile_raw(v)
+        return self._estimate(profile, lambda b: self.front.bins_raw(v, b), frame_index)
+
+    def reset(self) -> None:
+        """Forget the state carried across frames."""
+
+    # ---------------------------------------------------------------- helpers
+    def _angle(self, a: np.ndarray, elevation: bool = True) -> tuple[float, float, float]:
+        """(azimuth deg, elevation deg, cos off boresight) of a channel vector; the fit's
+        coherence is left in ``self._coherence``."""
+        est = self._angles.get(elevation)
+        if est is None:
+            est = self._angles[elevation] = dsp.AngleEstimator(self.positions, elevation=elevation)
+        u, w, cos_b = est.estimate(a)
+        self._coherence = est.last_coherence
+        cos_el = max(math.sqrt(max(1 - w * w, 0.0)), 1e-9)
+        az = math.degrees(math.asin(max(-1.0, min(1.0, u / cos_el))))
+        el = math.degrees(math.asin(max(-1.0, min(1.0, w))))
+        return az, el, cos_b
+
+    def _time(self, frame_index: int) -> float:
+        return frame_index * self.config.frame_period_s
+
+    def _empty(self, frame_index: int, status: str, refl=None) -> FrameEstimate:
+        return FrameEstimate(
+            frame_index,
+            self._time(frame_index),
+            float("nan"),
+            float("nan"),
+            0,
+            status,
+            refl or [],
+            self.method,
+        )
+
+    def _snr_db(self, profile: np.ndarray, bins: np.ndarray) -> tuple[np.ndarray, float]:
+        floor = dsp.noise_floor(profile, self.min_bin, self.max_bin + 1)
+        floor = max(floor, 1e-12)
+        return 20 * np.log10(np.maximum(profile[bins], 1e-30) / floor), floor
+
+    def _estimate(self, profile, get_bins, frame_index) -> FrameEstimate:  # pragma: no cover
+        raise NotImplementedError
+
+
+class PhaseEstimator(Estimator):
+    """The phase method (see the module docstring).
+
+    Parameters
+    ----------
+    config : RadarConfig
+    peaks : int
+        Candidate reflectors per frame (strongest local maxima).
+    detector : {"peaks", "cfar"}
+        Candidates from local maxima, or CA-CFAR detections (strongest ``peaks`` of them).
+    gate_bins : float
+        Static-reflector consistency gate, range bins.
+    max_angle_deg : float
+        Reflectors further off boresight than this are not used.
+    angle : bool
+        Convert radial to forward speed with the angle of arrival (False: boresight).
+    elevation : bool
+        Estimate elevation too when the array has elevated channels.
+    min_separation_bins : int
+        Peaks at least this far apart.
+    fusion : dict, optional
+        Keyword arguments of :func:`fuse_velocities`.
+    keep_phase : bool
+        Keep the unwrapped slow-time phase of each reflector (``reflector_phases``) for
+        plotting.
+    **kwargs
+        Options of :class:`Estimator`.
+    """
+
+    method = "phase"
+
+    def __init__(
+        self,
+        config: RadarConfig,
+        *,
+        peaks: int = 5,
+        detector: str = "peaks",
+        gate_bins: float = 3.0,
+        max_angle_deg: float = 60.0,
+        angle: bool = True,
+        elevation: bool = True,
+        min_separation_bins: int = 2,
+        fusion: dict[str, Any] | None = None,
+        keep_phase: bool = False,
+        **kwargs: Any,
+    ) -> None:
+        super().__init__(config, **kwargs)
+        if detector not in ("peaks", "cfar"):
+            raise ConfigError(f"unknown detector {detector!r}: use peaks or cfar")
+        self.n_peaks = int(peaks)
+        self.detector = detector
+        self.use_angle = angle
+        self.elevation = elevation
+        self.min_cos = math.cos(math.radians(max_angle_deg))
+        self.min_separation = int(min_separation_bins)
+        self.fusion = dict(fusion or {})
+        self.keep_phase = keep_phase
+        self.stationary_mps = 1e-3
+        self.incoherence_scale = 0.2
+        self.reflector_phases: list[np.ndarray] = []
+        self.tracker = ReflectorTracker(self.bin_m, gate_bins=gate_bins)
+        self.previous: float | None = None
+        self._previous_frame = -1
+
+    def reset(self) -> None:
+        self.tracker.reset()
+        self.previous = None
+        self._previous_frame = -1
+
+    def _candidates(self, profile: np.ndarray, floor: float) -> np.ndarray:
+        thr = floor * 10 ** (self.min_snr_db / 20)
+        if self.detector == "cfar":
+            det = dsp.ca_cfar(profile**2)
+            det[: self.min_bin] = False
+            det[self.max_bin + 1 :] = False
+            masked = np.where(det, profile, 0.0)
+            return dsp.local_maxima(
+                masked,
+                self.n_peaks,
+                lo=self.min_bin,
+                hi=self.max_bin + 1,
+                min_separation=self.min_separation,
+                threshold=thr,
+            )
+        return dsp.local_maxima(
+            profile,
+            self.n_peaks,
+            lo=self.min_bin,
+            hi=self.max_bin + 1,
+            min_separation=self.min_separation,
+            threshold=thr,
+        )
+
+    def _estimate(self, profile, get_bins, frame_index) -> FrameEstimate:
+        time_s = self._time(frame_index)
+        if not np.all(np.isfinite(profile)):
+            return self._empty(frame_index, BAD_FRAME)
+        floor = max(dsp.noise_floor(profile, self.min_bin, self.max_bin + 1), 1e-12)
+        peaks = self._candidates(profile, floor)
+        if peaks.size == 0:
+            self.tracker.update(
+                self.tracker.associate(np.zeros(0), time_s),
+                np.zeros(0),
+                time_s,
+                np.zeros(0),
+                np.zeros(0),
+                None,
+            )
+            return self._empty(frame_index, NO_REFLECTORS)
+        fbins = np.array([dsp.refine_peak(profile, int(b)) for b in peaks])
+        snr = 20 * np.log10(np.maximum(profile[peaks], 1e-30) / floor)
+        z = get_bins(fbins)  # (loop, tx, rx, k)
+        n_loop = z.shape[0]
+        zk = z.reshape(n_loop, -1, z.shape[-1])
+        scale = self.lam / (4 * math.pi * self.tr)
+        refl: list[ReflectorEstimate] = []
+        self.reflector_phases = []
+        ranges = fbins * self.bin_m
+        step0 = dsp.coherent_phase_step(zk)
+        steps, steps_std, avec, phases = dsp.fit_phase_slope(zk, self.times, step0)
+        if self.keep_phase:
+            self.reflector_phases = [phases[:, i] for i in range(fbins.size)]
+        for i in range(fbins.size):
+            a = avec[:, i]
+            vr = float(steps[i]) * scale
+            vr_std = float(steps_std[i]) * scale
+            if self.use_angle:
+                az, el, cos_b = self._angle(a, self.elevation)
+                coh = self._coherence
+            else:
+                az, el, cos_b, coh = 0.0, 0.0, 1.0, float("nan")
+            fwd = -vr / cos_b if cos_b > 1e-6 else float("nan")
+            refl.append(
+                ReflectorEstimate(
+                    range_m=float(ranges[i]),
+                    range_bin=float(fbins[i]),
+                    angle_deg=az,
+                    elevation_deg=el,
+                    cos_boresight=cos_b,
+                    radial_velocity_mps=float(vr),
+                    radial_velocity_std_mps=float(vr_std),
+                    velocity_mps=float(fwd),
+                    snr_db=float(snr[i]),
+                    coherence=coh,
+                )
+            )
+        prev = self.previous if frame_index - self._previous_frame <= 5 else None
+        assoc = self.tracker.associate(ranges, time_s, prev)
+        v = np.array([r.velocity_mps for r in refl])
+        # a range bin shared by scatterers in several directions (low array coherence)
+        # has a biased angle: its forward speed gets an uncertainty that grows with the
+        # incoherence, and less say in the consensus
+        coh = np.array([1.0 if not np.isfinite(r.coherence) else r.coherence for r in refl])
+        sig = np.array([r.radial_velocity_std_mps / max(r.cos_boresight, 1e-6) for r in refl])
+        sig = np.hypot(sig, self.incoherence_scale * np.abs(v) * (1.0 - np.clip(coh, 0, 1)))
+        cosb = np.array([r.cos_boresight for r in refl])
+        for r, tid, c in zip(refl, assoc.track_ids, assoc.consistent, strict=True):
+            r.track_id, r.consistent = int(tid), bool(c)
+        eligible = np.isfinite(v) & np.isfinite(sig) & (cosb >= self.min_cos)
+        consistent = eligible & assoc.consistent
+        pool = consistent if consistent.sum() >= 2 else eligible
+        status = OK
+        velocity = std = float("nan")
+        n_used = 0
+        inlier_all = None
+        if pool.any():
+            idx = np.flatnonzero(pool)
+            vr_arr = np.array([r.radial_velocity_mps for r in refl])[idx]
+            vr_sig = np.array([r.radial_velocity_std_mps for r in refl])[idx]
+            still = np.abs(vr_arr) <= np.maximum(4 * vr_sig, self.stationary_mps)
+            velocity, std, inl = fuse_velocities(
+                v[idx],
+                sig[idx],
+                prior_weight=assoc.agreement[idx] * coh[idx] ** 2,
+                stationary=still,
+                previous=prev,
+                **self.fusion,
+            )
+            n_used = int(inl.sum())
+            inlier_all = np.zeros(v.size, dtype=bool)
+            inlier_all[idx[inl]] = True
+            for j in idx[inl]:
+                refl[j].used = True
+            self.previous = velocity
+            self._previous_frame = frame_index
+        else:
+            status = NO_REFLECTORS
+        vr_all = np.array([r.radial_velocity_mps for r in refl])
+        self.tracker.update(
+            assoc, ranges, time_s, vr_all, cosb, None if inlier_all is None else inlier_all
+        )
+        return FrameEstimate(frame_index, time_s, velocity, std, n_used, status, refl, self.method)
+
+
+class DopplerEstimator(Estimator):
+    """Doppler-FFT baseline at the strongest range bin.
+
+    Parameters
+    ----------
+    config : RadarConfig
+    interpolate : bool
+        Sub-bin parabolic interpolation of the Doppler peak (Hann window); False is the
+        paper's baseline (rectangular window, peak bin).
+    doppler_angle : bool
+        Convert with the angle of arrival like the phase method; default False (the
+        paper's boresight conversion ``v = -v_r``).
+    **kwargs
+        Options of :class:`Estimator`.
+    """
+
+    def __init__(
+        self,
+        config: RadarConfig,
+        *,
+        interpolate: bool = False,
+        doppler_angle: bool = False,
+        **kwargs: Any,
+    ) -> None:
+        kwargs = {k: kw for k, kw in kwargs.items() if k in _BASE_OPTIONS}
+        super().__init__(config, **kwargs)
+        self.interpolate = interpolate
+        self.doppler_angle = doppler_angle
+        self.method = "doppler-interp" if interpolate else "doppler"
+
+    def _estimate(self, profile, get_bins, frame_index) -> FrameEstimate:
+        if not np.all(np.isfinite(profile)):
+            return self._empty(frame_index, BAD_FRAME)
+        lo, hi = self.min_bin, self.max_bin + 1
+        b = lo + int(np.argmax(profile[lo:hi]))
+        snr, _ = self._snr_db(profile, np.array([b]))
+        rng = b * self.bin_m
+        if snr[0] < self.min_snr_db:
+            return self._empty(frame_index, NO_REFLECTORS)
+        z = get_bins(np.array([float(b)]))[..., 0]
+        zc = z.reshape(z.shape[0], -1)
+        spec = dsp.doppler_spectrum(zc, window_kind="hann" if self.interpolate else "rect")
+        k = dsp.doppler_peak(spec, interpolate=self.interpolate)
+        vr = k * self.lam / (2 * zc.shape[0] * self.tr)
+        cos_b, az, el = 1.0, 0.0, 0.0
+        if self.doppler_angle:
+            step = 4 * math.pi * vr * self.tr / self.lam
+            a = (zc * np.exp(-1j * step * self.times)).mean(axis=0)
+            az, el, cos_b = self._angle(a)
+        fwd = -vr / max(cos_b, 1e-6)
+        res = self.lam / (2 * zc.shape[0] * self.tr)
+        refl = ReflectorEstimate(
+            rng,
+            float(b),
+            az,
+            el,
+            cos_b,
+            float(vr),
+            res / math.sqrt(12),
+            float(fwd),
+            float(snr[0]),
+            used=True,
+        )
+        return FrameEstimate(
+            frame_index,
+            self._time(frame_index),
+            float(fwd),
+            res / math.sqrt(12) / cos_b,
+            1,
+            OK,
+            [refl],
+            self.method,
+        )
+
+
+_BASE_OPTIONS = {"min_range_m", "max_range_m", "window", "profile_loops", "min_snr_db", "workers"}
+
+
+def make_estimator(config: RadarConfig, method: str = "phase", **options: Any) -> Estimator:
+    """A per-frame estimator carrying state across frames.
+
+    Parameters
+    ----------
+    config : RadarConfig
+    method : {"phase", "doppler", "doppler-interp"}
+    **options
+        Options of :class:`PhaseEstimator` / :class:`DopplerEstimator` (those that do not
+        apply to the chosen method are ignored by the Doppler baselines).
+
+    Returns
+    -------
+    Estimator
+        ``.process(cube, frame_index)`` and ``.process_raw(values, frame_index)`` return a
+        :class:`FrameEstimate`.
+
+    Examples
+    --------
+    >>> from mmphase.config import parse_sdk_cfg
+    >>> cfg = parse_sdk_cfg('''
+    ... channelCfg 15 5 0
+    ... adcCfg 2 1
+    ... profileCfg 0 77 10 6 50 0 0 21.002 1 128 4000 0 0 30
+    ... chirpCfg 0 0 0 0 0 0 0 1
+    ... chirpCfg 1 1 0 0 0 0 0 4
+    ... frameCfg 0 1 64 4 100 1 0
+    ... ''')
+    >>> est = make_estimator(cfg, "phase", peaks=3)
+    >>> est.method
+    'phase'
+    """
+    if method == "phase":
+        return PhaseEstimator(config, **options)
+    if method in ("doppler", "doppler-interp"):
+        return DopplerEstimator(config, interpolate=method == "doppler-interp", **options)
+    raise ConfigError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+
+
+def estimate_frames(
+    frames: Iterable[np.ndarray],
+    config: RadarConfig,
+    method: str = "phase",
+    *,
+    start: int = 0,
+    **options: Any,
+) -> Iterator[FrameEstimate]:
+    """Estimate a sequence of complex cubes (frame indices from ``start``)."""
+    est = make_estimator(config, method, **options)
+    for i, cube in enumerate(frames, start):
+        yield est.process(cube, i)
+
+
+def estimate_capture(
+    capture: Any,
+    config: RadarConfig | None = None,
+    method: str = "phase",
+    *,
+    progress: bool = False,
+    start: int = 0,
+    stop: int | None = None,
+    estimator: Estimator | None = None,
+    **options: Any,
+) -> Iterator[FrameEstimate]:
+    """Estimate every frame of a capture, streaming (memory independent of its length).
+
+    Parameters
+    ----------
+    capture : Capture
+        From :func:`mmphase.capture.open_capture` (``raw_frame(i)`` is used when present,
+        else ``frame(i)``).
+    config : RadarConfig, optional
+        Default ``capture.config``.
+    method : str
+        ``phase``, ``doppler`` or ``doppler-interp``.
+    progress : bool
+        Progress bar on stderr (quiet when not a terminal).
+    start, stop : int
+        Frame range.
+    estimator : Estimator, optional
+        Use this estimator instead of making one.
+    **options
+        Options of :func:`make_estimator`.
+
+    Yields
+    ------
+    FrameEstimate
+    """
+    config = config if config is not None else capture.config
+    est = estimator if estimator is not None else make_estimator(config, method, **options)
+    n = len(capture)
+    stop = n if stop is None else min(stop, n)
+    indices = range(max(start, 0), stop)
+    if progress:
+        from tqdm import tqdm
+
+        indices = tqdm(
+            indices, file=sys.stderr, disable=None, unit="frame", desc=f"estimate ({est.method})"
+        )
+    raw = hasattr(capture, "raw_frame")
+    for i in indices:
+        if raw:
+            yield est.process_raw(capture.raw_frame(i), i)
+        else:
+            yield est.process(capture.frame(i), i)

@@ -1,0 +1,68 @@
+"""The demo end to end: simulate, estimate, IMU, truth with alignment, metrics, report."""
+
+from __future__ import annotations
+
+import json
+import time
+
+import pytest
+
+from mmphase.cli import main
+from mmphase.demo import headline, run_demo
+
+FIGURES = ("error_boxplot", "velocity_timeseries", "error_vs_speed", "error_cdf")
+
+
+def check_outputs(out, metrics, summary):
+    report = (out / "report.md").read_text()
+    assert "Simulated data" in report
+    for name in ("phase", "doppler", "doppler-interp", "imu"):
+        assert f"| {name} |" in report
+        assert (out / "estimates" / f"{name}.csv").is_file()
+        assert metrics["estimates"][name]["n_frames"] >= 0.9 * summary["frames"]
+    for fig in FIGURES:
+        png = out / f"{fig}.png"
+        assert png.read_bytes()[:4] == b"\x89PNG" and png.stat().st_size > 10_000
+        assert f"({fig}.png)" in report
+    on_disk = json.loads((out / "metrics.json").read_text())
+    assert on_disk["estimate"] == "phase"
+    assert set(on_disk["estimates"]) == {"phase", "doppler", "doppler-interp", "imu"}
+    assert (out / "vs-groundtruth" / "metrics.json").is_file()
+    assert json.loads((out / "demo.json").read_text())["frames"] == summary["frames"]
+
+
+def test_quick_demo(tmp_path):
+    """Plausible numbers: the phase method beats the Doppler baseline by far (its error is
+    a fraction of the 84 mm/s Doppler resolution, the Doppler one ~ resolution / 4), the
+    truth's clock offset is recovered, and the Vicon truth agrees with the exact one to
+    the size of the simulated vibration (0.03 mm at 12 Hz, +-2.3 mm/s)."""
+    out = tmp_path / "demo"
+    result = run_demo(out, quick=True, progress=False, log=lambda _msg: None)
+    m = result.metrics["estimates"]
+    check_outputs(out, result.metrics, result.summary)
+    assert m["phase"]["mae_mps"] < m["doppler"]["mae_mps"] / 5
+    assert m["phase"]["mae_mps"] < 0.005
+    assert result.metrics_groundtruth["estimates"]["phase"]["mae_mps"] < 0.002
+    assert m["doppler"]["mae_mps"] > 0.01
+    assert abs(result.summary["time_offset_error_s"]) < 0.01  # a 20th of a frame
+    assert result.summary["vicon_truth_mae_vs_groundtruth_mps"] < 0.003
+    text = headline(result)
+    assert "phase" in text and "offset found" in text
+
+
+@pytest.mark.slow
+def test_full_demo_cli(tmp_path, capsys):
+    """``mmphase demo DIR``: the README's first command, in about a minute or less."""
+    out = tmp_path / "demo"
+    t0 = time.perf_counter()
+    assert main(["demo", str(out)]) == 0
+    elapsed = time.perf_counter() - t0
+    printed = capsys.readouterr().out
+    assert "report:" in printed and "phase" in printed
+    metrics = json.loads((out / "metrics.json").read_text())
+    summary = json.loads((out / "demo.json").read_text())
+    check_outputs(out, metrics, summary)
+    m = metrics["estimates"]
+    assert m["phase"]["mae_mps"] < m["doppler-interp"]["mae_mps"] < m["doppler"]["mae_mps"]
+    assert abs(summary["time_offset_error_s"]) < 0.005
+    assert elapsed < 120
