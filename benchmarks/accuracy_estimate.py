@@ -148,9 +148,12 @@ def scenes(fast: bool = True) -> list[Scene]:
             0.003,
         )
     )
-    cfg = waveform("3tx-128-64" if fast else "demo")
-    dur = n * cfg.frame_period_s
-    oblique = _room([1.8, 2.6, 3.4, 4.3, 5.2], [17, -22, 28, -33, 20], [1.0, 1.0, 1.3, 1.5, 1.8])
+    # far reflectors (12-18 m), so that the angles stay within 15-35 degrees while the
+    # platform covers ~5 m
+    cfg = waveform("3tx-64loops")
+    n_obl = 8 if fast else 20
+    dur = n_obl * cfg.frame_period_s
+    oblique = _room([15.0, 16.0, 13.0, 17.5, 14.0], [17, -22, 20, -18, 24], [8, 8, 6, 10, 7])
     out.append(
         Scene(
             "oblique",
@@ -158,8 +161,8 @@ def scenes(fast: bool = True) -> list[Scene]:
                 cfg,
                 oblique,
                 speed=SpeedProfile.ramp(1.2, 2.0, dur),
-                snr_db=25,
-                frames=n,
+                snr_db=30,
+                frames=n_obl,
                 name="oblique",
             ),
             0.020,
@@ -203,6 +206,12 @@ def run_scene(scene: Scene, methods=METHODS, **options) -> dict[str, dict[str, f
     frames = sc.frames
     truth = synth.frame_velocity(np.arange(frames))
     ests = {m: make_estimator(sc.config, m, **options) for m in methods}
+    if "doppler-interp" in methods:
+        # the interpolated baseline with the phase method's angle correction, for honesty
+        ests["doppler-interp+angle"] = make_estimator(
+            sc.config, "doppler-interp", doppler_angle=True, **options
+        )
+    methods = tuple(ests)
     errs = {m: [] for m in methods}
     secs = dict.fromkeys(methods, 0.0)
     for f in range(frames):
@@ -238,24 +247,53 @@ def run_real_static(method: str = "phase", **options) -> np.ndarray | None:
         return np.array([e.velocity_mps for e in estimate_capture(cap, cfg, method, **options)])
 
 
+def builtin_table() -> int:
+    """MAE of each method on every built-in scenario of :mod:`mmphase.sim`."""
+    from mmphase.sim import get_scenario, list_scenarios
+
+    print(
+        "| scenario | waveform | frames | phase MAE (mm/s) | phase max | doppler MAE "
+        "| doppler-interp MAE |"
+    )
+    print("| --- | --- | --- | --- | --- | --- | --- |")
+    for name, _ in list_scenarios():
+        sc = get_scenario(name)
+        r = run_scene(Scene(name, sc, float("nan")))
+        cfg = sc.config
+        wave = f"{cfg.n_tx}TX {cfg.num_samples} smp {cfg.loops_per_frame} loops"
+        print(
+            f"| {name} | {wave} | {sc.frames} | {r['phase']['mae_mps'] * 1e3:.2f} | "
+            f"{r['phase']['max_abs_mps'] * 1e3:.2f} | {r['doppler']['mae_mps'] * 1e3:.1f} | "
+            f"{r['doppler-interp']['mae_mps'] * 1e3:.1f} |",
+            flush=True,
+        )
+    return 0
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--fast", action="store_true", help="the smoke versions (few frames)")
     p.add_argument("--only", default=None, help="run scenes whose name contains this")
+    p.add_argument(
+        "--builtin", action="store_true", help="the built-in scenarios of mmphase.sim instead"
+    )
     args = p.parse_args(argv)
+    if args.builtin:
+        return builtin_table()
     print(
         "| scene | waveform | frames | phase MAE (mm/s) | doppler MAE | doppler-interp MAE "
-        "| phase / doppler | target |"
+        "| doppler-interp + angle | phase / doppler | target |"
     )
-    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for sc in scenes(fast=args.fast):
         if args.only and args.only not in sc.name:
             continue
         r = run_scene(sc)
         ph, dp, di = (r[m]["mae_mps"] * 1e3 for m in METHODS)
+        da = r["doppler-interp+angle"]["mae_mps"] * 1e3
         print(
             f"| {sc.name} | {sc.scenario.config.source.split(':')[-1]} | "
-            f"{sc.scenario.frames} | {ph:.2f} | {dp:.1f} | {di:.1f} | {ph / dp:.3f} | "
+            f"{sc.scenario.frames} | {ph:.2f} | {dp:.1f} | {di:.1f} | {da:.1f} | {ph / dp:.3f} | "
             f"<= {sc.target_mae_mps * 1e3:.0f} |",
             flush=True,
         )
@@ -264,7 +302,7 @@ def main(argv=None) -> int:
         if v is not None:
             print(
                 f"| real-static-awr1843 ({m}) | 2tx-128 | {v.size} | median abs "
-                f"{np.median(np.abs(v)) * 1e3:.2f} mm/s | | | | <= 2 (phase) |"
+                f"{np.median(np.abs(v)) * 1e3:.2f} mm/s | | | | | <= 2 (phase) |"
             )
     return 0
 

@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from mmphase.config import load_config
-from mmphase.stream.live import LiveStream, estimate_live, frame_estimator
+from mmphase.stream.live import LiveStream, estimate_live, frame_estimator, warm_up
 from mmphase.velocity import make_estimator
 
 
@@ -81,7 +81,12 @@ def run_once(
     with LiveStream(config, "127.0.0.1", 0, warn=lambda m: None) as stream:
         stream.start()
         proc = _replay(rec, stream.address[1], "--frames", str(frames), "--loop", *replay_args)
-        inner = frame_estimator(make_estimator(config)) if estimator else (lambda f: _NONE)
+        if estimator:
+            est = make_estimator(config)
+            warm_up(est)  # as `mmphase stream` does
+            inner = frame_estimator(est)
+        else:
+            inner = lambda f: _NONE  # noqa: E731 - the receiver alone
         waits: list[float] = []
         computes: list[float] = []
 

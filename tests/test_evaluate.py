@@ -7,6 +7,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from mmphase.cli import main
 from mmphase.config import RadarConfig
@@ -190,6 +192,9 @@ def test_evaluate_writes_metrics_report_and_figures(tmp_path):
     aligned = (tmp_path / "truth_aligned.csv").read_text().splitlines()
     assert aligned[0] == "frame,time_s,velocity_mps" and len(aligned) == 251
     assert result.alignment.mode == "auto"
+    per_frame = (tmp_path / "per_frame.csv").read_text().splitlines()
+    assert per_frame[0] == "frame,time_s,truth_mps,phase_mps,doppler_mps"
+    assert len(per_frame) == 251
 
 
 def test_cli_evaluate_with_truth_table_and_given_offset(tmp_path, capsys):
@@ -257,7 +262,7 @@ def test_simulated_vicon_offset_is_recovered(tmp_path):
 
     The precision depends on the profile: stop-and-go's accelerations pin the offset;
     a slow linear ramp or sparse 23 ms windows between 0.1 s speed steps do not (there
-    the same 40 frames give 13-15 ms, still a tenth of a frame)."""
+    the same 40 frames give 6-13 ms, still a tenth of a frame)."""
     from mmphase.sim import get_scenario, simulate
     from mmphase.truth import load_truth, read_truth_csv
 
@@ -290,3 +295,47 @@ def test_estimate_reader_jsonl(tmp_path):
     s = read_estimates_csv(p, "mine")
     assert s.name == "mine" and s.frame.tolist() == [0, 1]
     assert s.velocity_mps[0] == 0.25 and np.isnan(s.velocity_mps[1])
+
+
+def test_cli_pipeline_on_a_simulated_recording(tmp_path, capsys):
+    """truth (auto-aligned against an estimate), imu and evaluate on the simulator's
+    files, with the exact groundtruth.csv playing the radar estimate."""
+    from mmphase.sim import get_scenario, simulate
+    from mmphase.truth import read_truth_csv
+
+    sim = simulate(get_scenario("stop-and-go"), tmp_path / "rec", frames=40, seed=4)
+    cfg, gt = str(sim.paths["cfg"]), str(sim.paths["groundtruth"])
+    truth_csv, imu_csv = tmp_path / "truth.csv", tmp_path / "imu.csv"
+    vicon = str(sim.paths["vicon"])
+    assert main(["truth", vicon, "--config", cfg, "--estimate", gt, "--out", str(truth_csv)]) == 0
+    err = capsys.readouterr().err
+    found = float(err.split("time_offset_s = ")[1].split()[0])
+    assert abs(found - sim.time_offset_s) < 2e-3
+    t = read_truth_csv(truth_csv)
+    assert t.frame.size == 40
+    assert np.nanmean(np.abs(t.velocity_mps - sim.velocity_mps)) < 3e-3
+    assert main(["imu", str(sim.paths["imu"]), "--config", cfg, "--out", str(imu_csv)]) == 0
+    imu = read_estimates_csv(imu_csv)
+    # 4 s of double-integrated MEMS noise: a few cm/s at most (see test_imu)
+    assert np.max(np.abs(imu.velocity_mps - sim.velocity_mps)) < 0.05
+    out = tmp_path / "eval"
+    args = ["evaluate", "--estimate", f"exact={gt}", "--estimate", f"imu={imu_csv}"]
+    assert main([*args, "--truth", vicon, "--config", cfg, "--out", str(out)]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["alignment"]["mode"] == "auto" and m["alignment"]["reference"] == "exact"
+    assert abs(m["time_offset_s"] - sim.time_offset_s) < 2e-3
+    assert m["mae_mps"] < 3e-3  # the Vicon truth vs the exact one: the vibration's size
+    assert m["estimates"]["imu"]["n_frames"] == 40
+
+
+@settings(max_examples=12, deadline=None)
+@given(offset=st.floats(0.2, 6.0), seed=st.integers(0, 1000))
+def test_alignment_property(offset, seed):
+    """Any offset within the truth's span is recovered to 2 ms with 2 mm/s estimate noise."""
+    c = config()
+    sig = mocap_signal(duration=32.0)
+    frames = np.arange(220)
+    truth = per_frame_truth(sig, c, frames=frames, time_offset_s=offset).velocity_mps
+    est = truth + np.random.default_rng(seed).normal(0, 0.002, frames.size)
+    a = align_time_offset(sig, EstimateSeries("e", frames, frames * PERIOD, est), c)
+    assert abs(a.time_offset_s - offset) < 2e-3

@@ -271,6 +271,16 @@ def test_cli_simulate_writes_files_and_lists(tmp_path, capsys):
     assert v == pytest.approx([0.25, 0.25], abs=0.003)  # vibration 0.03 mm at 12 Hz
 
 
+def test_cli_simulate_with_a_users_config(tmp_path, real_capture_dir):
+    cfg_path = real_capture_dir / "adc_data.cfg"
+    out = tmp_path / "rec"
+    assert main(["simulate", str(out), "--config", str(cfg_path), "--frames", "2", "--quiet"]) == 0
+    real = load_config(cfg_path)
+    written = load_config(out / "radar.cfg")
+    assert written.replace(num_frames=real.num_frames) == real
+    assert (out / "adc_data.bin").stat().st_size == 2 * real.frame_bytes
+
+
 def test_cli_user_errors_exit_2(tmp_path, capsys):
     assert main(["simulate", str(tmp_path), "--scenario", "nope"]) == 2
     assert "unknown scenario 'nope'" in capsys.readouterr().err
@@ -279,3 +289,14 @@ def test_cli_user_errors_exit_2(tmp_path, capsys):
     assert main(["simulate", str(tmp_path / "o"), "--scenario", str(bad)]) == 2
     err = capsys.readouterr().err
     assert "bad.toml" in err and "frmes" in err
+
+
+@pytest.mark.slow
+def test_paper_scenario_100_frames_in_seconds(tmp_path):
+    import time
+
+    start = time.perf_counter()
+    result = simulate(get_scenario("paper"), tmp_path, frames=100, seed=0)
+    elapsed = time.perf_counter() - start
+    assert result.paths["adc"].stat().st_size == 100 * 2_236_416
+    assert elapsed < 60.0, f"{elapsed:.1f} s for 100 paper frames"

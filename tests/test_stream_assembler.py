@@ -188,6 +188,22 @@ def test_resync_when_the_board_restarts():
     assert all(f.complete for f in asm.ready)
 
 
+def test_a_run_of_random_garbage_does_not_resync():
+    fb = 1456 * 3
+    data = _stream(fb, 4)
+    dgrams = _datagrams(data)
+    rnd = random.Random(0)
+    junk = [
+        build_datagram(rnd.getrandbits(32), 2 * rnd.getrandbits(40) + 10**9, bytes(1456))
+        for _ in range(500)
+    ]
+    asm = FrameAssembler(fb, resync_packets=16)
+    _feed(asm, dgrams[:6] + junk + dgrams[6:])
+    asm.flush()
+    assert asm.stats.resyncs == 0 and asm.stats.garbage == 500
+    assert [f.complete for f in asm.ready] == [True] * 4
+
+
 def test_joining_a_running_stream_starts_at_its_frame():
     fb = 1456 * 2
     data = _stream(fb, 100)
@@ -197,3 +213,54 @@ def test_joining_a_running_stream_starts_at_its_frame():
     asm.flush()
     assert [f.index for f in asm.ready] == list(range(50, 100))
     assert not asm.ready[0].complete and all(f.complete for f in asm.ready[1:])
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    frame_bytes=st.integers(200, 20_000).map(lambda x: 2 * x),
+    n_frames=st.integers(2, 8),
+    seed=st.integers(0, 10_000),
+)
+def test_random_loss_reordering_duplicates_property(frame_bytes, n_frames, seed):
+    """Exactly the frames that lost bytes are incomplete; the rest are byte-exact."""
+    data = _stream(frame_bytes, n_frames, seed)
+    dgrams = _datagrams(data)
+    rnd = random.Random(seed)
+    lost = {i for i in range(len(dgrams)) if rnd.random() < 0.05}
+    stream = [(i, d) for i, d in enumerate(dgrams) if i not in lost]
+    for k in range(len(stream) - 3):  # ~5 % moved by up to 3 places
+        if rnd.random() < 0.05:
+            j = k + rnd.randint(1, 3)
+            stream[k], stream[j] = stream[j], stream[k]
+    stream += [stream[rnd.randrange(len(stream))] for _ in range(2)] if stream else []
+    asm = FrameAssembler(frame_bytes, reorder_bytes=16 * 1456)
+    _feed(asm, [d for _, d in stream])
+    asm.flush()
+    hit = set()
+    for i in lost:
+        start, stop = i * 1456, min((i + 1) * 1456, data.size)
+        hit.update(range(start // frame_bytes, (stop - 1) // frame_bytes + 1))
+    done = {f.index: f for f in asm.ready}
+    if not stream:
+        return
+    first = min(done)
+    assert sorted(done) == list(range(first, max(done) + 1))
+    for index, f in done.items():
+        assert f.complete == (index not in hit)
+        if f.complete:
+            sl = slice(index * frame_bytes, (index + 1) * frame_bytes)
+            np.testing.assert_array_equal(f.data, data[sl])
+
+
+def test_frames_lost_at_the_end_come_out_when_the_count_is_known():
+    fb = 1456 * 2
+    data = _stream(fb, 6)
+    dgrams = _datagrams(data)[:8]  # frames 4 and 5 never come
+    asm = FrameAssembler(fb, timeout_s=0.1, expected_frames=6)
+    _feed(asm, dgrams, t=1.0)
+    assert [f.index for f in asm.ready] == [0, 1, 2, 3]
+    asm.poll(1.2)
+    assert [f.index for f in asm.ready] == list(range(6))
+    assert [f.received_bytes for f in asm.ready[4:]] == [0, 0]
+    asm.poll(2.0)  # nothing more
+    assert len(asm.ready) == 6

@@ -364,3 +364,60 @@ def test_paper_config_at_its_real_rate_without_loss(tmp_path):
     rows, ref = _read_csv(out), _read_csv(offline)
     assert all(r["complete"] == "1" for r in rows) and len(rows) == n
     assert [r["velocity_mps"] for r in rows] == [o["velocity_mps"] for o in ref]
+
+
+@pytest.mark.slow
+def test_latency_target_and_a_long_lossy_stream(recording, tmp_path):
+    """0.39 MB frames at their real rate (10 FPS) for 30 s with 0.1 % loss and 1 %
+    reordering: every frame has a row, exactly the frames with holes are flagged, the
+    median latency is within 20 ms."""
+    cfg = recording / "radar.cfg"
+    n = 300
+    out = tmp_path / "live.csv"
+    stream = _Proc(
+        _cmd(
+            "stream",
+            "--config",
+            str(cfg),
+            "--host",
+            "127.0.0.1",
+            "--data-port",
+            "0",
+            "--frames",
+            str(n),
+            "--out",
+            str(out),
+            "--no-json",
+        )
+    )
+    port = _port_of(stream.wait_for("listening on"))
+    replay = subprocess.run(
+        _cmd(
+            "replay",
+            str(recording),
+            "--config",
+            str(cfg),
+            "--dest",
+            f"127.0.0.1:{port}",
+            "--frames",
+            str(n),
+            "--loop",
+            "--loss",
+            "0.001",
+            "--reorder",
+            "0.01",
+            "--seed",
+            "3",
+        ),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    code, _, stderr = stream.finish(timeout=60)
+    assert replay.returncode == 0 and code == 0, stderr
+    sent = json.loads(replay.stdout.splitlines()[-1])
+    rows = _read_csv(out)
+    assert [int(r["frame"]) for r in rows] == list(range(n))
+    assert {int(r["frame"]) for r in rows if r["complete"] == "0"} == set(sent["dropped_frames"])
+    latency = np.array([float(r["latency_ms"]) for r in rows])
+    assert np.median(latency) <= 20.0, np.median(latency)

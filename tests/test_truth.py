@@ -395,3 +395,32 @@ def test_select_markers(tmp_path):
     assert select_markers(traj, ["mmphase:M3", "M1"]).markers == ("mmphase:M3", "mmphase:M1")
     with pytest.raises(DataError, match=r"no marker 'wand' \(markers: mmphase:M1, mmphase:M2"):
         select_markers(traj, "wand")
+
+
+def test_fill_gaps_is_exact_for_cubic_motion():
+    """Bridging cubic through 4 samples a side: exact for constant-jerk motion; a gap with
+    a single sample on one side is bridged linearly between its two neighbours."""
+    t = np.arange(40) * 0.01
+    x = (1 + 0.3 * t - 0.2 * t**2 + 0.5 * t**3)[:, None] * np.ones((1, 3))
+    gapped = x.copy()
+    gapped[20:27] = np.nan  # 0.07 s
+    np.testing.assert_allclose(fill_gaps(t, gapped), x, atol=1e-12)
+    lonely = x.copy()
+    lonely[[1, 3, 4]] = np.nan  # sample 2 alone between two gaps
+    out = fill_gaps(t, lonely)
+    np.testing.assert_allclose(out[3], x[2] + (x[5] - x[2]) / 3, atol=1e-12)
+
+
+def test_tangent_axis_follows_a_turn(tmp_path):
+    """A 60-degree arc at 0.3 m/s: projecting on one axis loses up to 1 - cos(30 deg) =
+    13 % at the ends; the tangent speed stays exact (to the smoothing of a cubic)."""
+    t = np.arange(0, 6, 0.01)
+    radius, speed = 1.8, 0.3
+    ang = speed * t / radius  # 1 rad over 6 s
+    p = np.stack([radius * np.sin(ang), radius * (1 - np.cos(ang)), 0 * t], axis=1)
+    traj = read_vicon_csv(write_vicon(tmp_path / "arc.csv", p[:, None, :]))
+    fixed = forward_velocity(traj)
+    tangent = forward_velocity(traj, forward_axis="tangent")
+    inner = slice(20, -20)
+    np.testing.assert_allclose(tangent.velocity_mps[inner], speed, atol=1e-5)
+    assert np.nanmin(fixed.velocity_mps[inner]) < 0.95 * speed

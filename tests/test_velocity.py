@@ -334,3 +334,21 @@ def test_memory_does_not_grow_with_the_number_of_frames(cfg2, tmp_path):
 
     small, large = peak(5), peak(40)
     assert large < 1.2 * small + 200_000
+
+
+def test_trusted_tracks_are_kept_when_movers_crowd_the_strongest_peaks(cfg3):
+    v = 0.3
+    statics = [(2.0, 20, 1.0), (4.5, -25, 0.9)]
+    movers = [(3.0, 3, 8.0, -(v + 1.0)), (5.6, -3, 8.0, -(v + 1.1))]  # two walkers
+    est = make_estimator(cfg3, "phase", peaks=2)
+    for f in range(3):  # the static scene alone: tracks are established
+        fe = est.process(synth(cfg3, statics, v, frame=f, noise=0.02, seed=f), f)
+        assert fe.velocity_mps == pytest.approx(v, abs=5e-4)
+    fe = est.process(synth(cfg3, statics + movers, v, frame=3, noise=0.02, seed=3), 3)
+    assert len(fe.reflectors) == 4  # 2 strongest (the walkers) + 2 kept tracks
+    assert fe.velocity_mps == pytest.approx(v, abs=5e-4)
+    plain = make_estimator(cfg3, "phase", peaks=2, keep_tracks=False)
+    for f in range(3):
+        plain.process(synth(cfg3, statics, v, frame=f, noise=0.02, seed=f), f)
+    bad = plain.process(synth(cfg3, statics + movers, v, frame=3, noise=0.02, seed=3), 3)
+    assert abs(bad.velocity_mps - v) > 0.5  # without the kept tracks the walkers win

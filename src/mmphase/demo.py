@@ -59,7 +59,11 @@ class DemoResult:
 
 
 def demo_scenario(name: str = "paper", *, quick: bool = False):
-    """The scenario of the demo and its frame count (covering the whole speed sweep)."""
+    """The scenario of the demo and its frame count (covering the whole speed sweep).
+
+    ``quick`` shortens the holds of a staircase profile (``paper``) to 0.6 s; other
+    profiles are cut to 32 frames.
+    """
     import dataclasses
 
     from mmphase.sim import get_scenario
@@ -67,8 +71,13 @@ def demo_scenario(name: str = "paper", *, quick: bool = False):
 
     scenario = get_scenario(name)
     frames = scenario.frames
-    if quick:
-        knots = scenario.motion.speed.knots
+    knots = scenario.motion.speed.knots
+    is_steps = len(knots) >= 2 and len(knots) % 2 == 0
+    is_steps = is_steps and all(knots[k][1] == knots[k + 1][1] for k in range(0, len(knots), 2))
+    if quick and not is_steps:  # not a staircase: just fewer frames
+        frames = min(frames, 32)
+        scenario = scenario.replace(frames=frames)
+    elif quick:
         speeds = [v for k, (_, v) in enumerate(knots) if k % 2 == 0]
         profile = SpeedProfile.steps(
             speeds, hold_s=QUICK_HOLD_S, accel_mps2=0.3, start_s=float(knots[0][0])
@@ -204,7 +213,9 @@ def run_demo(
         align="auto",
         out_dir=out,
         figures=figures,
-        title="mmphase demo: the paper's experiment, simulated",
+        title="mmphase demo: the paper's experiment, simulated"
+        if scen.name == "paper"
+        else f"mmphase demo: scenario {scen.name}, simulated",
         notes=notes,
     )
     exact = evaluate(

@@ -3,10 +3,10 @@
 - :func:`read_estimates_csv` reads a velocity CSV (``frame,time_s,velocity_mps[,...]``;
   an empty velocity means no estimate).
 - :func:`align_time_offset` finds the clock offset between radar and motion capture by
-  matching speed profiles: a coarse normalised cross-correlation over a grid of offsets,
-  then a bounded scalar minimisation (Brent, golden-section steps) of a robust mismatch
-  around the peak, for sub-frame precision. ``time_offset_s`` is *added to radar times to
-  get truth times*.
+  matching speed profiles: a robust mismatch minimised over a coarse then a fine grid of
+  offsets (a cross-correlation in the least-squares sense), then a bounded scalar
+  minimisation (Brent, golden-section steps) around the best, for sub-frame precision.
+  ``time_offset_s`` is *added to radar times to get truth times*.
 - :func:`compute_metrics` gives the error statistics of one estimate (overall, by speed
   band, below/above the Doppler velocity resolution).
 - :func:`evaluate` runs all of it for several estimates and writes ``metrics.json``,
@@ -47,7 +47,7 @@ HUBER_DELTA_MPS = 0.02
 
 
 # ====================================================================== estimates
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class EstimateSeries:
     """One method's per-frame velocity.
 
@@ -179,7 +179,7 @@ def write_velocity_csv(
 
 
 # ====================================================================== alignment
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Alignment:
     """How the radar and truth clocks were aligned.
 
@@ -222,36 +222,55 @@ def _truth_span(truth: ForwardVelocity | FrameTruth) -> tuple[float, float]:
     return float(t[0]), float(t[-1])
 
 
-def _best_correlation(
+def _huber(err: np.ndarray) -> np.ndarray:
+    """Pseudo-Huber loss of errors in m/s (quadratic below, linear above the scale)."""
+    return HUBER_DELTA_MPS**2 * (np.sqrt(1 + (err / HUBER_DELTA_MPS) ** 2) - 1)
+
+
+MISSING_PENALTY = float(_huber(np.array(HUBER_DELTA_MPS)))
+"""Loss charged for an estimated frame without truth at an offset (that of a 20 mm/s
+error), so that offsets which push frames off the truth are not preferred for it."""
+
+
+def _scan(
     truth: ForwardVelocity | FrameTruth,
     starts: np.ndarray,
     est: np.ndarray,
     window: float,
     offsets: np.ndarray,
-    need: int,
-) -> tuple[float, float, int]:
-    """Offset of ``offsets`` with the highest Pearson correlation of truth and estimate
-    over the frames that have truth there (at least ``need`` of them)."""
-    best_r, best_off, best_n = -np.inf, math.nan, 0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mismatch, correlation and overlap of truth and estimate at each offset.
+
+    Returns
+    -------
+    loss : ndarray, shape (offset,)
+        Mean pseudo-Huber mismatch over the estimated frames (``MISSING_PENALTY`` for
+        frames without truth there).
+    r : ndarray, shape (offset,)
+        Pearson correlation over the frames with truth.
+    n : ndarray of int, shape (offset,)
+        Frames with truth.
+    """
+    loss = np.empty(offsets.size)
+    r = np.empty(offsets.size)
+    n = np.empty(offsets.size, dtype=int)
     chunk = max(1, 2_000_000 // est.size)
     for a in range(0, offsets.size, chunk):
         offs = offsets[a : a + chunk]
         tv = truth.frame_means(starts[None, :] + offs[:, None], window)  # (offset, frame)
         ok = np.isfinite(tv)
-        n = ok.sum(axis=1)
+        cnt = ok.sum(axis=1)
+        err = np.where(ok, tv - est[None, :], 0.0)
+        loss[a : a + chunk] = np.where(ok, _huber(err), MISSING_PENALTY).sum(axis=1) / est.size
         e = np.where(ok, est[None, :], 0.0)
         x = np.where(ok, tv, 0.0)
         with np.errstate(invalid="ignore", divide="ignore"):
-            me = e.sum(axis=1) / n
-            mx = x.sum(axis=1) / n
-            ce = np.where(ok, e - me[:, None], 0.0)
-            cx = np.where(ok, x - mx[:, None], 0.0)
-            r = (ce * cx).sum(axis=1) / np.sqrt((ce**2).sum(axis=1) * (cx**2).sum(axis=1))
-        r = np.where((n >= need) & np.isfinite(r), r, -np.inf)
-        k = int(np.argmax(r))
-        if r[k] > best_r:
-            best_r, best_off, best_n = float(r[k]), float(offs[k]), int(n[k])
-    return best_r, best_off, best_n
+            ce = np.where(ok, e - (e.sum(axis=1) / cnt)[:, None], 0.0)
+            cx = np.where(ok, x - (x.sum(axis=1) / cnt)[:, None], 0.0)
+            rr = (ce * cx).sum(axis=1) / np.sqrt((ce**2).sum(axis=1) * (cx**2).sum(axis=1))
+        r[a : a + chunk] = rr
+        n[a : a + chunk] = cnt
+    return loss, r, n
 
 
 def align_time_offset(
@@ -265,6 +284,14 @@ def align_time_offset(
 ) -> Alignment:
     """Offset that makes the truth's speed profile match an estimate's.
 
+    A grid search minimises the robust mismatch between the estimate and the truth's
+    frame means at each offset (mean pseudo-Huber loss, 20 mm/s scale; frames pushed off
+    the truth cost as much as a 20 mm/s error); a second grid at the truth's sample step
+    around the best, then Brent's bounded method within one step, refine it. The
+    mismatch, unlike a correlation, also pins the offset on a linear speed ramp, where a
+    time shift only adds a constant; it assumes the reference estimate is unbiased (a
+    bias b on a ramp of acceleration a shifts the offset by b / a).
+
     Parameters
     ----------
     truth : ForwardVelocity or FrameTruth
@@ -277,20 +304,20 @@ def align_time_offset(
         estimate's frames inside the truth.
     coarse_step_s : float, optional
         Grid step of the first pass; default: a quarter frame period (at most 50 ms, at
-        least the truth's sample step). A second pass around the best offset uses the
-        truth's sample step (capped at a quarter frame), then Brent's method refines.
+        least the truth's sample step).
     min_overlap : float
         Fraction of the estimated frames that must have truth at an offset.
 
     Returns
     -------
     Alignment
+        With the correlation of the profiles at the offset found (a low value says the
+        match is doubtful).
 
     Raises
     ------
     DataError
-        When the profiles cannot be matched (too few frames, no overlap, a constant
-        profile).
+        When the profiles cannot be matched (too few frames, no overlap).
     """
     from scipy.optimize import minimize_scalar
 
@@ -311,40 +338,39 @@ def align_time_offset(
     if coarse_step_s is None:
         coarse_step_s = max(fine_step, min(period / 4, 0.05))
     need = max(5, math.ceil(min_overlap * est.size))
+
+    def best(offsets: np.ndarray) -> tuple[float, float]:
+        loss, _, n = _scan(truth, starts, est, window, offsets)
+        loss = np.where(n >= need, loss, np.inf)
+        k = int(np.argmin(loss))
+        return float(loss[k]), float(offsets[k])
+
     grid = np.arange(lo, hi + 0.5 * coarse_step_s, coarse_step_s)
     if grid.size == 0:
         raise DataError(f"empty alignment search range [{lo:.3f}, {hi:.3f}] s")
-    best_r, best_off, best_n = _best_correlation(truth, starts, est, window, grid, need)
-    if not np.isfinite(best_r):
+    best_loss, coarse = best(grid)
+    if not np.isfinite(best_loss):
         raise DataError(
             f"{getattr(truth, 'source', 'truth')}: no offset in [{lo:.3f}, {hi:.3f}] s "
             f"overlaps {min_overlap:.0%} of the estimated frames of {estimate.source}; "
             "give --time-offset"
         )
     if fine_step < coarse_step_s:  # second pass at the truth's sample step
-        fine = np.arange(best_off - 2 * coarse_step_s, best_off + 2 * coarse_step_s, fine_step)
-        r2, off2, n2 = _best_correlation(truth, starts, est, window, fine, need)
-        if r2 >= best_r:
-            best_r, best_off, best_n = r2, off2, n2
-    coarse = best_off
-    coarse_step_s = fine_step
+        fine = np.arange(coarse - 2 * coarse_step_s, coarse + 2 * coarse_step_s, fine_step)
+        loss2, off2 = best(fine)
+        if loss2 <= best_loss:
+            best_loss, coarse = loss2, off2
 
-    a, b = coarse - coarse_step_s, coarse + coarse_step_s
-    both = np.isfinite(truth.frame_means(starts + a, window)) & np.isfinite(
-        truth.frame_means(starts + b, window)
-    )
-    both &= np.isfinite(truth.frame_means(starts + coarse, window))
-    if both.sum() < 5:
-        return Alignment(coarse, "auto", best_r, estimate.name, best_n, coarse)
-    s_fit, e_fit = starts[both], est[both]
+    def loss_at(offset: float) -> float:
+        return float(_scan(truth, starts, est, window, np.array([offset]))[0][0])
 
-    def loss(offset: float) -> float:
-        err = truth.frame_means(s_fit + offset, window) - e_fit
-        return float(np.mean(HUBER_DELTA_MPS**2 * (np.sqrt(1 + (err / HUBER_DELTA_MPS) ** 2) - 1)))
-
-    res = minimize_scalar(loss, bounds=(a, b), method="bounded", options={"xatol": 1e-6})
-    offset = float(res.x) if loss(float(res.x)) <= loss(coarse) else coarse
-    return Alignment(offset, "auto", best_r, estimate.name, int(both.sum()), coarse)
+    res = minimize_scalar(
+        loss_at, bounds=(coarse - fine_step, coarse + fine_step), method="bounded",
+        options={"xatol": 1e-6},
+    )  # fmt: skip
+    offset = float(res.x) if loss_at(float(res.x)) <= best_loss else coarse
+    _, r, n = _scan(truth, starts, est, window, np.array([offset]))
+    return Alignment(offset, "auto", float(r[0]), estimate.name, int(n[0]), coarse)
 
 
 # ====================================================================== metrics
@@ -613,6 +639,26 @@ def write_json(obj: Any, path: str | os.PathLike[str]) -> Path:
     return out
 
 
+def write_per_frame_csv(result: Evaluation, path: str | os.PathLike[str]) -> Path:
+    """``frame,time_s,truth_mps,<name>_mps...`` (empty = none), one row per frame."""
+    out = Path(path)
+    tmp = out.with_name(out.name + ".tmp")
+    t = result.truth
+
+    def cell(v: float) -> str:
+        return f"{v:.6f}" if math.isfinite(v) else ""
+
+    with open(tmp, "w", newline="", encoding="utf-8") as fh:
+        names = [f"{s.name}_mps" for s in result.estimates]
+        fh.write(",".join(["frame", "time_s", "truth_mps", *names]) + "\n")
+        for k in range(t.frame.size):
+            cells = [str(int(t.frame[k])), f"{t.time_s[k]:.6f}", cell(t.velocity_mps[k])]
+            cells += [cell(s.velocity_mps[k]) for s in result.estimates]
+            fh.write(",".join(cells) + "\n")
+    os.replace(tmp, out)
+    return out
+
+
 def write_outputs(
     result: Evaluation,
     out_dir: str | os.PathLike[str],
@@ -621,7 +667,8 @@ def write_outputs(
     title: str = "mmphase evaluation",
     notes: Sequence[str] = (),
 ) -> dict[str, Path]:
-    """Write ``metrics.json``, ``truth_aligned.csv``, figures and ``report.md`` into a dir."""
+    """Write ``metrics.json``, ``truth_aligned.csv``, ``per_frame.csv`` (truth and every
+    estimate side by side), the figures and ``report.md`` into a directory."""
     from mmphase import plots, report
 
     out = Path(out_dir)
@@ -629,6 +676,7 @@ def write_outputs(
     paths: dict[str, Path] = {}
     paths["metrics"] = write_json(result.metrics, out / "metrics.json")
     paths["truth"] = write_truth_csv(result.truth, out / "truth_aligned.csv")
+    paths["per_frame"] = write_per_frame_csv(result, out / "per_frame.csv")
     if figures:
         paths.update(plots.write_figures(result, out))
     result.paths = paths

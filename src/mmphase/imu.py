@@ -106,7 +106,7 @@ _GYRO = {
 }
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class ImuLog:
     """An IMU log in SI units.
 
@@ -127,7 +127,7 @@ class ImuLog:
     source: str = "<memory>"
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class ImuVelocity:
     """Forward velocity from an IMU log and how it was obtained.
 

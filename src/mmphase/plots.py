@@ -67,7 +67,8 @@ def plot_error_boxplot(
     plt = _pyplot()
     methods = list(abs_errors)
     bands = list(next(iter(abs_errors.values()))) if methods else []
-    fig, ax = plt.subplots(figsize=(max(6.0, 1.2 * len(bands) * max(1, len(methods))), 4.2))
+    width_in = min(10.0, max(6.0, 2.0 + 0.6 * len(bands) * max(1, len(methods))))
+    fig, ax = plt.subplots(figsize=(width_in, 4.5))
     width = 0.8 / max(1, len(methods))
     groups: list[tuple[int, list[np.ndarray], list[float]]] = []
     medians = []

@@ -54,6 +54,9 @@ about ``jerk x window^2 / 40``)."""
 UNIT_SCALE = {"mm": 1e-3, "cm": 1e-2, "m": 1.0, "millimeters": 1e-3, "meters": 1.0}
 """Length units of a Vicon export, to metres."""
 
+TANGENT_NAMES = ("tangent", "path")
+"""``forward_axis`` values that follow the direction of motion instead of a fixed axis."""
+
 _TIME_NAMES = ("time_s", "time", "t", "timestamp", "t_s", "seconds")
 _AXIS_NAMES = {
     "x": ("x", "x_m", "tx", "pos_x", "px"),
@@ -63,7 +66,7 @@ _AXIS_NAMES = {
 
 
 # ====================================================================== containers
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Trajectory:
     """Marker positions over time, as read from a motion-capture file.
 
@@ -94,7 +97,7 @@ class Trajectory:
     warnings: tuple[str, ...] = ()
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class ForwardVelocity:
     """Forward velocity of the platform on the motion-capture clock.
 
@@ -117,7 +120,9 @@ class ForwardVelocity:
     axis: np.ndarray
     source: str = "<memory>"
     warnings: tuple[str, ...] = ()
-    _cum: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False, compare=False)
+    _cum: tuple[np.ndarray, np.ndarray] | None = field(
+        default=None, init=False, repr=False, compare=False
+    )
 
     @property
     def duration_s(self) -> float:
@@ -176,7 +181,7 @@ class ForwardVelocity:
         return np.where(touched | outside, np.nan, mean)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class FrameTruth:
     """Per-frame truth on the radar clock (the ``frame,time_s,velocity_mps`` table).
 
@@ -592,10 +597,10 @@ def fill_gaps(
         nxt = np.flatnonzero(missing[b:])
         if nxt.size:
             after = after[after < b + nxt[0]]
-        knots = np.concatenate([before, after])
+        order = 3 if before.size >= 2 and after.size >= 2 else 1
+        knots = np.concatenate([before, after]) if order == 3 else np.array([a - 1, b])
         tc = time_s[a - 1]
         x = time_s[knots] - tc
-        order = 3 if before.size >= 2 and after.size >= 2 else 1
         for c in range(v.shape[1]):
             coef = np.polyfit(x, v[knots, c], min(order, knots.size - 1))
             v[a:b, c] = np.polyval(coef, time_s[a:b] - tc)
@@ -765,6 +770,9 @@ def forward_velocity(
     trajectory : Trajectory
     forward_axis : str or (3,) array, optional
         World-frame forward direction (normalised here). Default: :func:`principal_axis`.
+        ``"tangent"``: the speed along the path (the norm of the velocity, signed by its
+        projection on the principal axis), for a platform that turns; at rest its noise
+        does not average out like a projection's.
     max_gap_s, smooth_s : float
         s.
     polyorder : int
@@ -784,9 +792,12 @@ def forward_velocity(
     t, body, resampled = _uniform(t, body)
     if resampled:
         warnings.append(f"{trajectory.source}: irregular sampling resampled to a uniform grid")
+    tangent = isinstance(forward_axis, str) and forward_axis.strip().lower() in TANGENT_NAMES
     axis = (
         parse_axis(forward_axis)
-        if forward_axis is not None and not isinstance(forward_axis, np.ndarray)
+        if forward_axis is not None and not isinstance(forward_axis, np.ndarray) and not tangent
+        else None
+        if tangent
         else forward_axis
     )
     if axis is None:
@@ -807,7 +818,9 @@ def forward_velocity(
             short += 1
             continue
         deriv = savgol_filter(body[a:b], window, polyorder, deriv=1, delta=dt, axis=0)
-        velocity[a:b] = deriv @ axis
+        along = deriv @ axis
+        # tangent: the speed along the path, signed by the principal axis
+        velocity[a:b] = np.linalg.norm(deriv, axis=1) * np.sign(along) if tangent else along
     if short:
         warnings.append(
             f"{trajectory.source}: {short} segment(s) between gaps shorter than the "

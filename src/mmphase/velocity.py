@@ -190,7 +190,7 @@ class FrontEnd:
         *,
         window_kind: str = "hann",
         remove_dc: bool = True,
-        profile_loops: int = 32,
+        profile_loops: int = 64,
         workers: int | None = None,
     ) -> None:
         self.config = config
@@ -431,8 +431,8 @@ class Estimator:
         min_range_m: float = 0.5,
         max_range_m: float | None = None,
         window: str = "hann",
-        profile_loops: int = 32,
-        min_snr_db: float = 5.0,
+        profile_loops: int = 64,
+        min_snr_db: float = 2.5,
         workers: int | None = None,
     ) -> None:
         if not config.is_complex:
@@ -557,6 +557,9 @@ class PhaseEstimator(Estimator):
     keep_phase : bool
         Keep the unwrapped slow-time phase of each reflector (``reflector_phases``) for
         plotting.
+    keep_tracks : bool
+        Also evaluate trusted static tracks that are not among this frame's ``peaks``
+        strongest maxima (a walker's or a ghost's peaks cannot crowd them out).
     **kwargs
         Options of :class:`Estimator`.
     """
@@ -576,6 +579,7 @@ class PhaseEstimator(Estimator):
         min_separation_bins: int = 2,
         fusion: dict[str, Any] | None = None,
         keep_phase: bool = False,
+        keep_tracks: bool = True,
         **kwargs: Any,
     ) -> None:
         super().__init__(config, **kwargs)
@@ -590,6 +594,7 @@ class PhaseEstimator(Estimator):
         self.fusion = dict(fusion or {})
         self.keep_phase = keep_phase
         self.stationary_mps = 1e-3
+        self.keep_tracks = keep_tracks
         self.incoherence_scale = 0.2
         self.reflector_phases: list[np.ndarray] = []
         self.tracker = ReflectorTracker(self.bin_m, gate_bins=gate_bins)
@@ -625,12 +630,56 @@ class PhaseEstimator(Estimator):
             threshold=thr,
         )
 
+    def _keep_tracked(
+        self,
+        profile: np.ndarray,
+        floor: float,
+        peaks: np.ndarray,
+        time_s: float,
+        previous: float | None,
+    ) -> np.ndarray:
+        """Add the peaks of trusted static tracks that the ``peaks`` strongest missed.
+
+        A track seen in at least two frames that mostly agreed with the consensus is
+        looked for within the gate around its predicted range; its local maximum there
+        (above the SNR threshold) joins the candidates, so a walker's or a ghost's peaks
+        cannot crowd the static reflectors out of the strongest few.
+        """
+        if not self.keep_tracks:
+            return peaks
+        thr = floor * 10 ** (self.min_snr_db / 20)
+        pred = self.tracker.predict(time_s, previous)
+        extra: list[int] = []
+        taken = [int(b) for b in peaks]
+        gate = max(round(self.tracker.gate_bins), 1)
+        for tid, rng in pred.items():
+            tr = self.tracker.tracks[tid]
+            if tr.hits < 2 or tr.agreement < 0.6:
+                continue
+            c = round(rng / self.bin_m)
+            if any(abs(c - b) <= gate for b in taken):
+                continue
+            lo, hi = max(c - gate, self.min_bin), min(c + gate, self.max_bin) + 1
+            if hi - lo < 3:
+                continue
+            found = dsp.local_maxima(profile, 1, lo=lo, hi=hi, threshold=thr)
+            if found.size and all(abs(int(found[0]) - b) >= self.min_separation for b in taken):
+                taken.append(int(found[0]))
+                extra.append(int(found[0]))
+            if len(extra) >= self.n_peaks:
+                break
+        if not extra:
+            return peaks
+        return np.concatenate((peaks, np.asarray(extra, dtype=peaks.dtype)))
+
     def _estimate(self, profile, get_bins, frame_index) -> FrameEstimate:
         time_s = self._time(frame_index)
         if not np.all(np.isfinite(profile)):
             return self._empty(frame_index, BAD_FRAME)
         floor = max(dsp.noise_floor(profile, self.min_bin, self.max_bin + 1), 1e-12)
         peaks = self._candidates(profile, floor)
+        prev = self.previous if frame_index - self._previous_frame <= 5 else None
+        peaks = self._keep_tracked(profile, floor, peaks, time_s, prev)
         if peaks.size == 0:
             self.tracker.update(
                 self.tracker.associate(np.zeros(0), time_s),
@@ -678,7 +727,6 @@ class PhaseEstimator(Estimator):
                     coherence=coh,
                 )
             )
-        prev = self.previous if frame_index - self._previous_frame <= 5 else None
         assoc = self.tracker.associate(ranges, time_s, prev)
         v = np.array([r.velocity_mps for r in refl])
         # a range bin shared by scatterers in several directions (low array coherence)

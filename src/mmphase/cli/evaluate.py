@@ -43,7 +43,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "(Vicon CSV, time_s,x,y,z CSV, TUM)",
     )
     add_config_argument(parser)
-    parser.add_argument("--out", type=Path, required=True, metavar="DIR")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        required=True,
+        metavar="DIR",
+        help="output directory: metrics.json, report.md, figures, per_frame.csv",
+    )
     add_align_options(parser, default=None)
     add_truth_options(parser)
     parser.add_argument(

@@ -27,7 +27,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "otherwise per IMU sample (time_s,velocity_mps).",
     )
     parser.add_argument("log", type=Path, metavar="IMU.csv", help="IMU log (time_s,ax_mps2,...)")
-    parser.add_argument("--out", type=Path, required=True, metavar="OUT.csv")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        required=True,
+        metavar="OUT.csv",
+        help="frame,time_s,velocity_mps with --config, else time_s,velocity_mps",
+    )
     add_config_argument(parser, required=False)
     parser.add_argument(
         "--forward-axis",

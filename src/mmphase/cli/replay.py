@@ -65,6 +65,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="send N frames (default: all whole frames of the recording)",
     )
     parser.add_argument(
+        "--packet-headers",
+        choices=("auto", "yes", "no"),
+        default="no",
+        help="mmWave Studio record headers in the recording (default: no)",
+    )
+    parser.add_argument(
         "--loop", action="store_true", help="repeat the recording to make up --frames"
     )
     imp = parser.add_argument_group("impairments")
@@ -136,7 +142,8 @@ def run(args: argparse.Namespace) -> int:
     recording = args.recording
     if recording.is_dir():
         recording = recording / "adc_data.bin"
-    capture = open_capture(recording, config)
+    headers = {"auto": "auto", "yes": True, "no": False}[args.packet_headers]
+    capture = open_capture(recording, config, packet_headers=headers)
     for warning in capture.warnings:
         print(f"warning: {warning}", file=sys.stderr)
     available = len(capture)

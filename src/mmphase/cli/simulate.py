@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from mmphase.cli.common import add_config_argument, load_config_from_args
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
@@ -13,7 +15,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="simulate a raw ADC recording with ground truth, Vicon and IMU files",
         description="Simulate a TDM-MIMO FMCW radar (AWR1843BOOST + DCA1000) driving through "
         "a scene and write DIR/adc_data.bin, radar.cfg, radar.mmwave.json, groundtruth.csv, "
-        "vicon.csv, imu.csv and simulation.json.",
+        "vicon.csv, imu.csv and simulation.json. With --config, the scenario's scene and motion "
+        "are simulated with that waveform (an SDK .cfg or Studio JSON).",
     )
     parser.add_argument("directory", type=Path, nargs="?", metavar="DIR", help="output directory")
     parser.add_argument(
@@ -22,6 +25,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="NAME|PATH.toml",
         help="built-in scenario name (see --list) or a scenario TOML file (default: default)",
     )
+    add_config_argument(parser, required=False)
     parser.add_argument("--frames", type=int, default=None, metavar="N", help="number of frames")
     parser.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (default 0)")
     parser.add_argument("--list", action="store_true", help="list the built-in scenarios and exit")
@@ -85,6 +89,9 @@ def run(args: argparse.Namespace) -> int:
         raise MmphaseError(f"--frames must be >= 1, got {args.frames}")
     if args.snr_db is not None:
         scenario = scenario.replace(noise=dataclasses.replace(scenario.noise, snr_db=args.snr_db))
+    if args.config is not None:
+        # a user's own waveform (SDK .cfg / Studio JSON) with the scenario's scene
+        scenario = scenario.replace(config=load_config_from_args(args))
     config_changes = {}
     if args.iq_order is not None:
         config_changes["iq_swap"] = args.iq_order == "QI"

@@ -239,6 +239,7 @@ def run(args: argparse.Namespace) -> int:
         UdpPublisher,
         estimate_live,
         frame_estimator,
+        warm_up,
     )
     from mmphase.velocity import make_estimator
 
@@ -255,18 +256,30 @@ def run(args: argparse.Namespace) -> int:
     estimator = make_estimator(config, method=args.method, **_method_options(args))
     # a radar configured for N frames sends N frames: stop there unless told otherwise
     max_frames = args.frames if args.frames is not None else (config.num_frames or None)
+    warm_up(estimator)
     estimate = frame_estimator(estimator)
 
-    stream = LiveStream(
-        config,
-        args.host,
-        args.data_port,
-        queue_size=args.queue,
-        timeout_s=args.timeout,
-        rcvbuf_bytes=args.rcvbuf,
-    )
     writer = None
+    if args.out is not None:
+        try:
+            writer = CsvRowWriter(args.out)
+        except OSError as exc:
+            raise StreamError(f"{args.out}: cannot write: {exc.strerror or exc}") from None
+    try:
+        stream = LiveStream(
+            config,
+            args.host,
+            args.data_port,
+            queue_size=args.queue,
+            timeout_s=args.timeout,
+            rcvbuf_bytes=args.rcvbuf,
+        )
+    except BaseException:
+        if writer is not None:
+            writer.close()
+        raise
     client = None
+    started = False
     rows = 0
     incomplete = 0
     latencies: list[float] = []
@@ -285,9 +298,8 @@ def run(args: argparse.Namespace) -> int:
             version = client.start(
                 FpgaConfig.for_radar(config), PacketConfig(delay_us=args.packet_delay_us)
             )
+            started = True
             print(f"DCA1000 FPGA {version}: recording started", file=sys.stderr, flush=True)
-        if args.out is not None:
-            writer = CsvRowWriter(args.out)
         frames = stream.frames(idle_exit_s=args.idle_exit)
         try:
             for row in estimate_live(
@@ -309,10 +321,11 @@ def run(args: argparse.Namespace) -> int:
     finally:
         stream.stop()
         if client is not None:
-            try:
-                client.record_stop()
-            except StreamError as exc:
-                print(f"warning: {exc}", file=sys.stderr)
+            if started:
+                try:
+                    client.record_stop()
+                except StreamError as exc:
+                    print(f"warning: {exc}", file=sys.stderr)
             client.close()
         if writer is not None:
             writer.close()

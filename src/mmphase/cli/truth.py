@@ -22,8 +22,9 @@ def add_truth_options(parser: argparse.ArgumentParser) -> None:
         "--forward-axis",
         metavar="X,Y,Z",
         default=None,
-        help="forward direction in motion-capture world axes, e.g. 0.87,0.5,0 (default: "
-        "principal direction of motion, signed so that the net motion is forward)",
+        help="forward direction in motion-capture world axes, e.g. 0.87,0.5,0, or "
+        "'tangent' for the speed along a curved path (default: principal direction of "
+        "motion, signed so that the net motion is forward)",
     )
     parser.add_argument(
         "--markers",
@@ -82,7 +83,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("trajectory", type=Path, metavar="TRUTH", help="motion-capture file")
     add_config_argument(parser)
-    parser.add_argument("--out", type=Path, required=True, metavar="OUT.csv")
+    parser.add_argument(
+        "--out", type=Path, required=True, metavar="OUT.csv", help="frame,time_s,velocity_mps"
+    )
     add_truth_options(parser)
     add_align_options(parser, default=None)
     parser.add_argument(

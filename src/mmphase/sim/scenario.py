@@ -351,9 +351,10 @@ class _Table:
             raise ConfigError(f"{self.where}: {key} must have three numbers [x, y, z]")
         return out
 
-    def done(self) -> None:
+    def done(self, expected: Sequence[str] = ()) -> None:
         if self.data:
-            raise ConfigError(f"{self.where}: unknown key(s) {', '.join(sorted(self.data))}")
+            hint = f"; expected {', '.join(expected)}" if expected else ""
+            raise ConfigError(f"{self.where}: unknown key(s) {', '.join(sorted(self.data))}{hint}")
 
 
 def scenario_from_dict(doc: Mapping[str, Any], source: str = "<toml>") -> Scenario:
@@ -387,7 +388,7 @@ def scenario_from_dict(doc: Mapping[str, Any], source: str = "<toml>") -> Scenar
     imp_t.done()
     sensors = _sensors(_Table(top.pop("sensors", {}), f"{source} [sensors]"))
     scene = _scene(_Table(top.pop("scene", {}), f"{source} [scene]"))
-    top.done()
+    top.done(_TOP_KEYS)
     return Scenario(name, description, config, frames, scene, motion, noise, sensors, impairments)
 
 

@@ -161,6 +161,9 @@ class FrameAssembler:
         append to :attr:`ready`.
     num_frames : int
         Frames the radar sends (0 = endless); byte counts past them are garbage.
+    expected_frames : int
+        Frames the stream should hold (0 = unknown): when it goes idle, the missing ones
+        at its end are finished empty. Unlike ``num_frames``, later frames are accepted.
     reorder_bytes : int
         How far past a frame's end the stream must move before an incomplete frame is
         given up (default 64 payloads): the tolerance for reordered packets.
@@ -180,6 +183,7 @@ class FrameAssembler:
     frame_bytes: int
     emit: Callable[[AssembledFrame], None] | None = None
     num_frames: int = 0
+    expected_frames: int = 0
     reorder_bytes: int = 64 * PAYLOAD_BYTES
     timeout_s: float = 0.25
     max_ahead_frames: int = 8
@@ -207,6 +211,7 @@ class FrameAssembler:
         self._pass_at = 0  # stream end offset that finishes frame self._next
         self._last_time = 0.0
         self._outside = 0  # consecutive out-of-window packets
+        self._outside_seq = -1  # sequence number of the last of them
         self._min_len = HEADER_BYTES + 2
         self._max_len = HEADER_BYTES + self.payload_bytes
 
@@ -237,7 +242,11 @@ class FrameAssembler:
             early = seq <= self.resync_packets and first <= self.max_ahead_frames
             self._start_at(0 if early else first)
         elif first > self._newest + self.max_ahead_frames or (end - 1) // fb < self._next:
-            self._outside += 1
+            # a resync needs a run of out-of-window packets with nearly consecutive
+            # sequence numbers (a restarted board), not random garbage
+            near = 0 < seq - self._outside_seq <= 4
+            self._outside = self._outside + 1 if near else 1
+            self._outside_seq = seq
             if self._outside < self.resync_packets:
                 if first > self._newest:
                     stats.garbage += 1
@@ -296,9 +305,18 @@ class FrameAssembler:
 
     # ------------------------------------------------------------------ housekeeping
     def poll(self, now: float) -> None:
-        """Finish every open frame when the stream has been idle for ``timeout_s``."""
-        if self._open and now - self._last_time >= self.timeout_s:
-            self._finish_through(max(self._open), "timeout")
+        """Finish every open frame when the stream has been idle for ``timeout_s``.
+
+        With ``expected_frames``, frames up to that count that never came are finished
+        too (empty): the stream has ended without them.
+        """
+        if self._next < 0 or now - self._last_time < self.timeout_s:
+            return
+        last = max(self._open) if self._open else -1
+        if self.expected_frames:
+            last = max(last, self.expected_frames - 1)
+        if last >= self._next:
+            self._finish_through(last, "timeout")
 
     def flush(self) -> None:
         """Finish every open frame now (end of stream)."""
@@ -309,6 +327,11 @@ class FrameAssembler:
     def next_frame(self) -> int:
         """Index of the next frame to be finished (-1 before the first packet)."""
         return self._next
+
+    @property
+    def last_packet_time(self) -> float:
+        """``perf_counter()`` of the last data packet placed (0 before the first)."""
+        return self._last_time
 
     @property
     def open_frames(self) -> int:

@@ -211,6 +211,7 @@ class LiveStream:
         self.assembler = FrameAssembler(
             config.frame_bytes,
             emit=self.queue.put,
+            expected_frames=config.num_frames,
             timeout_s=timeout,
             reorder_bytes=reorder_packets * PAYLOAD_BYTES,
         )
@@ -255,7 +256,7 @@ class LiveStream:
                     raise self.error
                 return
             if idle_exit_s and self.assembler.stats.datagrams and not self.assembler.open_frames:
-                idle = time.perf_counter() - self.assembler._last_time
+                idle = time.perf_counter() - self.assembler.last_packet_time
                 if idle > idle_exit_s:
                     return
 
@@ -299,6 +300,24 @@ def frame_estimator(estimator, *, raw: bool | None = None) -> Callable[[Assemble
     from mmphase.capture import decode_frame
 
     return lambda frame: estimator.process(decode_frame(frame.values(), config), frame.index)
+
+
+def warm_up(estimator) -> None:
+    """Run one noise frame through ``estimator`` and forget it (``reset()``).
+
+    The first call of an estimator pays for FFT plans and caches; doing it before the
+    stream starts keeps that out of the first frame's latency. Does nothing for an
+    estimator without ``reset``.
+    """
+    if not hasattr(estimator, "reset"):
+        return
+    import numpy as np
+
+    config = estimator.config
+    noise = np.random.default_rng(0).integers(-512, 512, config.frame_values, dtype=np.int16)
+    frame = AssembledFrame(-1, noise.view(np.uint8), config.frame_bytes, 0, 0.0, 0.0, "flush")
+    frame_estimator(estimator)(frame)
+    estimator.reset()
 
 
 def estimate_live(
