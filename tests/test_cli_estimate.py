@@ -130,3 +130,37 @@ def test_cli_module_is_light_at_import():
     code = "import sys, mmphase.cli.estimate; print('numpy' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_cli_defaults_are_the_library_defaults():
+    import argparse
+    import inspect
+
+    from mmphase.cli.estimate import add_method_arguments, method_options
+    from mmphase.velocity import Estimator, PhaseEstimator
+
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--method", default="phase")
+    add_method_arguments(parser)
+    args = parser.parse_args([])
+    assert method_options(args) == {
+        "window": "hann",
+        "detector": "peaks",
+        "angle": True,
+        "elevation": True,
+    }
+    lib = {
+        **{k: p.default for k, p in inspect.signature(Estimator).parameters.items()},
+        **{k: p.default for k, p in inspect.signature(PhaseEstimator).parameters.items()},
+    }
+    helps = {a.dest: a.help for a in parser._actions}
+    for dest, key in (
+        ("peaks", "peaks"),
+        ("min_range", "min_range_m"),
+        ("gate_bins", "gate_bins"),
+        ("min_snr", "min_snr_db"),
+        ("max_angle", "max_angle_deg"),
+        ("profile_loops", "profile_loops"),
+    ):
+        stated = helps[dest].rsplit("default: ", 1)[1].rstrip(")")
+        assert float(stated) == lib[key], dest

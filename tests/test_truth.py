@@ -424,3 +424,27 @@ def test_tangent_axis_follows_a_turn(tmp_path):
     inner = slice(20, -20)
     np.testing.assert_allclose(tangent.velocity_mps[inner], speed, atol=1e-5)
     assert np.nanmin(fixed.velocity_mps[inner]) < 0.95 * speed
+
+
+def test_skipped_frames_and_time_holes_are_gaps(tmp_path):
+    """Vicon rows missing altogether, and a CSV with a 0.5 s hole in its time column,
+    are gaps: short ones are bridged, long ones give no truth."""
+    t = np.arange(0, 6, 0.01)
+    pos = trajectory_positions(t)
+    path = write_vicon(tmp_path / "skip.csv", pos)
+    lines = path.read_text().splitlines()
+    del lines[5 + 300 : 5 + 304]  # 4 frames (0.04 s): bridged
+    path.write_text("\n".join(lines) + "\n")
+    traj = read_vicon_csv(path)
+    assert traj.time_s.size == t.size and np.isnan(traj.positions_m[300:304]).all()
+    assert any("4 frame number(s) missing" in w for w in traj.warnings)
+    np.testing.assert_allclose(
+        forward_velocity(traj).velocity_mps[250:350], 0.1 * t[250:350], atol=1e-6
+    )
+    keep = (t < 2.0) | (t >= 2.5)  # 0.5 s without rows, irregular sampling elsewhere
+    tc = t[keep] + np.where(np.arange(keep.sum()) % 2, 0.002, 0.0)
+    csv_path = write_xyz(tmp_path / "hole.csv", tc, pos[keep].mean(axis=1))
+    sig = forward_velocity(read_xyz_csv(csv_path))
+    hole = (sig.time_s > 2.0) & (sig.time_s < 2.49)
+    assert np.isnan(sig.velocity_mps[hole]).all()
+    assert np.isfinite(sig.velocity_mps[(sig.time_s > 0.5) & (sig.time_s < 1.5)]).all()

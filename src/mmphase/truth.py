@@ -385,8 +385,16 @@ def read_vicon_csv(path: str | os.PathLike[str]) -> Trajectory:
         raise DataError(f"{src}:{data_start + 1}: no data rows in the Trajectories section")
     frame_no = np.asarray(frames)
     _check_time(frame_no, src, line_numbers, "frame number")
-    time_s = (frame_no - frame_no[0]) / rate
     pos = np.asarray(values, dtype=float).reshape(len(frames), len(x_cols), 3) * scale
+    index = np.round(frame_no - frame_no[0]).astype(int)
+    if index[-1] + 1 != index.size:  # skipped frame numbers: rows of gaps
+        full = np.full((index[-1] + 1, len(x_cols), 3), np.nan)
+        full[index] = pos
+        pos = full
+        warnings.append(
+            f"{src}: {index[-1] + 1 - index.size} frame number(s) missing; treated as gaps"
+        )
+    time_s = np.arange(pos.shape[0]) / rate
     return Trajectory(time_s, pos, tuple(markers), src, "vicon", rate, tuple(warnings))
 
 
@@ -697,8 +705,14 @@ def principal_axis(position_m: np.ndarray) -> np.ndarray:
     return axis if net > 0 else -axis
 
 
-def _uniform(time_s: np.ndarray, position: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
-    """Resample onto a uniform grid when the sampling is irregular (> 1 % jitter)."""
+def _uniform(
+    time_s: np.ndarray, position: np.ndarray, max_gap_s: float
+) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Resample onto a uniform grid when the sampling is irregular (> 1 % jitter).
+
+    Grid points between two samples more than ``max_gap_s`` plus one step apart are
+    missing (NaN), as are those next to a missing sample.
+    """
     dt = np.diff(time_s)
     step = float(np.median(dt))
     if np.max(np.abs(dt - step)) <= 0.01 * step:
@@ -708,7 +722,10 @@ def _uniform(time_s: np.ndarray, position: np.ndarray) -> tuple[np.ndarray, np.n
     out = np.empty((grid.size, position.shape[1]))
     for c in range(position.shape[1]):
         out[:, c] = np.interp(grid, time_s, position[:, c])
-    # a grid point between two samples of which one is missing stays missing
+    i = np.clip(np.searchsorted(time_s, grid, side="right") - 1, 0, time_s.size - 2)
+    on_sample = np.isclose(grid, time_s[i], rtol=0, atol=1e-9 * step)
+    wide = (time_s[i + 1] - time_s[i] > max_gap_s + step + 1e-9) & ~on_sample
+    out[wide] = np.nan
     return grid, out, True
 
 
@@ -789,7 +806,7 @@ def forward_velocity(
     filled = fill_gaps(t, trajectory.positions_m, max_gap_s)
     body, warnings = rigid_body_position(filled)
     warnings = [f"{trajectory.source}: {w}" for w in warnings]
-    t, body, resampled = _uniform(t, body)
+    t, body, resampled = _uniform(t, body, max_gap_s)
     if resampled:
         warnings.append(f"{trajectory.source}: irregular sampling resampled to a uniform grid")
     tangent = isinstance(forward_axis, str) and forward_axis.strip().lower() in TANGENT_NAMES

@@ -759,10 +759,13 @@ class PhaseEstimator(Estimator):
                 **self.fusion,
             )
             n_used = int(inl.sum())
-            inlier_all = np.zeros(v.size, dtype=bool)
-            inlier_all[idx[inl]] = True
             for j in idx[inl]:
                 refl[j].used = True
+            # every reflector (in the pool or not) that agrees with the consensus earns
+            # its track trust; the others lose some
+            tol = np.maximum(4 * sig, 0.003 + 0.01 * abs(velocity))
+            inlier_all = eligible & (np.abs(v - velocity) <= tol)
+            inlier_all[idx[inl]] = True
             self.previous = velocity
             self._previous_frame = frame_index
         else:

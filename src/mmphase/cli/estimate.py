@@ -74,9 +74,34 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="also write per-reflector details (range, angle, radial "
         "velocity, SNR, used) to this table",
     )
+    add_method_arguments(parser)
+    r = parser.add_argument_group("input")
+    r.add_argument("--start", type=int, default=0, help="first frame (default: 0)")
+    r.add_argument(
+        "--frames", type=int, default=None, metavar="N", help="estimate at most N frames"
+    )
+    r.add_argument(
+        "--packet-headers",
+        choices=("auto", "yes", "no"),
+        default="no",
+        help="mmWave Studio record headers in the files (default: no)",
+    )
+    parser.add_argument(
+        "--quiet", "-q", action="store_true", help="no summary and no progress bar on stderr"
+    )
+    parser.set_defaults(run=run)
+
+
+def add_method_arguments(parser: argparse.ArgumentParser) -> None:
+    """The estimator options (``--peaks``, ``--min-range``, ...) with their defaults.
+
+    Shared with ``mmphase stream`` so that live and offline estimates use the same
+    defaults; :func:`method_options` turns the parsed arguments into the keyword
+    arguments of :func:`mmphase.velocity.make_estimator`.
+    """
     g = parser.add_argument_group("method options")
     g.add_argument(
-        "--peaks", type=int, default=5, help="candidate reflectors per frame (default: 5)"
+        "--peaks", type=int, default=None, help="candidate reflectors per frame (default: 5)"
     )
     g.add_argument(
         "--detector",
@@ -87,7 +112,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     g.add_argument(
         "--min-range",
         type=float,
-        default=0.5,
+        default=None,
         metavar="M",
         help="blank ranges below this, m (leakage, the platform; default: 0.5)",
     )
@@ -101,20 +126,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     g.add_argument(
         "--gate-bins",
         type=float,
-        default=3.0,
+        default=None,
         help="static-reflector track gate, range bins (default: 3)",
     )
     g.add_argument(
         "--min-snr",
         type=float,
-        default=10.0,
+        default=None,
         metavar="DB",
-        help="minimum peak SNR over the noise floor, dB (default: 10)",
+        help="minimum peak SNR over the profile's median, dB (default: 2.5)",
     )
     g.add_argument(
         "--max-angle",
         type=float,
-        default=60.0,
+        default=None,
         metavar="DEG",
         help="ignore reflectors further off boresight, degrees (default: 60)",
     )
@@ -127,8 +152,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     g.add_argument(
         "--profile-loops",
         type=int,
-        default=16,
-        help="loops averaged for the range profile (default: 16)",
+        default=None,
+        help="loops averaged for the range profile (default: 64)",
     )
     g.add_argument(
         "--no-angle",
@@ -146,22 +171,42 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="Doppler baselines: convert with the angle of arrival too (default: "
         "v = -v_r as in the paper)",
     )
-    r = parser.add_argument_group("input")
-    r.add_argument("--start", type=int, default=0, help="first frame (default: 0)")
-    r.add_argument(
-        "--frames", type=int, default=None, metavar="N", help="estimate at most N frames"
+    g.add_argument("--workers", type=int, default=None, help="FFT threads")
+
+
+def method_options(args: argparse.Namespace) -> dict:
+    """Keyword arguments of :func:`mmphase.velocity.make_estimator` for ``args.method``.
+
+    Raises
+    ------
+    ConfigError
+        ``--peaks`` or ``--profile-loops`` below 1.
+    """
+    for option, value in (("--peaks", args.peaks), ("--profile-loops", args.profile_loops)):
+        if value is not None and value < 1:
+            raise ConfigError(f"{option} must be >= 1, got {value}")
+    given = dict(
+        min_range_m=args.min_range,
+        max_range_m=args.max_range,
+        window=args.window,
+        profile_loops=args.profile_loops,
+        min_snr_db=args.min_snr,
+        workers=args.workers,
     )
-    r.add_argument(
-        "--packet-headers",
-        choices=("auto", "yes", "no"),
-        default="no",
-        help="mmWave Studio record headers in the files (default: no)",
-    )
-    r.add_argument("--workers", type=int, default=None, help="FFT threads")
-    parser.add_argument(
-        "--quiet", "-q", action="store_true", help="no summary and no progress bar on stderr"
-    )
-    parser.set_defaults(run=run)
+    if args.method == "phase":
+        given.update(
+            peaks=args.peaks,
+            detector=args.detector,
+            gate_bins=args.gate_bins,
+            max_angle_deg=args.max_angle,
+            angle=not args.no_angle,
+            elevation=not args.no_elevation,
+        )
+    else:
+        given.update(doppler_angle=args.doppler_angle)
+    # options left out take the library's defaults (one source of truth)
+    options = {k: v for k, v in given.items() if v is not None}
+    return options
 
 
 def _resolve_inputs(args: argparse.Namespace) -> tuple[list[Path], Path]:
@@ -217,31 +262,10 @@ def run(args: argparse.Namespace) -> int:
 
     paths, config_path = _resolve_inputs(args)
     config = load_config(config_path, layout=args.layout)
-    for option, value in (("--peaks", args.peaks), ("--profile-loops", args.profile_loops)):
-        if value < 1:
-            raise ConfigError(f"{option} must be >= 1, got {value}")
+    options = method_options(args)
     if args.frames is not None and args.frames < 0:
         raise ConfigError(f"--frames must be >= 0, got {args.frames}")
     headers = {"auto": "auto", "yes": True, "no": False}[args.packet_headers]
-    options = dict(
-        min_range_m=args.min_range,
-        max_range_m=args.max_range,
-        window=args.window,
-        profile_loops=args.profile_loops,
-        min_snr_db=args.min_snr,
-        workers=args.workers,
-    )
-    if args.method == "phase":
-        options.update(
-            peaks=args.peaks,
-            detector=args.detector,
-            gate_bins=args.gate_bins,
-            max_angle_deg=args.max_angle,
-            angle=not args.no_angle,
-            elevation=not args.no_elevation,
-        )
-    else:
-        options.update(doppler_angle=args.doppler_angle)
 
     with open_capture(
         paths if len(paths) > 1 else paths[0], config, packet_headers=headers
