@@ -270,6 +270,28 @@ def builtin_table() -> int:
     return 0
 
 
+def snr_sweep_table(snrs=(10.0, 5.0, 0.0, -5.0), frames: int = 15) -> int:
+    """Phase MAE of the built-in ``default`` and ``walker`` scenarios at lower SNRs."""
+    import dataclasses
+
+    from mmphase.sim import get_scenario
+
+    print("| scenario | snr_db | frames | phase MAE (mm/s) | phase max | doppler MAE |")
+    print("| --- | --- | --- | --- | --- | --- |")
+    for name in ("default", "walker"):
+        for snr in snrs:
+            sc = get_scenario(name)
+            sc = sc.replace(noise=dataclasses.replace(sc.noise, snr_db=snr), frames=frames)
+            r = run_scene(Scene(name, sc, float("nan")), methods=("phase", "doppler"))
+            ph = r["phase"]
+            print(
+                f"| {name} | {snr:g} | {frames} | {ph['mae_mps'] * 1e3:.2f} | "
+                f"{ph['max_abs_mps'] * 1e3:.2f} | {r['doppler']['mae_mps'] * 1e3:.1f} |",
+                flush=True,
+            )
+    return 0
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--fast", action="store_true", help="the smoke versions (few frames)")
@@ -277,7 +299,12 @@ def main(argv=None) -> int:
     p.add_argument(
         "--builtin", action="store_true", help="the built-in scenarios of mmphase.sim instead"
     )
+    p.add_argument(
+        "--snr-sweep", action="store_true", help="the default and walker scenarios at lower SNRs"
+    )
     args = p.parse_args(argv)
+    if args.snr_sweep:
+        return snr_sweep_table()
     if args.builtin:
         return builtin_table()
     print(

@@ -166,6 +166,8 @@ def main(argv: list[str] | None = None) -> int:
             f"3 frames, 1 % reordered: {r['rows']} rows, {r['incomplete']} incomplete "
             f"(as expected: {r['incomplete_as_expected']}), median latency "
             f"{r['latency_median_ms']:.1f} ms, p95 {r['latency_p95_ms']:.1f} ms"
+            f" (assembly + queue {r['assembly_wait_median_ms']:.2f} ms, estimate "
+            f"{r['estimate_median_ms']:.1f} ms)"
         )
 
         paper = _simulate(Path(tmp) / "paper", "paper", 10 if args.quick else 25)
@@ -176,7 +178,8 @@ def main(argv: list[str] | None = None) -> int:
             f"paper config, {r['frame_bytes'] / 1e6:.2f} MB frames at 5 FPS, {n} frames: "
             f"{r['rows']} rows, {r['packets_lost']} packets lost, {r['incomplete']} "
             f"incomplete, median latency {r['latency_median_ms']:.1f} ms, "
-            f"p95 {r['latency_p95_ms']:.1f} ms"
+            f"p95 {r['latency_p95_ms']:.1f} ms (assembly + queue "
+            f"{r['assembly_wait_median_ms']:.2f} ms, estimate {r['estimate_median_ms']:.1f} ms)"
         )
 
         rates = [200, 600, 1000, 0] if args.quick else [200, 400, 600, 800, 1000, 1500, 0]

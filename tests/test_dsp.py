@@ -181,3 +181,21 @@ def test_doppler_interp_beats_peak_bin_between_bins():
     interp = dsp.doppler_peak(dsp.doppler_spectrum(z, window_kind="hann"), interpolate=True)
     assert plain == 9
     assert abs(interp - f) < 0.05
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.floats(-0.8, 0.8), st.floats(-0.4, 0.4), st.integers(0, 1000))
+def test_closed_form_elevation_matches_the_grid_search(u, w, seed):
+    pos = _awr1843_positions(3)
+    rng = np.random.default_rng(seed)
+    a = _steering(u, w, pos) * np.exp(1j * rng.uniform(0, 6.3))
+    a = a + 0.02 * (rng.standard_normal(a.size) + 1j * rng.standard_normal(a.size))
+    est = dsp.AngleEstimator(pos)
+    assert est._two_levels
+    fast = est.estimate(a)
+    coh_fast = est.last_coherence
+    est._two_levels = False
+    slow = est.estimate(a)
+    np.testing.assert_allclose(fast, slow, atol=3e-3)
+    assert fast[0] == pytest.approx(u, abs=0.01) and fast[1] == pytest.approx(w, abs=0.02)
+    assert 0.95 < coh_fast <= 1.0 + 1e-9

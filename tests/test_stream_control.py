@@ -150,3 +150,11 @@ def test_config_port_in_use_is_a_stream_error():
         port = first.sock.getsockname()[1]
         with pytest.raises(StreamError, match="cannot bind"):
             DCA1000Client(("127.0.0.1", 9), bind=("127.0.0.1", port))
+
+
+def test_link_rate_of_the_packet_delay():
+    from mmphase.stream.emulator import link_mbps
+
+    # FORMATS.md: ~0.67 Gb/s at 5 us delay, ~0.31 Gb/s at 25 us
+    assert link_mbps(PacketConfig(delay_us=5)) == pytest.approx(673, abs=1)
+    assert link_mbps(PacketConfig(delay_us=25)) == pytest.approx(312, abs=1)

@@ -220,6 +220,8 @@ def test_control_protocol_starts_and_stops_the_stream(config, frames):
                 client.record_stop()
             assert emu.stopped.is_set()
             sent = emu.recordings[0]
+            # the board's link: 1456 x 8 bits per (12.3 us + 25 us packet delay)
+            assert emu.sender.mbps == pytest.approx(312.3, abs=0.1)
     assert [r.frame for r in rows] == list(range(6))
     assert all(r.complete for r in rows)
     assert sent.frames < N_FRAMES  # RECORD_STOP stopped it early

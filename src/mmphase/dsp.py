@@ -482,6 +482,9 @@ class AngleEstimator:
         self._coarse_w = np.exp(1j * np.pi * np.multiply.outer(self.grid_w, self.z_levels))
         self._valid = np.add.outer(self.grid_u**2, self.grid_w**2) < 1.0
         self._fine = np.arange(-4, 5) / 4.0
+        self._two_levels = bool(
+            self.use_el and self.z_levels.size == 2 and self.z_levels[1] - self.z_levels[0] == 1
+        )
 
     def _power(self, a: np.ndarray, eu: np.ndarray, ew: np.ndarray) -> np.ndarray:
         """Beam power on a (u, w) grid from the u and w phase factors: ``(U, W)``."""
@@ -520,6 +523,50 @@ class AngleEstimator:
         of directions in the range bin).
         """
         a = np.ascontiguousarray(channel_vector, dtype=np.complex128).reshape(-1)
+        if self._two_levels:
+            u, w, peak = self._estimate_two_levels(a)
+        else:
+            u, w, peak = self._estimate_grid(a)
+        cos_b = float(np.sqrt(max(1.0 - u * u - w * w, 0.0)))
+        self.last_coherence = float(peak / max(a.size * float(np.vdot(a, a).real), 1e-300))
+        return u, w, cos_b
+
+    def _estimate_two_levels(self, a: np.ndarray) -> tuple[float, float, float]:
+        """Two elevation levels one half wavelength apart (AWR1843BOOST): for each ``u``
+        the best ``w`` is closed-form, ``pi w = arg(A0 conj(A1))``, and the beam power
+        ``(|A0| + |A1|)^2``, with ``A_g(u)`` the beam of the channels of level ``g``."""
+        low = self.group == 0
+
+        def beams(eu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            prod = eu * a[None, :]
+            return prod[:, low].sum(axis=1), prod[:, ~low].sum(axis=1)
+
+        def power(us: np.ndarray, eu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            a0, a1 = beams(eu)
+            w = np.angle(a0 * np.conj(a1)) / np.pi
+            p = (np.abs(a0) + np.abs(a1)) ** 2
+            # a direction outside the unit circle gets the power with its w clipped
+            bad = us**2 + w**2 >= 1.0
+            if bad.any():
+                wc = np.sign(w[bad]) * np.sqrt(np.maximum(1.0 - us[bad] ** 2, 0.0)) * 0.999
+                p[bad] = np.abs(a0[bad] + np.exp(1j * np.pi * wc) * a1[bad]) ** 2
+                w = w.copy()
+                w[bad] = wc
+            return p, w
+
+        p, _w = power(self.grid_u, self._coarse_u)
+        i = int(np.argmax(p))
+        fu = self.grid_u[i] + self._fine * self.du
+        fu = np.clip(fu, -0.9999, 0.9999)
+        pf, _wf = power(fu, np.exp(1j * np.pi * np.multiply.outer(fu, self.x)))
+        ii = int(np.argmax(pf))
+        u = float(fu[ii]) + _parabola_offset(pf, ii) * self.du / 4
+        eu = np.exp(1j * np.pi * u * self.x)[None, :]
+        pu, wu = power(np.array([u]), eu)
+        return u, float(wu[0]), float(pu[0])
+
+    def _estimate_grid(self, a: np.ndarray) -> tuple[float, float, float]:
+        """Coarse (u, w) grid, a fine local grid and parabolic interpolation."""
         p = np.where(self._valid, self._power(a, self._coarse_u, self._coarse_w), -1.0)
         i, j = np.unravel_index(int(np.argmax(p)), p.shape)
         fu = self.grid_u[i] + self._fine * self.du
@@ -533,9 +580,7 @@ class AngleEstimator:
         w = float(fw[jj])
         if self.use_el:
             w += _parabola_offset(pf[ii, :], jj) * self.dw / 4
-        cos_b = float(np.sqrt(max(1.0 - u * u - w * w, 0.0)))
-        self.last_coherence = float(pf[ii, jj] / max(a.size * float(np.vdot(a, a).real), 1e-300))
-        return u, w, cos_b
+        return u, w, float(pf[ii, jj])
 
 
 def _parabola_offset(values: np.ndarray, i: int) -> float:

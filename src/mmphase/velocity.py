@@ -190,7 +190,7 @@ class FrontEnd:
         *,
         window_kind: str = "hann",
         remove_dc: bool = True,
-        profile_loops: int = 64,
+        profile_loops: int = 32,
         workers: int | None = None,
     ) -> None:
         self.config = config
@@ -431,7 +431,7 @@ class Estimator:
         min_range_m: float = 0.5,
         max_range_m: float | None = None,
         window: str = "hann",
-        profile_loops: int = 64,
+        profile_loops: int = 32,
         min_snr_db: float = 2.5,
         workers: int | None = None,
     ) -> None:

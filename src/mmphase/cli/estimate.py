@@ -153,7 +153,7 @@ def add_method_arguments(parser: argparse.ArgumentParser) -> None:
         "--profile-loops",
         type=int,
         default=None,
-        help="loops averaged for the range profile (default: 64)",
+        help="loops averaged for the range profile (default: 32)",
     )
     g.add_argument(
         "--no-angle",

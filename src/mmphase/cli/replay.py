@@ -120,6 +120,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "board; 0 = any free port) and send only after RECORD_START",
     )
     ctl.add_argument(
+        "--ignore-packet-delay",
+        action="store_true",
+        help="do not cap the data rate at what the configured packet delay allows "
+        "(1456 x 8 bits per 12.3 us + delay: 312 Mb/s at 25 us)",
+    )
+    ctl.add_argument(
         "--control-host",
         default="127.0.0.1",
         metavar="H",
@@ -193,7 +199,9 @@ def run(args: argparse.Namespace) -> int:
         else:
             try:
                 emulator = DCA1000Emulator(
-                    make_sender, control=(args.control_host, args.control_port)
+                    make_sender,
+                    control=(args.control_host, args.control_port),
+                    honor_packet_delay=not args.ignore_packet_delay,
                 )
             except OSError as exc:
                 raise StreamError(

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
 from mmphase.cli.common import add_config_argument, load_config_from_args
+from mmphase.cli.estimate import add_method_arguments, method_options
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -99,64 +101,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="BYTES",
         help="UDP receive buffer to ask for (default 2 frames, >= 4 MiB)",
     )
-    g = parser.add_argument_group("method options (the same as `mmphase estimate`, same defaults)")
-    g.add_argument("--peaks", type=int, default=5, help="candidate reflectors per frame (5)")
-    g.add_argument(
-        "--detector",
-        choices=("peaks", "cfar"),
-        default="peaks",
-        help="candidates from local maxima or CA-CFAR (peaks)",
-    )
-    g.add_argument(
-        "--min-range", type=float, default=0.5, metavar="M", help="blank ranges below this, m (0.5)"
-    )
-    g.add_argument(
-        "--max-range",
-        type=float,
-        default=None,
-        metavar="M",
-        help="ignore ranges beyond this, m (95%% of the max range)",
-    )
-    g.add_argument(
-        "--gate-bins", type=float, default=3.0, help="static-reflector track gate, range bins (3)"
-    )
-    g.add_argument(
-        "--min-snr",
-        type=float,
-        default=10.0,
-        metavar="DB",
-        help="minimum peak SNR over the noise floor, dB (10)",
-    )
-    g.add_argument(
-        "--max-angle",
-        type=float,
-        default=60.0,
-        metavar="DEG",
-        help="ignore reflectors further off boresight, degrees (60)",
-    )
-    g.add_argument(
-        "--window",
-        choices=("hann", "hamming", "blackman", "rect"),
-        default="hann",
-        help="range window (hann)",
-    )
-    g.add_argument(
-        "--profile-loops", type=int, default=16, help="loops averaged for the range profile (16)"
-    )
-    g.add_argument(
-        "--no-angle",
-        action="store_true",
-        help="phase method: treat every reflector as on boresight",
-    )
-    g.add_argument(
-        "--no-elevation", action="store_true", help="phase method: no elevation from elevated TX"
-    )
-    g.add_argument(
-        "--doppler-angle",
-        action="store_true",
-        help="Doppler baselines: convert with the angle of arrival too",
-    )
-    g.add_argument("--workers", type=int, default=None, help="FFT threads")
+    add_method_arguments(parser)  # the same options and defaults as `mmphase estimate`
     control = parser.add_argument_group("DCA1000 control (--control)")
     control.add_argument(
         "--control",
@@ -194,36 +139,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(run=run)
 
 
-def _method_options(args: argparse.Namespace) -> dict:
-    """The estimator options, built exactly as `mmphase estimate` builds them."""
-    from mmphase.errors import ConfigError
-
-    for option, value in (("--peaks", args.peaks), ("--profile-loops", args.profile_loops)):
-        if value < 1:
-            raise ConfigError(f"{option} must be >= 1, got {value}")
-    options = dict(
-        min_range_m=args.min_range,
-        max_range_m=args.max_range,
-        window=args.window,
-        profile_loops=args.profile_loops,
-        min_snr_db=args.min_snr,
-        workers=args.workers,
-    )
-    if args.method == "phase":
-        options.update(
-            peaks=args.peaks,
-            detector=args.detector,
-            gate_bins=args.gate_bins,
-            max_angle_deg=args.max_angle,
-            angle=not args.no_angle,
-            elevation=not args.no_elevation,
-        )
-    else:
-        options.update(doppler_angle=args.doppler_angle)
-    return options
+def _single_threaded_blas() -> None:
+    """One BLAS thread unless the user chose (as `mmphase estimate` does): the per-frame
+    products are small, and spinning BLAS threads would compete with the receiver."""
+    if "numpy" in sys.modules:
+        return
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
 
 
 def run(args: argparse.Namespace) -> int:
+    _single_threaded_blas()
     import json
 
     from mmphase.errors import StreamError
@@ -244,6 +170,8 @@ def run(args: argparse.Namespace) -> int:
     from mmphase.velocity import make_estimator
 
     config = load_config_from_args(args)
+    for warning in config.warnings():
+        print(f"warning: {warning}", file=sys.stderr)
     if args.frames is not None and args.frames < 1:
         raise StreamError(f"--frames must be >= 1, got {args.frames}")
     if not 0 <= args.max_loss <= 1:
@@ -253,7 +181,7 @@ def run(args: argparse.Namespace) -> int:
         if not args.publish.startswith("udp://"):
             raise StreamError(f"--publish takes udp://HOST:PORT, got {args.publish!r}")
         publish = UdpPublisher(parse_address(args.publish, 0))
-    estimator = make_estimator(config, method=args.method, **_method_options(args))
+    estimator = make_estimator(config, method=args.method, **method_options(args))
     # a radar configured for N frames sends N frames: stop there unless told otherwise
     max_frames = args.frames if args.frames is not None else (config.num_frames or None)
     warm_up(estimator)

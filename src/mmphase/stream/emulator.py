@@ -324,6 +324,18 @@ def _garbage(rng: random.Random, payload_bytes: int) -> bytes:
     return bytes(head) + rng.randbytes(payload_bytes)
 
 
+WIRE_TIME_S = 12.3e-6
+"""Time a full 1466-byte data datagram takes on the DCA1000's gigabit link, s."""
+
+
+def link_mbps(packet: PacketConfig, payload_bytes: int = PAYLOAD_BYTES) -> float:
+    """ADC data rate the DCA1000 sustains with a packet delay, Mb/s (FORMATS.md section 3).
+
+    ``payload x 8 / (12.3 us + delay)``: about 673 Mb/s at 5 us, 312 Mb/s at 25 us.
+    """
+    return payload_bytes * 8 / (WIRE_TIME_S + packet.delay_us * 1e-6) / 1e6
+
+
 class DCA1000Emulator:
     """Answer the DCA1000 configuration protocol; stream on RECORD_START.
 
@@ -338,6 +350,9 @@ class DCA1000Emulator:
         False plays a board that receives but never answers.
     version : FpgaVersion
         What READ_FPGA_VERSION reports.
+    honor_packet_delay : bool
+        Cap the data rate at :func:`link_mbps` of the CONFIG_PACKET_DATA delay received
+        (like the board's link); False sends as the sender is set up.
     """
 
     def __init__(
@@ -347,7 +362,9 @@ class DCA1000Emulator:
         control: tuple[str, int] = ("127.0.0.1", 4096),
         answer: bool = True,
         version: FpgaVersion = FpgaVersion(2, 8),  # noqa: B008 - frozen dataclass
+        honor_packet_delay: bool = True,
     ) -> None:
+        self.honor_packet_delay = honor_packet_delay
         self.make_sender = make_sender
         self.answer = answer
         self.version = version
@@ -432,6 +449,9 @@ class DCA1000Emulator:
             return
         self._sender_stop = threading.Event()
         self._sender = self.make_sender()
+        if self.honor_packet_delay and self.packet_config is not None:
+            cap = link_mbps(self.packet_config, self._sender.payload_bytes)
+            self._sender.mbps = min(self._sender.mbps or cap, cap)
         self.finished.clear()
 
         def run(sender: StreamSender = self._sender, stop: threading.Event = self._sender_stop):
