@@ -19,27 +19,17 @@ from mmphase.capture import (
     looks_like_packet_headers,
     open_capture,
 )
-from mmphase.config import LaneLayout, RadarConfig, load_config
+from mmphase.config import LaneLayout, RadarConfig, example_config, load_config
 from mmphase.errors import CaptureError
 from mmphase.sim.rawfile import encode_frame, packet_records, write_capture
 
 
 def make_config(**changes) -> RadarConfig:
     fields = dict(
-        start_freq_hz=77e9,
-        idle_time_s=10e-6,
-        adc_start_time_s=6e-6,
-        ramp_end_time_s=50e-6,
-        slope_hz_per_s=21.002e12,
-        num_samples=4,
-        sample_rate_hz=4e6,
-        rx_mask=0b0001,
-        chirp_tx_masks=(1,),
-        loops_per_frame=1,
-        source="test.cfg",
+        num_samples=4, rx_mask=0b0001, chirp_tx_masks=(1,), loops_per_frame=1, source="test.cfg"
     )
     fields.update(changes)
-    return RadarConfig(**fields)
+    return example_config(**fields)
 
 
 def random_cube(config: RadarConfig, rng: np.random.Generator) -> np.ndarray:

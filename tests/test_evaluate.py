@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mmphase.cli import main
-from mmphase.config import RadarConfig
+from mmphase.config import RadarConfig, example_config
 from mmphase.errors import DataError
 from mmphase.evaluate import (
     EstimateSeries,
@@ -29,21 +29,7 @@ PERIOD = 0.1
 
 
 def config(**kw) -> RadarConfig:
-    base = dict(
-        start_freq_hz=77e9,
-        idle_time_s=10e-6,
-        adc_start_time_s=6e-6,
-        ramp_end_time_s=50e-6,
-        slope_hz_per_s=21.002e12,
-        num_samples=128,
-        sample_rate_hz=4e6,
-        rx_mask=15,
-        chirp_tx_masks=(1, 4),
-        loops_per_frame=128,
-        frame_period_s=PERIOD,
-    )
-    base.update(kw)
-    return RadarConfig(**base)
+    return example_config(**{"loops_per_frame": 128, "frame_period_s": PERIOD, **kw})
 
 
 def staircase(t: np.ndarray) -> np.ndarray:

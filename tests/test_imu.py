@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from mmphase.cli import main
-from mmphase.config import RadarConfig
+from mmphase.config import example_config
 from mmphase.errors import DataError
 from mmphase.evaluate import read_estimates_csv
 from mmphase.imu import (
@@ -262,20 +262,7 @@ def test_reader_errors(tmp_path):
 def test_cli_imu_per_frame(tmp_path, capsys):
     from mmphase.sim.config_writers import to_sdk_cfg
 
-    c = RadarConfig(
-        start_freq_hz=77e9,
-        idle_time_s=10e-6,
-        adc_start_time_s=6e-6,
-        ramp_end_time_s=50e-6,
-        slope_hz_per_s=21.002e12,
-        num_samples=128,
-        sample_rate_hz=4e6,
-        rx_mask=15,
-        chirp_tx_masks=(1, 4),
-        loops_per_frame=128,
-        frame_period_s=0.1,
-        num_frames=80,
-    )
+    c = example_config(loops_per_frame=128, num_frames=80)
     cfg = tmp_path / "radar.cfg"
     cfg.write_text(to_sdk_cfg(c))
     log = make_log()

@@ -9,7 +9,7 @@ import time
 import numpy as np
 import pytest
 
-from mmphase.config import RadarConfig
+from mmphase.config import RadarConfig, example_config
 from mmphase.stream.control import DCA1000Client, FpgaConfig, PacketConfig
 from mmphase.stream.emulator import DCA1000Emulator, Impairments, StreamSender
 from mmphase.stream.live import INCOMPLETE, LiveStream, estimate_live, frame_estimator
@@ -22,20 +22,8 @@ N_FRAMES = 24
 def config() -> RadarConfig:
     """2 TX x 4 RX x 128 samples x 100 loops: 409,600-byte frames (not a whole number of
     1456-byte payloads), 20 FPS."""
-    return RadarConfig(
-        start_freq_hz=77e9,
-        idle_time_s=10e-6,
-        adc_start_time_s=6e-6,
-        ramp_end_time_s=50e-6,
-        slope_hz_per_s=21.002e12,
-        num_samples=128,
-        sample_rate_hz=4e6,
-        rx_mask=0b1111,
-        chirp_tx_masks=(1, 4),
-        loops_per_frame=100,
-        num_frames=N_FRAMES,
-        frame_period_s=0.05,
-        source="loopback-test",
+    return example_config(
+        loops_per_frame=100, num_frames=N_FRAMES, frame_period_s=0.05, source="loopback-test"
     )
 
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from mmphase.cli import main
-from mmphase.config import RadarConfig
+from mmphase.config import RadarConfig, example_config
 from mmphase.errors import DataError
 from mmphase.truth import (
     FrameTruth,
@@ -31,21 +31,7 @@ START = np.array([1.0, 2.0, 0.5])
 
 
 def cfg(**kw) -> RadarConfig:
-    base = dict(
-        start_freq_hz=77e9,
-        idle_time_s=10e-6,
-        adc_start_time_s=6e-6,
-        ramp_end_time_s=50e-6,
-        slope_hz_per_s=21.002e12,
-        num_samples=128,
-        sample_rate_hz=4e6,
-        rx_mask=0b1111,
-        chirp_tx_masks=(1, 4),
-        loops_per_frame=255,
-        frame_period_s=0.1,
-    )
-    base.update(kw)
-    return RadarConfig(**base)
+    return example_config(**kw)
 
 
 def ramp_profile(t: np.ndarray) -> np.ndarray:

@@ -427,6 +427,36 @@ class RadarConfig:
         return dataclasses.replace(self, **changes)
 
 
+def example_config(**changes: Any) -> RadarConfig:
+    """The waveform of the real AWR1843 capture in ``../shared/data``, with changes.
+
+    2 TX (TX0 then TX2) x 4 RX, 128 complex samples at 4 Msps, 21.002 MHz/us from
+    77 GHz, Tc = 60 us, 255 loops, 100 ms frames: a valid starting point for tests and
+    examples.
+
+    Examples
+    --------
+    >>> example_config(loops_per_frame=64).frame_bytes
+    262144
+    """
+    fields: dict[str, Any] = {
+        "start_freq_hz": 77e9,
+        "idle_time_s": 10e-6,
+        "adc_start_time_s": 6e-6,
+        "ramp_end_time_s": 50e-6,
+        "slope_hz_per_s": 21.002e12,
+        "num_samples": 128,
+        "sample_rate_hz": 4e6,
+        "rx_mask": 0b1111,
+        "chirp_tx_masks": (1, 4),
+        "loops_per_frame": 255,
+        "frame_period_s": 0.1,
+        "source": "example_config",
+    }
+    fields.update(changes)
+    return RadarConfig(**fields)
+
+
 # ====================================================================== SDK .cfg
 def _sdk_number(token: str, line_no: int, command: str, source: str) -> float:
     try:
