@@ -11,7 +11,7 @@ plus the real static AWR1843 capture, and a short diagnosis of every failure.
 Run::
 
     python benchmarks/accuracy.py --quick              # < 3 min, one seed, fewer variants
-    python benchmarks/accuracy.py                      # every variant, 2 seeds
+    python benchmarks/accuracy.py                      # every variant, 3 seeds
     python benchmarks/accuracy.py --seeds 3 --out results.json --keep /tmp/acc
 
 Targets (per-frame mean absolute error of ``--method phase``; also at most 1/4 of the
@@ -299,10 +299,11 @@ def clean_ramp_variants(quick: bool, seed: int) -> list[Variant]:
         ("2tx02-256s-128l-100ms-QI", 6, "rig+same-bin-pairs", False, False),
         ("3tx021-256s-128l-200ms-QI", 5, "rig+box+same-bin-pairs+mount", True, True),
     ]
+    items = list(enumerate(specs))
     if quick:
-        specs = [specs[0], specs[5]]
+        items = [items[0], items[5]]
     out = []
-    for k, (wf, n, label, extended, mount) in enumerate(specs):
+    for k, (wf, n, label, extended, mount) in items:
         rng = np.random.default_rng(1000 * seed + 10 + k)
         cfg = WAVEFORMS[wf]
         frames = 20 if cfg.frame_period_s >= 0.15 else 30
@@ -372,10 +373,11 @@ def crawl_variants(quick: bool, seed: int) -> list[Variant]:
         ("2tx02-128s-64l-100ms", 5, SpeedProfile.constant(0.01), "const", True),
         ("3tx012-128s-200l-100ms-QI", 8, SpeedProfile.ramp(0.012, 0.028, 3.0), "ramp", False),
     ]
+    items = list(enumerate(specs))
     if quick:
-        specs = specs[:2]
+        items = items[:2]
     out = []
-    for k, (wf, n, prof, label, mount) in enumerate(specs):
+    for k, (wf, n, prof, label, mount) in items:
         rng = np.random.default_rng(1000 * seed + 20 + k)
         cfg = WAVEFORMS[wf]
         frames = 20 if cfg.frame_period_s >= 0.15 else 30
@@ -449,10 +451,11 @@ def oblique_variants(quick: bool, seed: int) -> list[Variant]:
         ("3tx120-256s-64l-100ms", 5, 20, 10.0, (-1,)),
         ("3tx021-256s-128l-200ms-QI", 4, 12, 4.0, (1, -1), "uncal"),
     ]
+    items = list(enumerate(specs))
     if quick:
-        specs = [specs[0], specs[4]]
+        items = [items[0], items[4]]
     out = []
-    for k, (wf, n, frames, el_max, sides, *extra) in enumerate(specs):
+    for k, (wf, n, frames, el_max, sides, *extra) in items:
         rng = np.random.default_rng(1000 * seed + 30 + k)
         cfg = WAVEFORMS[wf]
         assert cfg.max_velocity_mps > 2.5
@@ -511,10 +514,11 @@ def walker_variants(quick: bool, seed: int) -> list[Variant]:
         ("3tx120-256s-64l-100ms", 7, 25, 1, True, (3, 9), False),
         ("2tx02-128s-64l-100ms", 3, 25, 2, True, (10, 20), True),
     ]
+    items = list(enumerate(specs))
     if quick:
-        specs = specs[:2]
+        items = items[:2]
     out = []
-    for k, (wf, n, frames, vib, mount, margin, cross) in enumerate(specs):
+    for k, (wf, n, frames, vib, mount, margin, cross) in items:
         rng = np.random.default_rng(1000 * seed + 40 + k)
         cfg = WAVEFORMS[wf]
         dur = _duration(cfg, frames)
@@ -546,6 +550,14 @@ def walker_variants(quick: bool, seed: int) -> list[Variant]:
         target_snr = float(rng.uniform(5.0, 10.0))
         snr = _ref_snr_for(target_snr, torso, y0)
         platform = (leakage(rng), mount_return(rng)) if mount else (leakage(rng),)
+        # the person stays the strongest return beyond the leakage: a mount at most half
+        amp_w = torso / (x0**2 + y0**2 + 0.04)
+        platform = tuple(
+            dataclasses.replace(p, reflectivity=min(p.reflectivity, 0.5 * amp_w * p.range_m**2))
+            if p.name == "mount"
+            else p
+            for p in platform
+        )
         ghosts = (Ghost("r0", (-2.5, 0.0, 0.0), (1.0, 0.0, 0.0), 0.3, "ghost-r0"),)
         s = _scenario(
             cfg,
@@ -570,12 +582,69 @@ def walker_variants(quick: bool, seed: int) -> list[Variant]:
     return out
 
 
+FAMILIES = {
+    "clean-ramp": clean_ramp_variants,
+    "crawl": crawl_variants,
+    "oblique": oblique_variants,
+    "walker": walker_variants,
+}
+
+HARD_CASES = (("walker", 4, 1), ("walker", 5, 1))
+"""(family, variant index, seed) of full-run recordings that failed when this benchmark
+was written (the estimator followed the walker): ``--quick`` runs them too."""
+
+
+def check_plausible(v: Variant) -> None:
+    """Assert a variant stays inside the issue's description and the waveform's limits:
+    every scatterer within 90 % of the max range and every radial velocity within 90 % of
+    the max unambiguous velocity at the first and last frame; oblique runs keep every
+    static reflector 15-35 deg off boresight; the walker is the strongest return."""
+    from mmphase.sim import Synthesizer
+
+    cfg = v.scenario.config
+    synth = Synthesizer(v.scenario, seed=v.seed)
+    for f in (0, v.scenario.frames - 1):
+        pt = synth.point_truth(f * cfg.frame_period_s + cfg.active_frame_time_s / 2)
+        assert np.all(pt["range_m"] < 0.9 * cfg.max_range_m), (v.name, "beyond max range")
+        assert np.all(np.abs(pt["radial_velocity_mps"]) < 0.9 * cfg.max_velocity_mps), (
+            v.name,
+            "beyond max velocity",
+        )
+        static = pt["kind"] == "static"
+        if v.family == "oblique":
+            off = np.degrees(
+                np.arccos(
+                    np.cos(np.radians(pt["azimuth_deg"][static]))
+                    * np.cos(np.radians(pt["elevation_deg"][static]))
+                )
+            )
+            assert np.all((off >= 14.9) & (off <= 35.1)), (v.name, f"off boresight {off}")
+        if v.family == "walker" and f == 0:
+            sc = v.scenario.scene
+            w = sc.walkers[0]
+            amp_w = w.reflectivity / float(np.dot(w.start_m, w.start_m))
+            amps = [
+                r.reflectivity / float(np.dot(r.position_m, r.position_m)) for r in sc.reflectors
+            ]
+            amps += [p.reflectivity / p.range_m**2 for p in sc.platform if p.name == "mount"]
+            assert amp_w > max(amps), (v.name, "walker is not the strongest return")
+
+
 def all_variants(quick: bool, seeds: int) -> list[Variant]:
-    """Every variant of every family, for seeds ``0 .. seeds-1``."""
+    """Every variant of every family, for seeds ``0 .. seeds-1`` (``quick``: the first
+    variants of each family plus :data:`HARD_CASES`)."""
     out: list[Variant] = []
     for seed in range(seeds):
-        for make in (clean_ramp_variants, crawl_variants, oblique_variants, walker_variants):
+        for make in FAMILIES.values():
             out.extend(make(quick, seed))
+    if quick:
+        names = {(v.family, v.scenario.name, v.seed) for v in out}
+        for family, index, seed in HARD_CASES:
+            v = FAMILIES[family](False, seed)[index]
+            if (v.family, v.scenario.name, v.seed) not in names:
+                out.append(v)
+    for v in out:
+        check_plausible(v)
     return out
 
 
@@ -604,7 +673,8 @@ def estimate(rec: Path, method: str, out: Path, reflectors: Path | None = None) 
         args += ["--reflectors", str(reflectors)]
     rc, err, secs = run_cli(args)
     if rc != 0:
-        return {"error": f"exit {rc}: {err[-400:]}", "seconds": secs}
+        last = " | ".join(err.splitlines()[-2:])
+        return {"error": f"mmphase estimate --method {method} exited {rc}: {last}", "seconds": secs}
     rows = read_table(out)
     v = np.array([float(r["velocity_mps"]) if r["velocity_mps"] else np.nan for r in rows])
     frames = np.array([int(r["frame"]) for r in rows])
@@ -751,7 +821,7 @@ def run_variant(variant: Variant, keep: Path | None = None, ablate: bool = True)
             results[m] = score(ests[m], truth)
         p, d = results["phase"]["mae"], results["doppler"]["mae"]
         ratio = d / p if p > 0 else math.inf
-        reasons = []
+        reasons = [f"CRASH ({m})" for m in METHODS if "error" in ests[m]]
         if not p <= target:
             reasons.append(f"MAE {p * 1e3:.1f} > {target * 1e3:g} mm/s")
         if not ratio >= DOPPLER_RATIO:
@@ -892,14 +962,14 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="2 variants per family, 1 seed")
     ap.add_argument(
-        "--seeds", type=int, default=None, help="seeds per variant (default 2; 1 quick)"
+        "--seeds", type=int, default=None, help="seeds per variant (default 3; 1 quick)"
     )
     ap.add_argument("--out", type=Path, default=None, help="write all results as JSON")
     ap.add_argument("--jobs", type=int, default=2, help="variants run in parallel (default 2)")
     ap.add_argument("--keep", type=Path, default=None, help="keep the recordings in this dir")
     ap.add_argument("--family", action="append", default=None, help="only these families")
     args = ap.parse_args(argv)
-    seeds = args.seeds if args.seeds is not None else (1 if args.quick else 2)
+    seeds = args.seeds if args.seeds is not None else (1 if args.quick else 3)
     variants = all_variants(args.quick, seeds)
     if args.family:
         variants = [v for v in variants if v.family in args.family]

@@ -85,13 +85,14 @@ def make_recording(directory: Path, frames: int, distinct: int = 10) -> tuple[Pa
 
 
 def _time_per_frame(fn, n_frames: int, warmup: int = 3) -> np.ndarray:
+    """Wall and CPU (this thread) seconds of ``fn(i)`` per frame, shape ``(2, n_frames)``."""
     for i in range(min(warmup, n_frames)):
         fn(i)
-    out = np.empty(n_frames)
+    out = np.empty((2, n_frames))
     for i in range(n_frames):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.thread_time()
         fn(i)
-        out[i] = time.perf_counter() - t
+        out[0, i], out[1, i] = time.perf_counter() - t, time.thread_time() - c
     return out
 
 
@@ -141,20 +142,39 @@ def in_process(adc: Path, cfg_path: Path, n_frames: int) -> list[tuple[str, np.n
     return rows
 
 
-def _run(cmd: list[str], repeat: int) -> float:
-    best = float("inf")
+def _run(cmd: list[str], repeat: int) -> tuple[float, float]:
+    """Best wall time and best CPU time (user + system of the child) of ``repeat`` runs, s.
+
+    CPU time is what a frame costs; it is barely affected by other jobs on the machine,
+    whereas wall time is.
+    """
+    import resource
+
+    best_wall = best_cpu = float("inf")
     for _ in range(repeat):
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t = time.perf_counter()
         subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        best = min(best, time.perf_counter() - t)
-    return best
+        wall = time.perf_counter() - t
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+        best_wall, best_cpu = min(best_wall, wall), min(best_cpu, cpu)
+    return best_wall, best_cpu
 
 
 def whole_process(adc: Path, cfg_path: Path, frames: int, repeat: int, out_dir: Path):
-    """(name, per-frame s, start-up s) of whole processes on ``frames`` vs 20 frames."""
+    """Rows ``(name, per-frame wall s, start-up wall s, per-frame CPU s, start-up CPU s)``
+    of whole processes on ``frames`` vs 20 frames."""
     exe = [sys.executable, "-m", "mmphase"]
     rows = []
     small = 20
+
+    def row(name, cmd):
+        (w_big, c_big), (w_small, c_small) = _run(cmd(frames), repeat), _run(cmd(small), repeat)
+        w_per = (w_big - w_small) / (frames - small)
+        c_per = (c_big - c_small) / (frames - small)
+        return (name, w_per, w_small - small * w_per, c_per, c_small - small * c_per)
+
     for m in METHODS:
 
         def cmd(n, m=m):
@@ -173,9 +193,7 @@ def whole_process(adc: Path, cfg_path: Path, frames: int, repeat: int, out_dir: 
                 str(out_dir / f"{m}.csv"),
             ]
 
-        t_big, t_small = _run(cmd(frames), repeat), _run(cmd(small), repeat)
-        per = (t_big - t_small) / (frames - small)
-        rows.append((f"mmphase estimate --method {m}", per, t_small - small * per))
+        rows.append(row(f"mmphase estimate --method {m}", cmd))
     try:
         import mmwave  # noqa: F401
     except ImportError:
@@ -198,11 +216,9 @@ def whole_process(adc: Path, cfg_path: Path, frames: int, repeat: int, out_dir: 
                 str(ns),
             ]
 
-        t_big, t_small = _run(ocmd(frames), repeat), _run(ocmd(small), repeat)
-        per = (t_big - t_small) / (frames - small)
-        rows.append(("OpenRadar script (organize + range + Doppler)", per, t_small - small * per))
-    t_help = _run([*exe, "--help"], repeat)
-    rows.append(("mmphase --help (start-up only)", float("nan"), t_help))
+        rows.append(row("OpenRadar script (organize + range + Doppler)", ocmd))
+    w_help, c_help = _run([*exe, "--help"], repeat)
+    rows.append(("mmphase --help (start-up only)", float("nan"), w_help, float("nan"), c_help))
     return rows
 
 
@@ -230,26 +246,31 @@ def main(argv=None) -> int:
     )
     rows = in_process(adc, cfg_path, args.frames)
     ref = dict(rows).get("OpenRadar organize + range + Doppler")
-    print("| chain (in process) | frames/s | latency mean (ms) | p95 (ms) | vs OpenRadar |")
-    print("| --- | --- | --- | --- | --- |")
+    print(
+        "| chain (in process) | frames/s (wall) | latency mean (ms) | p95 (ms) "
+        "| CPU mean (ms) | vs OpenRadar (CPU) |"
+    )
+    print("| --- | --- | --- | --- | --- | --- |")
     for name, t in rows:
-        ratio = f"{ref.mean() / t.mean():.1f}x" if ref is not None else "n/a"
+        wall, cpu = t
+        ratio = f"{ref[1].mean() / cpu.mean():.1f}x" if ref is not None else "n/a"
         print(
-            f"| {name} | {1 / t.mean():.0f} | {t.mean() * 1e3:.2f} | "
-            f"{np.percentile(t, 95) * 1e3:.2f} | {ratio} |"
+            f"| {name} | {1 / wall.mean():.0f} | {wall.mean() * 1e3:.2f} | "
+            f"{np.percentile(wall, 95) * 1e3:.2f} | {cpu.mean() * 1e3:.2f} | {ratio} |"
         )
     print()
     prow = whole_process(adc, cfg_path, args.frames, args.repeat, d)
-    oref = next((r[1] for r in prow if r[0].startswith("OpenRadar")), None)
     print(
-        f"| whole process ({args.frames} vs 20 frames) | per frame (ms) | start-up (s) "
-        "| vs OpenRadar |"
+        f"| whole process ({args.frames} vs 20 frames) | per frame, CPU (ms) | "
+        "per frame, wall (ms) | start-up, CPU (s) | start-up, wall (s) | vs OpenRadar (CPU) |"
     )
-    print("| --- | --- | --- | --- |")
-    for name, per, start in prow:
-        per_s = f"{per * 1e3:.2f}" if np.isfinite(per) else ""
-        ratio = f"{oref / per:.1f}x" if oref is not None and np.isfinite(per) else ""
-        print(f"| {name} | {per_s} | {start:.3f} | {ratio} |")
+    print("| --- | --- | --- | --- | --- | --- |")
+    oref = next((r[3] for r in prow if r[0].startswith("OpenRadar")), None)
+    for name, w_per, w_start, c_per, c_start in prow:
+        cpu = f"{c_per * 1e3:.2f}" if np.isfinite(c_per) else ""
+        wall = f"{w_per * 1e3:.2f}" if np.isfinite(w_per) else ""
+        ratio = f"{oref / c_per:.1f}x" if oref is not None and np.isfinite(c_per) else ""
+        print(f"| {name} | {cpu} | {wall} | {c_start:.3f} | {w_start:.3f} | {ratio} |")
     if tmp is not None:
         tmp.cleanup()
     return 0

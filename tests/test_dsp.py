@@ -199,3 +199,19 @@ def test_closed_form_elevation_matches_the_grid_search(u, w, seed):
     np.testing.assert_allclose(fast, slow, atol=3e-3)
     assert fast[0] == pytest.approx(u, abs=0.01) and fast[1] == pytest.approx(w, abs=0.02)
     assert 0.95 < coh_fast <= 1.0 + 1e-9
+
+
+@pytest.mark.parametrize("n_tx", [2, 3])
+def test_estimate_many_equals_estimate_per_column(n_tx):
+    pos = _awr1843_positions(n_tx)
+    rng = np.random.default_rng(5)
+    cols = []
+    for u, w in [(0.3, 0.1), (-0.55, -0.2), (0.0, 0.0), (0.9, 0.3), (-0.2, 0.05)]:
+        a = _steering(u, w if n_tx == 3 else 0.0, pos) * np.exp(1j * rng.uniform(0, 6))
+        cols.append(a + 0.05 * (rng.standard_normal(a.size) + 1j * rng.standard_normal(a.size)))
+    est = dsp.AngleEstimator(pos)
+    many = est.estimate_many(np.stack(cols, axis=1))
+    for j, a in enumerate(cols):
+        one = est.estimate(a)
+        np.testing.assert_allclose([m[j] for m in many[:3]], one, atol=1e-9)
+        assert many[3][j] == pytest.approx(est.last_coherence, abs=1e-9)

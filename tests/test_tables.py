@@ -120,7 +120,8 @@ def test_structured_array_and_reflector_table(tmp_path):
     assert write_reflectors(ROWS, path) == 1
     header, row = path.read_text().splitlines()
     assert header.startswith("frame,time_s,track_id,range_m,angle_deg")
-    assert row.split(",")[2] == "3" and row.endswith(",1,1")
+    assert header.endswith(",consistent,used,coherence")
+    assert row.split(",")[2] == "3" and row.endswith(",1,1,")  # coherence NaN: empty
 
 
 def test_failed_write_leaves_no_file(tmp_path):

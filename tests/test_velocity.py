@@ -352,3 +352,18 @@ def test_trusted_tracks_are_kept_when_movers_crowd_the_strongest_peaks(cfg3):
         plain.process(synth(cfg3, statics, v, frame=f, noise=0.02, seed=f), f)
     bad = plain.process(synth(cfg3, statics + movers, v, frame=3, noise=0.02, seed=3), 3)
     assert abs(bad.velocity_mps - v) > 0.5  # without the kept tracks the walkers win
+
+
+def test_cfar_detector_and_boresight_option(cfg3):
+    v = 0.25
+    cube = synth(cfg3, SCENE, v, noise=0.02)
+    fe = make_estimator(cfg3, "phase", detector="cfar").process(cube, 0)
+    assert fe.velocity_mps == pytest.approx(v, abs=3e-4)
+    assert fe.n_reflectors >= 3
+    # on boresight conversion, the oblique reflectors under-read by cos(theta): the
+    # consensus is then the one reflector on boresight (6 m, 0 deg) or a mix, never v
+    fb = make_estimator(cfg3, "phase", angle=False).process(cube, 0)
+    assert all(r.cos_boresight == 1.0 for r in fb.reflectors)
+    assert fb.velocity_mps <= v + 1e-4
+    with pytest.raises(ConfigError, match="detector"):
+        make_estimator(cfg3, "phase", detector="music")

@@ -26,7 +26,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-import scipy.fft
 
 __all__ = [
     "AngleEstimator",
@@ -102,7 +101,9 @@ def range_fft(
     n_fft : int, optional
         FFT length (zero padding); default the number of samples.
     workers : int, optional
-        Threads for :func:`scipy.fft.fft`.
+        Threads: use :func:`scipy.fft.fft` with this many workers. By default
+        :func:`numpy.fft.fft` in double precision, which is as fast here and spares the
+        start-up of importing :mod:`scipy.fft` (about 0.17 s).
 
     Returns
     -------
@@ -110,12 +111,20 @@ def range_fft(
         ``range_bin`` has ``n_fft`` entries, bin ``k`` at range
         ``k * range_resolution * n_samples / n_fft``.
     """
-    x = np.asarray(cube)
-    x = x.astype(np.complex64, copy=remove_dc) if x.dtype != np.complex64 else x
+    x = np.asarray(cube).astype(np.complex128)
     if remove_dc:
-        x = x - x.mean(axis=-1, keepdims=True)
-    x = x * window(x.shape[-1], window_kind)
-    return scipy.fft.fft(x, n=n_fft, axis=-1, workers=workers).astype(np.complex64, copy=False)
+        x -= x.mean(axis=-1, keepdims=True)
+    x *= window(x.shape[-1], window_kind)
+    return _fft(x, n_fft, axis=-1, workers=workers).astype(np.complex64)
+
+
+def _fft(x: np.ndarray, n: int | None, axis: int, workers: int | None) -> np.ndarray:
+    """numpy's FFT (complex128 is its fast path), or scipy's when threads are asked for."""
+    if workers is not None:
+        import scipy.fft
+
+        return scipy.fft.fft(x, n=n, axis=axis, workers=workers)
+    return np.fft.fft(x, n=n, axis=axis)
 
 
 def range_profile(spectrum: np.ndarray) -> np.ndarray:
@@ -392,7 +401,8 @@ def fit_phase_slope(
     step : ndarray, shape ``(k,)`` (scalar-shaped ``()`` for 2-D ``z``)
         Phase step per unit time, radians.
     step_std : ndarray, like ``step``
-        Standard error from the fit residuals, radians.
+        Standard error from the fit residuals, radians (inflated for residuals that are
+        correlated along slow time).
     channel_vector : ndarray of complex, shape ``(channel[, k])``
         Mean of each channel after demodulation (TDM motion compensated): the array
         vector for angle estimation.
@@ -431,7 +441,13 @@ def fit_phase_slope(
         b = tc @ resid / sxx
         step = step + b
         r = resid - np.multiply.outer(tc, b)
-        step_std = np.sqrt((r * r).sum(axis=0) / max(n_loop - 2, 1) / sxx)
+        rr = (r * r).sum(axis=0)
+        step_std = np.sqrt(rr / max(n_loop - 2, 1) / sxx)
+        # residuals correlated along slow time (vibration, phase noise) carry fewer
+        # independent samples: inflate by sqrt((1 + rho) / (1 - rho)), rho the lag-1
+        # autocorrelation of the residual
+        rho = np.clip((r[1:] * r[:-1]).sum(axis=0) / np.maximum(rr, 1e-300), 0.0, 0.95)
+        step_std = step_std * np.sqrt((1 + rho) / (1 - rho))
     y = demod(step)
     a = y.mean(axis=0)
     phase = unwrap_phase(np.einsum("lck,ck->lk", y, np.conj(a)), axis=0)
@@ -444,8 +460,11 @@ def fit_phase_slope(
 class AngleEstimator:
     """Direction of a reflector from its virtual-array vector (Bartlett beamformer).
 
-    A coarse grid of steering vectors is computed once; each estimate takes the best grid
-    point, then a fine local grid and a parabolic interpolation.
+    A coarse grid of steering phases is computed once; each estimate takes the best grid
+    point, then a fine local grid and a parabolic interpolation. With two elevation levels
+    one half wavelength apart (the AWR1843BOOST's raised TX1) the best elevation of each
+    azimuth is closed-form, so only azimuth is searched. No BLAS call: the products are
+    tiny and elementwise numpy is faster than a threaded matrix-vector product.
 
     Parameters
     ----------
@@ -494,7 +513,7 @@ class AngleEstimator:
                 [prod[:, self.group == g].sum(axis=1) for g in range(self.z_levels.size)], axis=1
             )  # (U, G)
         else:
-            parts = prod.sum(axis=1, keepdims=True) * np.exp(1j * np.pi * self.z_levels[0] * 0)
+            parts = prod.sum(axis=1, keepdims=True)
         beam = (parts[:, None, :] * ew[None, :, :]).sum(axis=-1)  # (U, W)
         return beam.real**2 + beam.imag**2
 
@@ -530,6 +549,62 @@ class AngleEstimator:
         cos_b = float(np.sqrt(max(1.0 - u * u - w * w, 0.0)))
         self.last_coherence = float(peak / max(a.size * float(np.vdot(a, a).real), 1e-300))
         return u, w, cos_b
+
+    def estimate_many(
+        self, channel_vectors: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`estimate` for several reflectors at once.
+
+        Parameters
+        ----------
+        channel_vectors : ndarray of complex, shape ``(channel, k)``
+
+        Returns
+        -------
+        u, w, cos_boresight, coherence : ndarray, shape ``(k,)``
+        """
+        a = np.asarray(channel_vectors, dtype=np.complex128)
+        k = a.shape[1]
+        if not self._two_levels:
+            out = np.empty((4, k))
+            for j in range(k):
+                out[:3, j] = self.estimate(a[:, j])
+                out[3, j] = self.last_coherence
+            return out[0], out[1], out[2], out[3]
+        low = self.group == 0
+        cols = np.arange(k)
+
+        def power(us: np.ndarray, eu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            # us (M, k); eu (M, k, C): beams of the two levels, best w, power
+            prod = eu * a.T[None, :, :]
+            a0, a1 = prod[..., low].sum(axis=-1), prod[..., ~low].sum(axis=-1)
+            w = np.angle(a0 * np.conj(a1)) / np.pi
+            p = (np.abs(a0) + np.abs(a1)) ** 2
+            bad = us**2 + w**2 >= 1.0
+            if bad.any():
+                wc = np.sign(w) * np.sqrt(np.maximum(1.0 - us**2, 0.0)) * 0.999
+                pc = np.abs(a0 + np.exp(1j * np.pi * wc) * a1) ** 2
+                p, w = np.where(bad, pc, p), np.where(bad, wc, w)
+            return p, w
+
+        ug = np.broadcast_to(self.grid_u[:, None], (self.grid_u.size, k))
+        p, _ = power(ug, self._coarse_u[:, None, :])
+        i = np.argmax(p, axis=0)
+        fu = np.clip(self.grid_u[i][None, :] + self._fine[:, None] * self.du, -0.9999, 0.9999)
+        eu = np.exp(1j * np.pi * fu[:, :, None] * self.x[None, None, :])
+        pf, _ = power(fu, eu)
+        ii = np.argmax(pf, axis=0)
+        inner = (ii > 0) & (ii < pf.shape[0] - 1)
+        lo, mid, hi = (pf[np.clip(ii + d, 0, pf.shape[0] - 1), cols] for d in (-1, 0, 1))
+        den = lo - 2 * mid + hi
+        ok = inner & (den < 0)
+        off = np.where(ok, np.clip(0.5 * (lo - hi) / np.where(ok, den, -1.0), -0.5, 0.5), 0.0)
+        u = fu[ii, cols] + off * self.du / 4
+        pu, wu = power(u[None, :], np.exp(1j * np.pi * u[None, :, None] * self.x[None, None, :]))
+        pu, w = pu[0], wu[0]
+        cos_b = np.sqrt(np.maximum(1.0 - u * u - w * w, 0.0))
+        energy = a.shape[0] * np.maximum((np.abs(a) ** 2).sum(axis=0), 1e-300)
+        return u, w, cos_b, pu / energy
 
     def _estimate_two_levels(self, a: np.ndarray) -> tuple[float, float, float]:
         """Two elevation levels one half wavelength apart (AWR1843BOOST): for each ``u``
@@ -631,9 +706,9 @@ def doppler_spectrum(
         Power per Doppler bin, FFT order (bin ``k`` and ``k - n_fft`` alias; use
         :func:`doppler_peak`).
     """
-    x = np.asarray(z)
+    x = np.asarray(z).astype(np.complex128)
     w = window(x.shape[0], window_kind)
-    spec = scipy.fft.fft(x * w[:, None], n=n_fft, axis=0)
+    spec = np.fft.fft(x * w[:, None], n=n_fft, axis=0)
     return (np.abs(spec) ** 2).sum(axis=1)
 
 

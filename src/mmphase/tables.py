@@ -77,6 +77,7 @@ REFLECTOR_COLUMNS = (
     "snr_db",
     "consistent",
     "used",
+    "coherence",
 )
 """Columns of a per-reflector table (one row per reflector and frame)."""
 
@@ -290,6 +291,7 @@ def reflector_rows(estimate: Any) -> list[dict[str, Any]]:
                 "snr_db": r.snr_db,
                 "consistent": r.consistent,
                 "used": r.used,
+                "coherence": getattr(r, "coherence", float("nan")),
             }
         )
     return out

@@ -462,7 +462,7 @@ class Estimator:
         self.lam = config.wavelength_m
         self.tr = config.chirp_repeat_s
         self.positions = config.virtual_positions.reshape(-1, 2)
-        self._angles: dict[bool, dsp.AngleEstimator] = {}
+        self._angle_cache: dict[bool, dsp.AngleEstimator] = {}
         # time of each (loop, channel) sample in units of Tr
         frac = np.asarray(config.tx_slots, dtype=np.float64) / config.chirps_per_loop
         chan_t = np.repeat(frac, config.n_rx)
@@ -498,15 +498,33 @@ class Estimator:
     def _angle(self, a: np.ndarray, elevation: bool = True) -> tuple[float, float, float]:
         """(azimuth deg, elevation deg, cos off boresight) of a channel vector; the fit's
         coherence is left in ``self._coherence``."""
-        est = self._angles.get(elevation)
-        if est is None:
-            est = self._angles[elevation] = dsp.AngleEstimator(self.positions, elevation=elevation)
+        est = self._angle_estimator(elevation)
         u, w, cos_b = est.estimate(a)
         self._coherence = est.last_coherence
         cos_el = max(math.sqrt(max(1 - w * w, 0.0)), 1e-9)
         az = math.degrees(math.asin(max(-1.0, min(1.0, u / cos_el))))
         el = math.degrees(math.asin(max(-1.0, min(1.0, w))))
         return az, el, cos_b
+
+    def _angles(
+        self, avec: np.ndarray, elevation: bool = True
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Azimuth, elevation (deg), cos off boresight and coherence of the columns of
+        ``avec`` (``(channel, k)`` array vectors)."""
+        est = self._angle_estimator(elevation)
+        u, w, cos_b, coh = est.estimate_many(avec)
+        cos_el = np.maximum(np.sqrt(np.maximum(1 - w * w, 0.0)), 1e-9)
+        az = np.degrees(np.arcsin(np.clip(u / cos_el, -1.0, 1.0)))
+        el = np.degrees(np.arcsin(np.clip(w, -1.0, 1.0)))
+        return az, el, cos_b, coh
+
+    def _angle_estimator(self, elevation: bool) -> dsp.AngleEstimator:
+        est = self._angle_cache.get(elevation)
+        if est is None:
+            est = self._angle_cache[elevation] = dsp.AngleEstimator(
+                self.positions, elevation=elevation
+            )
+        return est
 
     def _time(self, frame_index: int) -> float:
         return frame_index * self.config.frame_period_s
@@ -703,13 +721,14 @@ class PhaseEstimator(Estimator):
         steps, steps_std, avec, phases = dsp.fit_phase_slope(zk, self.times, step0)
         if self.keep_phase:
             self.reflector_phases = [phases[:, i] for i in range(fbins.size)]
+        if self.use_angle:
+            az_a, el_a, cos_a, coh_a = self._angles(avec, self.elevation)
         for i in range(fbins.size):
-            a = avec[:, i]
             vr = float(steps[i]) * scale
             vr_std = float(steps_std[i]) * scale
             if self.use_angle:
-                az, el, cos_b = self._angle(a, self.elevation)
-                coh = self._coherence
+                az, el = float(az_a[i]), float(el_a[i])
+                cos_b, coh = float(cos_a[i]), float(coh_a[i])
             else:
                 az, el, cos_b, coh = 0.0, 0.0, 1.0, float("nan")
             fwd = -vr / cos_b if cos_b > 1e-6 else float("nan")
