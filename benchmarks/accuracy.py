@@ -960,7 +960,9 @@ def _jsonable(x: Any) -> Any:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--quick", action="store_true", help="2 variants per family, 1 seed")
+    ap.add_argument(
+        "--quick", action="store_true", help="2 variants per family, seed 0, plus HARD_CASES"
+    )
     ap.add_argument(
         "--seeds", type=int, default=None, help="seeds per variant (default 3; 1 quick)"
     )
