@@ -12,20 +12,15 @@ import pytest
 
 from mmphase.cli import main
 from mmphase.config import SPEED_OF_LIGHT_MPS as C
-from mmphase.config import parse_sdk_cfg
+from mmphase.config import example_config, parse_sdk_cfg
 from mmphase.sim.config_writers import to_mmwave_json, to_sdk_cfg
 from mmphase.sim.rawfile import write_capture
 
-CFG = """\
-channelCfg 15 5 0
-adcCfg 2 1
-adcbufCfg -1 0 0 1 1
-profileCfg 0 77 10 6 50 0 0 21.002 1 128 4000 0 0 30
-chirpCfg 0 0 0 0 0 0 0 1
-chirpCfg 1 1 0 0 0 0 0 4
-frameCfg 0 1 255 4 100 1 0
-lvdsStreamCfg -1 0 1 0
-"""
+CFG = to_sdk_cfg(example_config(num_frames=4))
+"""The waveform of the real capture (255 loops, 4 frames) as an SDK .cfg text."""
+FRAME_CFG_LINE = next(
+    n for n, line in enumerate(CFG.splitlines(), 1) if line.startswith("frameCfg")
+)
 LAMBDA = C / (77e9 + 21.002e12 * (6e-6 + 128 / (2 * 4e6)))
 TR = 120e-6
 EXPECTED = {
@@ -120,7 +115,11 @@ def test_malformed_number_with_line(capsys, tmp_path):
     path = tmp_path / "broken.cfg"
     path.write_text(CFG.replace("frameCfg 0 1 255", "frameCfg 0 1 2x5"))
     _one_line_error(
-        capsys, ["info", "--config", str(path)], f"{path}:7:", "frameCfg", "'2x5' is not a number"
+        capsys,
+        ["info", "--config", str(path)],
+        f"{path}:{FRAME_CFG_LINE}:",
+        "frameCfg",
+        "'2x5' is not a number",
     )
 
 

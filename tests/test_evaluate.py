@@ -139,14 +139,26 @@ def test_estimate_reader(tmp_path):
     assert s.velocity_mps[0] == 0.1 and np.isnan(s.velocity_mps[1])
     assert parse_named_path("mine=/x/y.csv")[0] == "mine"
     assert parse_named_path("/x/a=b.csv")[0] is None
-    p.write_text("frame,time_s,velocity_mps\n0,0.0,0.1\n0,0.1,0.2\n")
-    with pytest.raises(DataError, match=r"phase\.csv:3: frame 0 does not increase"):
-        read_estimates_csv(p)
-    p.write_text("frame,time_s,velocity_mps\n0,0.0,fast\n")
-    with pytest.raises(DataError, match=r"phase\.csv:2: velocity_mps 'fast' is not a number"):
-        read_estimates_csv(p)
-    p.write_text("time,speed\n")
-    with pytest.raises(DataError, match="expected columns frame,time_s,velocity_mps"):
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        (
+            "frame,time_s,velocity_mps\n0,0.0,0.1\n0,0.1,0.2\n",
+            r"phase\.csv:3: frame 0 does not increase",
+        ),
+        (
+            "frame,time_s,velocity_mps\n0,0.0,fast\n",
+            r"phase\.csv:2: velocity_mps 'fast' is not a number",
+        ),
+        ("time,speed\n", "expected columns frame,time_s,velocity_mps"),
+    ],
+)
+def test_malformed_estimates_name_file_and_line(tmp_path, text, message):
+    p = tmp_path / "phase.csv"
+    p.write_text(text)
+    with pytest.raises(DataError, match=message):
         read_estimates_csv(p)
 
 
@@ -197,21 +209,13 @@ def test_cli_evaluate_with_truth_table_and_given_offset(tmp_path, capsys):
     est = tmp_path / "est.csv"
     write_velocity_csv(est, tt, v + 0.01, frames)
     out = tmp_path / "eval"
-    rc = main(
-        [
-            "evaluate",
-            "--estimate",
-            f"plus1cm={est}",
-            "--truth",
-            str(gt),
-            "--config",
-            str(cfg),
-            "--out",
-            str(out),
-            "--no-figures",
-        ]
-    )
-    assert rc == 0
+
+    def run(*estimates: str) -> int:
+        chosen = [arg for e in estimates for arg in ("--estimate", e)]
+        files = ["--truth", str(gt), "--config", str(cfg), "--out", str(out)]
+        return main(["evaluate", *chosen, *files, "--no-figures"])
+
+    assert run(f"plus1cm={est}") == 0
     m = json.loads((out / "metrics.json").read_text())
     assert m["estimate"] == "plus1cm"
     assert m["alignment"]["mode"] == "none"  # a per-frame table is on the radar clock
@@ -219,23 +223,7 @@ def test_cli_evaluate_with_truth_table_and_given_offset(tmp_path, capsys):
     assert m["bias_mps"] == pytest.approx(0.01, abs=1e-6)
     printed = capsys.readouterr().out
     assert "plus1cm" in printed and "10.00" in printed
-    rc = main(
-        [
-            "evaluate",
-            "--estimate",
-            str(est),
-            "--estimate",
-            str(est),
-            "--truth",
-            str(gt),
-            "--config",
-            str(cfg),
-            "--out",
-            str(out),
-            "--no-figures",
-        ]
-    )
-    assert rc == 2
+    assert run(str(est), str(est)) == 2
     assert "use NAME=PATH" in capsys.readouterr().err
 
 
@@ -317,11 +305,25 @@ def test_cli_pipeline_on_a_simulated_recording(tmp_path, capsys):
 @settings(max_examples=12, deadline=None)
 @given(offset=st.floats(0.2, 6.0), seed=st.integers(0, 1000))
 def test_alignment_property(offset, seed):
-    """Any offset within the truth's span is recovered to 2 ms with 2 mm/s estimate noise."""
+    """Any offset within the truth's span is found at the least-squares optimum.
+
+    With 2 mm/s of estimate noise the offset itself is noise-limited: the brute-force
+    least-squares offset scatters by about 0.66 ms (std over 30 draws), so a fixed 2 ms
+    bound fails in about 1 draw of 300. The alignment must find that optimum (to 0.3 ms,
+    the grid step of the brute force below being 0.05 ms) and stay within 6 sigma (4 ms)
+    of the true offset.
+    """
     c = config()
     sig = mocap_signal(duration=32.0)
     frames = np.arange(220)
     truth = per_frame_truth(sig, c, frames=frames, time_offset_s=offset).velocity_mps
     est = truth + np.random.default_rng(seed).normal(0, 0.002, frames.size)
     a = align_time_offset(sig, EstimateSeries("e", frames, frames * PERIOD, est), c)
-    assert abs(a.time_offset_s - offset) < 2e-3
+    candidates = offset + np.arange(-0.006, 0.006, 5e-5)
+    sse = [
+        np.nansum((per_frame_truth(sig, c, frames=frames, time_offset_s=o).velocity_mps - est) ** 2)
+        for o in candidates
+    ]
+    least_squares = candidates[int(np.argmin(sse))]
+    assert abs(a.time_offset_s - least_squares) < 3e-4
+    assert abs(a.time_offset_s - offset) < 4e-3

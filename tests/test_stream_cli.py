@@ -23,18 +23,29 @@ def _cmd(*args: str) -> list[str]:
     return [sys.executable, "-m", "mmphase", *args]
 
 
-class _Proc:
-    """A subprocess whose stderr is collected by a thread (and watched for a line)."""
+def _default_sigint() -> None:
+    """In the child before exec: Ctrl-C (SIGINT) as in a terminal, even when this process
+    ignores it (a background job of a non-interactive shell does), which the child would
+    inherit."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
-    def __init__(self, args: list[str]) -> None:
+
+class _Proc:
+    """A subprocess whose stdout and stderr are collected by threads (stderr watched for a
+    line)."""
+
+    def __init__(self, args: list[str], **popen) -> None:
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         self.p = subprocess.Popen(
-            args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env
+            args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, **popen
         )
+        self.out: list[str] = []
         self.err: list[str] = []
         self._lines = threading.Condition()
         self._t = threading.Thread(target=self._read, daemon=True)
         self._t.start()
+        self._t_out = threading.Thread(target=lambda: self.out.extend(self.p.stdout), daemon=True)
+        self._t_out.start()
 
     def _read(self) -> None:
         for line in self.p.stderr:
@@ -55,10 +66,17 @@ class _Proc:
                 self._lines.wait(min(left, 0.1))
 
     def finish(self, timeout: float = 30.0) -> tuple[int, str, str]:
-        out = self.p.stdout.read()
-        self.p.wait(timeout=timeout)
-        self._t.join(timeout=5)
-        return self.p.returncode, out, "".join(self.err)
+        """Wait for the exit (killed, and TimeoutExpired, after ``timeout`` s)."""
+        try:
+            self.p.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.p.kill()
+            self.p.wait()
+            raise
+        finally:
+            self._t.join(timeout=5)
+            self._t_out.join(timeout=5)
+        return self.p.returncode, "".join(self.out), "".join(self.err)
 
 
 def _port_of(line: str) -> int:
@@ -89,6 +107,27 @@ def _read_csv(path: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(f))
 
 
+def _stream(cfg: Path, out: Path, *options: str, **popen) -> tuple[_Proc, int]:
+    """`mmphase stream` on an ephemeral loopback data port writing ``out``; once it listens:
+    the process and its port."""
+    stream = _Proc(
+        _cmd(
+            "stream",
+            "--config",
+            str(cfg),
+            "--host",
+            "127.0.0.1",
+            "--data-port",
+            "0",
+            "--out",
+            str(out),
+            *options,
+        ),
+        **popen,
+    )
+    return stream, _port_of(stream.wait_for("listening on 127.0.0.1:"))
+
+
 def test_replay_into_stream_with_loss_reordering_and_publish(recording, tmp_path):
     cfg = recording / "radar.cfg"
     offline = tmp_path / "offline.csv"
@@ -108,24 +147,9 @@ def test_replay_into_stream_with_loss_reordering_and_publish(recording, tmp_path
     sub.bind(("127.0.0.1", 0))
     sub.settimeout(0.5)
     out = tmp_path / "live.csv"
-    stream = _Proc(
-        _cmd(
-            "stream",
-            "--config",
-            str(cfg),
-            "--host",
-            "127.0.0.1",
-            "--data-port",
-            "0",
-            "--frames",
-            str(N_FRAMES),
-            "--out",
-            str(out),
-            "--publish",
-            f"udp://127.0.0.1:{sub.getsockname()[1]}",
-        )
+    stream, port = _stream(
+        cfg, out, "--frames", str(N_FRAMES), "--publish", f"udp://127.0.0.1:{sub.getsockname()[1]}"
     )
-    port = _port_of(stream.wait_for("listening on 127.0.0.1:"))
     # drops: 1 packet in frame 3, 3 packets in frame 8 (270 packets per frame)
     replay = subprocess.run(
         _cmd(
@@ -282,22 +306,23 @@ def test_board_that_does_not_answer_exits_2_with_a_message(recording):
 def test_sigint_stops_cleanly_with_what_was_written(recording, tmp_path):
     cfg = recording / "radar.cfg"
     out = tmp_path / "live.csv"
-    stream = _Proc(
+    # an endless stream at half the frame rate: still running when the signal comes, however
+    # loaded the machine (12 frames at full rate could all be written before it)
+    stream, port = _stream(cfg, out, "--frames", "100000", preexec_fn=_default_sigint)
+    replay = subprocess.Popen(
         _cmd(
-            "stream",
+            "replay",
+            str(recording),
             "--config",
             str(cfg),
-            "--host",
-            "127.0.0.1",
-            "--data-port",
-            "0",
-            "--out",
-            str(out),
-        )
-    )
-    port = _port_of(stream.wait_for("listening on"))
-    replay = subprocess.Popen(
-        _cmd("replay", str(recording), "--config", str(cfg), "--dest", f"127.0.0.1:{port}"),
+            "--dest",
+            f"127.0.0.1:{port}",
+            "--rate",
+            "0.5",
+            "--loop",
+            "--frames",
+            "100000",
+        ),
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
@@ -307,9 +332,11 @@ def test_sigint_stops_cleanly_with_what_was_written(recording, tmp_path):
             break
         time.sleep(0.05)
     stream.p.send_signal(signal.SIGINT)
-    code, stdout, stderr = stream.finish()
-    replay.kill()
-    replay.wait()
+    try:
+        code, stdout, stderr = stream.finish()
+    finally:
+        replay.kill()
+        replay.wait()
     assert code == 0, stderr
     assert "(interrupted)" in stderr
     rows = _read_csv(out)
@@ -329,23 +356,7 @@ def test_paper_config_at_its_real_rate_without_loss(tmp_path):
     offline = tmp_path / "offline.csv"
     subprocess.run(_cmd("estimate", str(rec), "--out", str(offline), "-q"), check=True)
     out = tmp_path / "live.csv"
-    stream = _Proc(
-        _cmd(
-            "stream",
-            "--config",
-            str(cfg),
-            "--host",
-            "127.0.0.1",
-            "--data-port",
-            "0",
-            "--frames",
-            str(n),
-            "--out",
-            str(out),
-            "--no-json",
-        )
-    )
-    port = _port_of(stream.wait_for("listening on"))
+    stream, port = _stream(cfg, out, "--frames", str(n), "--no-json")
     t0 = time.monotonic()
     replay = subprocess.run(
         _cmd("replay", str(rec), "--config", str(cfg), "--dest", f"127.0.0.1:{port}"),
@@ -374,23 +385,7 @@ def test_latency_target_and_a_long_lossy_stream(recording, tmp_path):
     cfg = recording / "radar.cfg"
     n = 300
     out = tmp_path / "live.csv"
-    stream = _Proc(
-        _cmd(
-            "stream",
-            "--config",
-            str(cfg),
-            "--host",
-            "127.0.0.1",
-            "--data-port",
-            "0",
-            "--frames",
-            str(n),
-            "--out",
-            str(out),
-            "--no-json",
-        )
-    )
-    port = _port_of(stream.wait_for("listening on"))
+    stream, port = _stream(cfg, out, "--frames", str(n), "--no-json")
     replay = subprocess.run(
         _cmd(
             "replay",

@@ -194,8 +194,10 @@ def test_control_protocol_starts_and_stops_the_stream(config, frames):
         stream.start()
 
         def make_sender():
+            # real time (1.2 s for the 24 frames): RECORD_STOP after the 6th frame comes
+            # well before the end even on a loaded machine
             return StreamSender.for_config(
-                lambda i: frames[i], N_FRAMES, config, stream.address, rate=4
+                lambda i: frames[i], N_FRAMES, config, stream.address, rate=1
             )
 
         with DCA1000Emulator(make_sender, control=("127.0.0.1", 0)) as emu:
@@ -263,9 +265,15 @@ def test_memory_stays_bounded_under_a_long_stream_with_a_slow_consumer(config, f
             thread = threading.Thread(target=sender.run)
             thread.start()
             tracemalloc.reset_peak()
+            finished = stream.assembler.stats  # frames the assembler has handed over
 
             def slow(frame):
-                time.sleep(0.03)
+                # slower than the stream whatever the machine's load: each estimate lasts
+                # until two more frames are finished (or the sender is done), so the
+                # queue must drop
+                target = finished.frames + 2
+                while finished.frames < target and thread.is_alive():
+                    time.sleep(0.002)
                 return _Est(0.0, 0.0, 0, "ok")
 
             rows = list(estimate_live(stream.frames(idle_exit_s=0.4), slow, config))

@@ -294,27 +294,46 @@ def test_vicon_unsupported_units(tmp_path):
         read_vicon_csv(path)
 
 
-def test_csv_time_errors(tmp_path):
-    p = tmp_path / "t.csv"
-    p.write_text("time_s,x,y,z\n0.0,0,0,0\n0.02,1,0,0\n0.01,2,0,0\n")
-    with pytest.raises(DataError, match=r"t\.csv:4: time 0.01 goes backwards"):
-        read_xyz_csv(p)
-    p.write_text("time_s,x,y,z\n0.0,0,0,0\nnan,1,0,0\n")
-    with pytest.raises(DataError, match=r"t\.csv:3: time is missing"):
-        read_xyz_csv(p)
-    p.write_text("t,a,b,c\n0.0,0,0,0\n")
-    with pytest.raises(DataError, match=r"t\.csv:1: expected a header 'time_s,x,y,z'"):
-        read_xyz_csv(p)
-
-
-def test_tum_errors(tmp_path):
-    p = tmp_path / "x.tum"
-    p.write_text("# comment\n1.0 0 0 0 0 0 0 1\n1.1 0 0\n")
-    with pytest.raises(DataError, match=r"x\.tum:3: expected 'timestamp tx ty tz"):
-        read_tum(p)
-    p.write_text("1.0 0 0 0 0 0 0 1\n1.0 0 0 1 0 0 0 1\n")
-    with pytest.raises(DataError, match=r"x\.tum:2: timestamp 1 repeats"):
-        read_tum(p)
+@pytest.mark.parametrize(
+    ("reader", "name", "text", "message"),
+    [
+        (
+            read_xyz_csv,
+            "t.csv",
+            "time_s,x,y,z\n0.0,0,0,0\n0.02,1,0,0\n0.01,2,0,0\n",
+            r"t\.csv:4: time 0.01 goes backwards",
+        ),
+        (
+            read_xyz_csv,
+            "t.csv",
+            "time_s,x,y,z\n0.0,0,0,0\nnan,1,0,0\n",
+            r"t\.csv:3: time is missing",
+        ),
+        (
+            read_xyz_csv,
+            "t.csv",
+            "t,a,b,c\n0.0,0,0,0\n",
+            r"t\.csv:1: expected a header 'time_s,x,y,z'",
+        ),
+        (
+            read_tum,
+            "x.tum",
+            "# comment\n1.0 0 0 0 0 0 0 1\n1.1 0 0\n",
+            r"x\.tum:3: expected 'timestamp tx ty tz",
+        ),
+        (
+            read_tum,
+            "x.tum",
+            "1.0 0 0 0 0 0 0 1\n1.0 0 0 1 0 0 0 1\n",
+            r"x\.tum:2: timestamp 1 repeats",
+        ),
+    ],
+)
+def test_malformed_trajectory_names_file_and_line(tmp_path, reader, name, text, message):
+    p = tmp_path / name
+    p.write_text(text)
+    with pytest.raises(DataError, match=message):
+        reader(p)
 
 
 def test_not_a_trajectory(tmp_path):

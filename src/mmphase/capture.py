@@ -27,15 +27,8 @@ printed or emitted through :mod:`warnings`. Callers (the CLI) print them.
 
 Examples
 --------
->>> from mmphase.config import parse_sdk_cfg
->>> cfg = parse_sdk_cfg('''
-... channelCfg 15 5 0
-... adcCfg 2 1
-... profileCfg 0 77 10 6 50 0 0 21.002 1 128 4000 0 0 30
-... chirpCfg 0 0 0 0 0 0 0 1
-... chirpCfg 1 1 0 0 0 0 0 4
-... frameCfg 0 1 255 4 100 1 0
-... ''')
+>>> from mmphase.config import example_config
+>>> cfg = example_config()  # 255 loops, 2 TX, 4 RX, 128 complex samples
 >>> values = np.zeros(cfg.frame_values, dtype=np.int16)
 >>> decode_frame(values, cfg).shape
 (255, 2, 4, 128)
@@ -87,25 +80,22 @@ def _shuffle_two_lane(values: np.ndarray, iq_swap: bool) -> np.ndarray:
     t = np.empty_like(x)
     if not iq_swap:  # [I0 I1 Q0 Q1] -> lanes (0, 2, 1, 3)
         y = x & (_LANE[0] | _LANE[3])
-        np.right_shift(x, _U16, out=t)
-        t &= _LANE[1]
-        y |= t
-        np.left_shift(x, _U16, out=t)
-        t &= _LANE[2]
-        y |= t
+        _or_lane(y, x, t, np.right_shift, _U16, 1)
+        _or_lane(y, x, t, np.left_shift, _U16, 2)
     else:  # [Q0 Q1 I0 I1] -> [I0 Q0 I1 Q1] = lanes (2, 0, 3, 1)
         y = x >> _U32
         y &= _LANE[0]
-        np.left_shift(x, _U16, out=t)
-        t &= _LANE[1]
-        y |= t
-        np.right_shift(x, _U16, out=t)
-        t &= _LANE[2]
-        y |= t
-        np.left_shift(x, _U32, out=t)
-        t &= _LANE[3]
-        y |= t
+        _or_lane(y, x, t, np.left_shift, _U16, 1)
+        _or_lane(y, x, t, np.right_shift, _U16, 2)
+        _or_lane(y, x, t, np.left_shift, _U32, 3)
     return y.view(np.int16)
+
+
+def _or_lane(y: np.ndarray, x: np.ndarray, t: np.ndarray, shift, bits, lane: int) -> None:
+    """``y |= shift(x, bits) & lane mask``, in place, with ``t`` as scratch (uint64)."""
+    shift(x, bits, out=t)
+    t &= _LANE[lane]
+    y |= t
 
 
 def adc_range(config: RadarConfig) -> tuple[int, int]:

@@ -22,8 +22,6 @@ Examples
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import math
 import os
@@ -35,7 +33,13 @@ from typing import Any
 import numpy as np
 
 from mmphase.errors import DataError
-from mmphase.truth import ForwardVelocity, FrameTruth, per_frame_truth, write_truth_csv
+from mmphase.truth import (
+    ForwardVelocity,
+    FrameTruth,
+    per_frame_truth,
+    read_csv_rows,
+    write_truth_csv,
+)
 
 DEFAULT_BAND_EDGES_MPS = (0.1, 0.3)
 """Speed-band edges, m/s: low < 0.1 <= mid < 0.3 <= high (by |true velocity|)."""
@@ -102,18 +106,7 @@ def read_estimates_csv(path: str | os.PathLike[str], name: str | None = None) ->
             np.asarray(table["velocity_mps"], dtype=float),
             src,
         )
-    try:
-        text = p.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise DataError(f"{src}: estimate file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DataError(f"{src}: cannot read: {exc}") from None
-    rows = [
-        (n + 1, r) for n, r in enumerate(csv.reader(io.StringIO(text))) if any(c.strip() for c in r)
-    ]
-    rows = [(n, r) for n, r in rows if not r[0].lstrip().startswith("#")]
-    if not rows:
-        raise DataError(f"{src}: empty estimate file")
+    rows = read_csv_rows(p, "estimate file")
     header = [c.strip().lower() for c in rows[0][1]]
     if "frame" not in header or "velocity_mps" not in header:
         raise DataError(

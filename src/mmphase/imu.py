@@ -36,8 +36,6 @@ force, +9.81 on z at rest). :func:`read_imu_csv` accepts a few aliases.
 
 from __future__ import annotations
 
-import csv
-import io
 import math
 import os
 from dataclasses import dataclass
@@ -46,7 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from mmphase.errors import DataError
-from mmphase.truth import ForwardVelocity
+from mmphase.truth import ForwardVelocity, read_csv_rows
 
 STANDARD_GRAVITY = 9.80665
 """m/s^2, to convert accelerations given in g."""
@@ -192,19 +190,7 @@ def read_imu_csv(path: str | os.PathLike[str]) -> ImuLog:
     """
     p = Path(path)
     src = str(p)
-    try:
-        text = p.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise DataError(f"{src}: IMU file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DataError(f"{src}: cannot read: {exc}") from None
-    rows = [
-        (n + 1, r)
-        for n, r in enumerate(csv.reader(io.StringIO(text)))
-        if any(c.strip() for c in r) and not r[0].lstrip().startswith("#")
-    ]
-    if not rows:
-        raise DataError(f"{src}: empty IMU file")
+    rows = read_csv_rows(p, "IMU file")
     header = [c.strip().lower() for c in rows[0][1]]
     cols = [_find(header, _TIME, "time", src)]
     cols += [_find(header, _ACCEL[a], f"accelerometer {a}", src) for a in "xyz"]

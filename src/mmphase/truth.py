@@ -225,6 +225,34 @@ def _read_text(path: Path) -> str:
         raise DataError(f"{path}: cannot read: {exc.strerror}") from None
 
 
+def csv_rows(text: str, *, comments: bool = True) -> list[tuple[int, list[str]]]:
+    """The rows of CSV ``text`` that have a non-blank cell, with their line numbers (from 1).
+
+    With ``comments``, rows whose first cell starts with ``#`` are left out too.
+    """
+    rows = [
+        (n + 1, r) for n, r in enumerate(csv.reader(io.StringIO(text))) if any(c.strip() for c in r)
+    ]
+    if comments:
+        rows = [(n, r) for n, r in rows if not r[0].lstrip().startswith("#")]
+    return rows
+
+
+def read_csv_rows(path: Path, what: str) -> list[tuple[int, list[str]]]:
+    """:func:`csv_rows` of a data file (estimates, IMU log); DataError naming the file and
+    ``what`` it is when it is missing, unreadable or has no rows."""
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except FileNotFoundError:
+        raise DataError(f"{path}: {what} not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DataError(f"{path}: cannot read: {exc}") from None
+    rows = csv_rows(text)
+    if not rows:
+        raise DataError(f"{path}: empty {what}")
+    return rows
+
+
 def _number(cell: str, where: str) -> float:
     text = cell.strip()
     if not text:
@@ -423,9 +451,7 @@ def read_xyz_csv(path: str | os.PathLike[str]) -> Trajectory:
     """
     p = Path(path)
     src = str(p)
-    rows = [r for r in csv.reader(io.StringIO(_read_text(p)))]
-    lines = [(n + 1, r) for n, r in enumerate(rows) if r and not r[0].lstrip().startswith("#")]
-    lines = [(n, r) for n, r in lines if any(c.strip() for c in r)]
+    lines = csv_rows(_read_text(p))
     if not lines:
         raise DataError(f"{src}: empty file")
     header_no, header_row = lines[0]
@@ -518,8 +544,7 @@ def read_truth_csv(path: str | os.PathLike[str]) -> FrameTruth:
     """Read a per-frame truth CSV ``frame,time_s,velocity_mps`` (empty velocity = none)."""
     p = Path(path)
     src = str(p)
-    rows = list(csv.reader(io.StringIO(_read_text(p))))
-    rows = [(n + 1, r) for n, r in enumerate(rows) if any(c.strip() for c in r)]
+    rows = csv_rows(_read_text(p), comments=False)
     if not rows:
         raise DataError(f"{src}: empty file")
     header = [c.strip().lower() for c in rows[0][1]]

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from mmphase.cli.common import add_config_argument, load_config_from_args
-from mmphase.cli.truth import add_align_options, add_truth_options
+from mmphase.cli.truth import add_align_options, add_truth_options, alignment_line
 
 
 def _edges(text: str) -> tuple[float, float]:
@@ -124,13 +124,7 @@ def run(args: argparse.Namespace) -> int:
         figures=not args.no_figures,
         title=args.title,
     )
-    a = result.alignment
-    extra = (
-        f" (auto: correlation {a.correlation:.3f} against {a.reference})"
-        if a.mode == "auto"
-        else f" ({a.mode})"
-    )
-    print(f"time_offset_s = {a.time_offset_s:.6f}{extra}", file=sys.stderr)
+    print(alignment_line(result.alignment), file=sys.stderr)
     print_table(result.metrics)
     print(f"report: {result.paths['report']}", file=sys.stderr)
     return 0

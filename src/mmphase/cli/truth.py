@@ -73,6 +73,16 @@ def add_align_options(parser: argparse.ArgumentParser, default: str | None) -> N
     )
 
 
+def alignment_line(alignment) -> str:
+    """``time_offset_s = ...`` and how it was found (printed by ``truth`` and ``evaluate``)."""
+    how = (
+        f"auto: correlation {alignment.correlation:.3f} against {alignment.reference}"
+        if alignment.mode == "auto"
+        else alignment.mode
+    )
+    return f"time_offset_s = {alignment.time_offset_s:.6f} ({how})"
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "truth",
@@ -148,11 +158,6 @@ def run(args: argparse.Namespace) -> int:
         f"{traj.time_s.size} samples over {traj.time_s[-1]:.2f} s; forward axis ({ax})",
         file=sys.stderr,
     )
-    extra = (
-        f" (auto: correlation {alignment.correlation:.3f} against {alignment.reference})"
-        if alignment.mode == "auto"
-        else f" ({alignment.mode})"
-    )
-    print(f"time_offset_s = {alignment.time_offset_s:.6f}{extra}", file=sys.stderr)
+    print(alignment_line(alignment), file=sys.stderr)
     print(f"wrote {args.out}: {truth.frame.size} frames, {n_ok} with truth", file=sys.stderr)
     return 0

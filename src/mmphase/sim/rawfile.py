@@ -8,11 +8,8 @@ variant (records ``[u32 sequence][u32 payload length][u48 byte count][payload]``
 
 Examples
 --------
->>> from mmphase.config import RadarConfig
->>> cfg = RadarConfig(start_freq_hz=77e9, idle_time_s=10e-6, adc_start_time_s=6e-6,
-...                   ramp_end_time_s=50e-6, slope_hz_per_s=21.002e12, num_samples=8,
-...                   sample_rate_hz=4e6, rx_mask=0b11, chirp_tx_masks=(1, 4),
-...                   loops_per_frame=2)
+>>> from mmphase.config import example_config
+>>> cfg = example_config(num_samples=8, rx_mask=0b11, loops_per_frame=2)  # 2 TX x 2 RX
 >>> cube = np.arange(2 * 2 * 2 * 8).reshape(cfg.cube_shape) * (1 + 1j)
 >>> from mmphase.capture import decode_frame
 >>> bool(np.array_equal(decode_frame(encode_frame(cube, cfg), cfg), cube))

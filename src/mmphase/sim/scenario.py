@@ -576,6 +576,32 @@ def _si_or_unit(out: dict[str, Any], key: str, si_key: str, value: float, scale:
         out[key] = u
 
 
+_SCENE_KEYS: dict[str, tuple[str, ...]] = {
+    "reflectors": ("name", "position_m", "reflectivity", "phase_deg"),
+    "objects": ("name", "kind", "center_m", "size_m", "points", "reflectivity"),
+    "walkers": (
+        "name",
+        "start_m",
+        "velocity_mps",
+        "start_s",
+        "stop_s",
+        "reflectivity",
+        "limb_reflectivity",
+        "gait_hz",
+        "swing_m",
+    ),
+    "platform": ("name", "range_m", "azimuth_deg", "elevation_deg", "reflectivity"),
+    "ghosts": ("name", "of", "wall_point_m", "wall_normal", "reflectivity"),
+}
+"""The keys written for each ``[[scene.<group>]]`` table, in order."""
+
+
+def _record(item: Any, keys: Sequence[str]) -> dict[str, Any]:
+    """The TOML table of a scene item: its attributes ``keys``, vectors as lists."""
+    values = {key: getattr(item, key) for key in keys}
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in values.items()}
+
+
 def scenario_to_dict(s: Scenario) -> dict[str, Any]:
     """The TOML document of a scenario (what :func:`scenario_from_dict` reads back)."""
     motion: dict[str, Any] = {"speed_knots": [list(k) for k in s.motion.speed.knots]}
@@ -608,67 +634,11 @@ def scenario_to_dict(s: Scenario) -> dict[str, Any]:
         "gyro_bias_radps": list(sn.gyro_bias_radps),
         "gyro_noise_radps": sn.gyro_noise_radps,
     }
-    sc = s.scene
-    scene: dict[str, Any] = {}
-    if sc.reflectors:
-        scene["reflectors"] = [
-            {
-                "name": r.name,
-                "position_m": list(r.position_m),
-                "reflectivity": r.reflectivity,
-                "phase_deg": r.phase_deg,
-            }
-            for r in sc.reflectors
-        ]
-    if sc.objects:
-        scene["objects"] = [
-            {
-                "name": o.name,
-                "kind": o.kind,
-                "center_m": list(o.center_m),
-                "size_m": list(o.size_m),
-                "points": o.points,
-                "reflectivity": o.reflectivity,
-            }
-            for o in sc.objects
-        ]
-    if sc.walkers:
-        scene["walkers"] = [
-            {
-                "name": w.name,
-                "start_m": list(w.start_m),
-                "velocity_mps": list(w.velocity_mps),
-                "start_s": w.start_s,
-                "stop_s": w.stop_s,
-                "reflectivity": w.reflectivity,
-                "limb_reflectivity": w.limb_reflectivity,
-                "gait_hz": w.gait_hz,
-                "swing_m": w.swing_m,
-            }
-            for w in sc.walkers
-        ]
-    if sc.platform:
-        scene["platform"] = [
-            {
-                "name": p.name,
-                "range_m": p.range_m,
-                "azimuth_deg": p.azimuth_deg,
-                "elevation_deg": p.elevation_deg,
-                "reflectivity": p.reflectivity,
-            }
-            for p in sc.platform
-        ]
-    if sc.ghosts:
-        scene["ghosts"] = [
-            {
-                "name": g.name,
-                "of": g.of,
-                "wall_point_m": list(g.wall_point_m),
-                "wall_normal": list(g.wall_normal),
-                "reflectivity": g.reflectivity,
-            }
-            for g in sc.ghosts
-        ]
+    scene = {
+        group: [_record(item, keys) for item in getattr(s.scene, group)]
+        for group, keys in _SCENE_KEYS.items()
+        if getattr(s.scene, group)
+    }
     return {
         "name": s.name,
         "description": s.description,
