@@ -215,3 +215,31 @@ def test_estimate_many_equals_estimate_per_column(n_tx):
         one = est.estimate(a)
         np.testing.assert_allclose([m[j] for m in many[:3]], one, atol=1e-9)
         assert many[3][j] == pytest.approx(est.last_coherence, abs=1e-9)
+
+
+def test_range_doppler_map_finds_weak_static_beside_strong_mover():
+    """A reflector 30 dB below a mover two range bins away is a maximum of the
+    range-Doppler map (its own Doppler bin), not of the magnitude range profile."""
+    rng = np.random.default_rng(3)
+    n_loop, n_ch, n_s = 32, 8, 128
+    loops = np.arange(n_loop)[:, None, None]
+    s = np.arange(n_s)[None, None, :]
+    strong = 300.0 * np.exp(2j * np.pi * (40.3 * s / n_s + 0.31 * loops))
+    weak = 10.0 * np.exp(2j * np.pi * (43.0 * s / n_s - 0.05 * loops))
+    noise = rng.normal(size=(n_loop, n_ch, n_s)) + 1j * rng.normal(size=(n_loop, n_ch, n_s))
+    x = strong + weak + noise
+    spec = dsp.range_fft(x)
+    profile = dsp.range_profile(spec)
+    assert 43 not in dsp.local_maxima(profile, 5, lo=2, hi=120).tolist()
+    rd = dsp.range_doppler_power(spec, dsp.doppler_dft_matrix(n_loop))
+    floor = np.median(rd.max(axis=0)[2:120])
+    r, d = dsp.range_doppler_maxima(rd, 5, lo=2, hi=120, threshold=floor * 10**0.25)
+    assert 43 in r.tolist()
+    assert d[r.tolist().index(43)] == round(-0.05 * n_loop) % n_loop  # its Doppler bin
+    # a point scatterer is rank one (array vector x slow-time series): no excess
+    zk = (weak[..., 43:44] * 0 + 5.0 * np.exp(1j * 0.3 * loops[..., 0:1])).astype(complex)
+    zk = zk + 0.1 * (rng.normal(size=zk.shape) + 1j * rng.normal(size=zk.shape))
+    t = np.repeat(np.arange(n_loop)[:, None], n_ch, axis=1).astype(float)
+    a = np.ones((n_ch, 1)) * 5.0
+    ex = dsp.rank_one_excess(zk, t, np.array([0.3]), a, 0.02)
+    assert ex[0] < 0.01

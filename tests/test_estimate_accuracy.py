@@ -29,6 +29,19 @@ _spec.loader.exec_module(acc)
 FAST = acc.scenes(fast=True)
 FULL = acc.scenes(fast=False)
 
+# the adversarial benchmark of engineer F (benchmarks/accuracy.py): the walker recordings
+# on which the phase method followed the person (0.5-1.3 m/s error) before the estimator
+# detected on a range-Doppler map and voted one reflector, one vote
+_spec_f = importlib.util.spec_from_file_location("accuracy_f", REPO / "benchmarks" / "accuracy.py")
+acc_f = importlib.util.module_from_spec(_spec_f)
+sys.modules.setdefault("accuracy_f", acc_f)
+_spec_f.loader.exec_module(acc_f)
+
+# (variant index, seed) of walker_variants: the benchmark's HARD_CASES, then two more
+# that failed over 8 seeds; (5, 4) still fails (the only static reflector near the
+# person's path is hidden by the person for several frames: 1 against 1)
+WALKER_FAILED = [(4, 1), (5, 1), (2, 3), (5, 5)]
+
 
 def _check(scene):
     r = acc.run_scene(scene)
@@ -72,3 +85,46 @@ def test_real_static_capture_median_below_2_mm_s():
     assert v.size == 4
     assert np.all(np.isfinite(v))
     assert np.median(np.abs(v)) <= 0.002
+
+
+def _walker_mae(index: int, seed: int, frames: int | None) -> tuple[float, int]:
+    """Phase-method MAE (m/s) and missing frames on a walker variant of
+    ``benchmarks/accuracy.py``, synthesised in memory (the first ``frames`` frames)."""
+    from mmphase.sim import Synthesizer
+    from mmphase.velocity import make_estimator
+
+    v = acc_f.FAMILIES["walker"](False, seed)[index]
+    sc = v.scenario
+    synth = Synthesizer(sc, seed=v.seed)
+    n = sc.frames if frames is None else min(frames, sc.frames)
+    truth = synth.frame_velocity(np.arange(n))
+    est = make_estimator(sc.config, "phase")
+    err = np.array([est.process(synth.frame(f), f).velocity_mps - truth[f] for f in range(n)])
+    good = np.isfinite(err)
+    return float(np.mean(np.abs(err[good]))), int((~good).sum())
+
+
+@pytest.mark.parametrize("index,seed", WALKER_FAILED[:2], ids=["walker-4-s1", "walker-5-s1"])
+def test_walker_hard_cases_fast(index, seed):
+    """The person (36 dB, 1.7 m/s) beside one or two weak static reflectors: the first
+    6 frames (the old estimator was off by 0.9-1.0 m/s from frame 0)."""
+    mae, missing = _walker_mae(index, seed, 6)
+    assert missing == 0
+    assert mae <= 0.020, mae
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "index,seed", WALKER_FAILED, ids=[f"walker-{i}-s{s}" for i, s in WALKER_FAILED]
+)
+def test_walker_failed_cases_full(index, seed):
+    mae, missing = _walker_mae(index, seed, None)
+    assert missing == 0
+    assert mae <= 0.020, mae
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(reason="one static reflector hidden behind the person: 1 vote against 1")
+def test_walker_crossing_hidden_reflector():
+    mae, _ = _walker_mae(5, 4, None)
+    assert mae <= 0.020, mae

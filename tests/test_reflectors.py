@@ -72,3 +72,16 @@ def test_tracks_dropped_after_misses_and_agreement_learned():
     assert a.agreement[0] == pytest.approx(0.75)
     tr.reset()
     assert not tr.tracks
+
+
+def test_person_crossing_a_static_track_does_not_take_it_over():
+
+    tr = ReflectorTracker(0.05, gate_bins=3)
+    a = tr.associate(np.array([5.0]), 0.0, None, np.array([-0.5]))
+    tr.update(a, np.array([5.0]), 0.0, np.array([-0.5]), np.array([1.0]), None)
+    # a person at the predicted range but 1.2 m/s faster: a new track
+    b = tr.associate(np.array([4.96]), 0.1, 0.5, np.array([-1.7]))
+    assert not b.consistent[0] and b.track_ids[0] != a.track_ids[0]
+    # the static reflector itself continues it
+    c = tr.associate(np.array([4.95]), 0.1, 0.5, np.array([-0.51]))
+    assert c.consistent[0] and c.track_ids[0] == a.track_ids[0]

@@ -367,3 +367,22 @@ def test_cfar_detector_and_boresight_option(cfg3):
     assert fb.velocity_mps <= v + 1e-4
     with pytest.raises(ConfigError, match="detector"):
         make_estimator(cfg3, "phase", detector="music")
+
+
+def test_fuse_two_agreeing_reflectors_beat_one_trusted_with_bonus():
+    # the walker frame of benchmarks/accuracy.py: a person's track (fully trusted, at the
+    # previous velocity) against two fresh static reflectors that agree with each other
+    v, _, inl = fuse_velocities(
+        [1.7096, 0.6789, 0.6866],
+        [1e-3, 2e-3, 2e-3],
+        prior_weight=[1.0, 0.0, 0.0],
+        previous=1.70,
+    )
+    assert abs(v - 0.683) < 0.005
+    assert inl.tolist() == [False, True, True]
+    # an imprecise proposal cannot gather reflectors that disagree with each other
+    v, _, inl = fuse_velocities([1.3566, 0.0961, 1.195], [0.009, 0.005, 0.12])
+    assert inl[0] != inl[1]
+    # one against one: history decides
+    v, _, _ = fuse_velocities([1.65, 0.39], [0.01, 0.008], prior_weight=[0.1, 0.9])
+    assert abs(v - 0.39) < 1e-6

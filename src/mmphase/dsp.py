@@ -34,13 +34,17 @@ __all__ = [
     "coherent_phase_step",
     "dft_at_bins",
     "dft_matrix",
+    "doppler_dft_matrix",
     "doppler_peak",
     "doppler_spectrum",
     "fit_phase_slope",
     "local_maxima",
     "noise_floor",
+    "range_doppler_maxima",
+    "range_doppler_power",
     "range_fft",
     "range_profile",
+    "rank_one_excess",
     "refine_peak",
     "unwrap_phase",
     "window",
@@ -741,3 +745,207 @@ def doppler_peak(power: np.ndarray, *, interpolate: bool = False) -> float:
     if signed == -n // 2 and n % 2 == 0 and delta < 0:
         signed += n
     return float(signed + delta)
+
+
+def doppler_dft_matrix(n_loops: int, n_fft: int | None = None) -> np.ndarray:
+    """Rectangular-window DFT over slow time as a matrix.
+
+    Parameters
+    ----------
+    n_loops : int
+        Slow-time samples.
+    n_fft : int, optional
+        Doppler bins (default ``n_loops``; more is zero padding).
+
+    Returns
+    -------
+    ndarray of complex64, shape ``(n_fft, n_loops)``
+        Row ``d`` is Doppler bin ``d`` (FFT order).
+    """
+    n_fft = n_loops if n_fft is None else int(n_fft)
+    k = np.arange(n_fft)[:, None] * np.arange(n_loops)[None, :]
+    return np.exp(-2j * np.pi * k / n_fft).astype(np.complex64)
+
+
+def range_doppler_power(spectrum: np.ndarray, doppler_matrix: np.ndarray) -> np.ndarray:
+    """Range-Doppler power map summed non-coherently over channels.
+
+    Coherent integration over slow time concentrates a static reflector (one radial
+    velocity per direction) into one Doppler bin per channel while the noise spreads
+    over all of them: the peak over Doppler of a range bin gains about ``10 log10(loops)``
+    dB of SNR over a magnitude profile, which is what lets weak static reflectors be
+    detected beside a strong mover. A constant phase per channel (the TDM offset of its
+    TX slot) does not matter: the channels are summed in power.
+
+    Parameters
+    ----------
+    spectrum : ndarray of complex, shape ``(loop, ..., range_bin)``
+        Range FFT of evenly spaced loops (any channel axes in between).
+    doppler_matrix : ndarray of complex, shape ``(doppler, loop)``
+        From :func:`doppler_dft_matrix`.
+
+    Returns
+    -------
+    ndarray of float32, shape ``(doppler, range_bin)``
+        Power per Doppler bin (FFT order) and range bin, summed over channels.
+    """
+    s = np.asarray(spectrum)
+    n_loop, n_bin = s.shape[0], s.shape[-1]
+    y = doppler_matrix @ np.ascontiguousarray(s.reshape(n_loop, -1), dtype=np.complex64)
+    p = np.abs(y)
+    p *= p
+    return p.reshape(y.shape[0], -1, n_bin).sum(axis=1)
+
+
+def rank_one_excess(
+    z: np.ndarray,
+    times: np.ndarray,
+    step: np.ndarray,
+    channel_vector: np.ndarray,
+    noise_var: float,
+) -> np.ndarray:
+    """Fraction of a reflector's signal energy that one point scatterer cannot explain.
+
+    A point scatterer seen over a frame is ``y[l, c] = s[l] a[c]`` after demodulation:
+    one array vector ``a`` (its direction) times one slow-time series ``s`` (whatever its
+    motion: vibration and range migration only change ``s``). Several scatterers that
+    share the range bin and move differently (a person's torso and limbs) are not of
+    that form. The residual energy of the best such fit beyond what the noise leaves
+    (``noise_var`` per sample over ``loop x (channel - 1)`` degrees of freedom), over the
+    signal energy, is 0 for a point scatterer (up to noise) and grows with the share of
+    the other scatterers.
+
+    Parameters
+    ----------
+    z : ndarray of complex, shape ``(loop, channel, k)``
+    times : ndarray, shape ``(loop, channel)``
+        Sample times in units of the slow-time step (as for :func:`fit_phase_slope`).
+    step : ndarray, shape ``(k,)``
+        Phase step per unit time, radians.
+    channel_vector : ndarray of complex, shape ``(channel, k)``
+        Array vector of each reflector (from :func:`fit_phase_slope`).
+    noise_var : float
+        Noise variance of one complex sample.
+
+    Returns
+    -------
+    ndarray of float, shape ``(k,)``
+        Excess residual fraction (>= 0; NaN when the energy is not above the noise).
+    """
+    z = np.asarray(z)
+    n_loop, n_chan, _ = z.shape
+    t = np.asarray(times, dtype=np.float64)
+    # remove each channel's TDM offset only: a per-loop phase is absorbed by s[l]
+    frac = t[0] - t[0, 0]
+    y = z * np.exp(-1j * np.multiply.outer(frac, np.asarray(step, dtype=np.float64)))[None]
+    a = np.asarray(channel_vector)
+    na = np.maximum((np.abs(a) ** 2).sum(axis=0), 1e-30)  # (k,)
+    s = np.einsum("lck,ck->lk", y, np.conj(a)) / na  # least-squares s[l] for fixed a
+    total = (np.abs(y) ** 2).sum(axis=(0, 1))
+    explained = (np.abs(s) ** 2).sum(axis=0) * na
+    resid = np.maximum(total - explained, 0.0)
+    nv = max(float(noise_var), 0.0) if np.isfinite(noise_var) else 0.0
+    signal = total - nv * n_loop * n_chan
+    excess = np.maximum(resid - nv * n_loop * (n_chan - 1), 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = np.where(signal > 0, excess / np.maximum(signal, 1e-30), np.nan)
+    return out
+
+
+def range_doppler_maxima(
+    power: np.ndarray,
+    n: int,
+    *,
+    lo: int = 0,
+    hi: int | None = None,
+    min_separation: int = 2,
+    threshold: float | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The ``n`` strongest local maxima of a range-Doppler map, at most one per range bin.
+
+    A cell is a maximum when no cell of its 3 x 3 neighbourhood is larger (Doppler is
+    circular). A weak reflector beside a strong mover in range is a maximum of its own
+    in Doppler even where the mover's range skirt hides it in a range profile. Maxima
+    are taken strongest first; one closer than ``min_separation`` range bins to a
+    stronger one is dropped.
+
+    Parameters
+    ----------
+    power : ndarray, shape ``(doppler, range_bin)``
+        From :func:`range_doppler_power`.
+    n : int
+        Maximum number of maxima.
+    lo, hi : int
+        Range bins searched.
+    min_separation : int
+        Range bins between chosen maxima.
+    threshold : float, optional
+        Only cells above this power.
+
+    Returns
+    -------
+    range_bins, doppler_bins : ndarray of int, shape ``(k,)``, ``k <= n``
+        Strongest first.
+    """
+    p = np.asarray(power, dtype=np.float64)
+    n_dop, n_bin = p.shape
+    hi = n_bin if hi is None else min(hi, n_bin)
+    lo = max(lo, 0)
+    empty = np.zeros(0, dtype=np.intp)
+    if hi - lo < 1 or n < 1:
+        return empty, empty
+    padded = np.pad(p, ((1, 1), (1, 1)), mode="wrap")
+    padded[:, 0], padded[:, -1] = -np.inf, -np.inf  # range edges are no neighbours
+    c = padded[1:-1, 1:-1]
+    is_max = np.ones_like(c, dtype=bool)
+    for dd in (-1, 0, 1):
+        for dr in (-1, 0, 1):
+            if dd == 0 and dr == 0:
+                continue
+            nb = padded[1 + dd : 1 + dd + n_dop, 1 + dr : 1 + dr + n_bin]
+            # ties: the earlier cell wins
+            is_max &= (c > nb) if (dd, dr) > (0, 0) else (c >= nb)
+    is_max[:, :lo] = False
+    is_max[:, hi:] = False
+    if threshold is not None:
+        is_max &= c > threshold
+    d_idx, r_idx = np.nonzero(is_max)
+    order = np.argsort(-c[d_idx, r_idx], kind="stable")
+    chosen_r: list[int] = []
+    chosen_d: list[int] = []
+    for j in order:
+        r = int(r_idx[j])
+        if all(abs(r - c0) >= min_separation for c0 in chosen_r):
+            chosen_r.append(r)
+            chosen_d.append(int(d_idx[j]))
+            if len(chosen_r) == n:
+                break
+    return np.asarray(chosen_r, dtype=np.intp), np.asarray(chosen_d, dtype=np.intp)
+
+
+def doppler_step_candidates(z: np.ndarray, times: np.ndarray, steps: np.ndarray) -> np.ndarray:
+    """The candidate slow-time phase step with the most coherent power, per reflector.
+
+    Parameters
+    ----------
+    z : ndarray of complex, shape ``(loop, channel, k)``
+    times : ndarray, shape ``(loop, channel)``
+        Sample times in units of the slow-time step.
+    steps : ndarray, shape ``(m, k)``
+        Candidate phase steps per unit time, radians (e.g. the aliases of a coarse
+        Doppler bin and the pulse-pair estimate).
+
+    Returns
+    -------
+    ndarray, shape ``(k,)``
+        For each reflector the candidate maximising ``sum_c |sum_l z exp(-i step t)|^2``.
+    """
+    z = np.asarray(z)
+    t = np.asarray(times, dtype=np.float64)
+    st = np.asarray(steps, dtype=np.float64)
+    # a channel's constant time offset only rotates its sum: the loop times suffice
+    rot = np.exp(-1j * st.T[:, :, None] * t[:, 0][None, None, :])  # (k, m, loop)
+    sums = np.matmul(rot.astype(np.complex64), np.ascontiguousarray(z.transpose(2, 0, 1)))
+    coh = (sums.real**2 + sums.imag**2).sum(axis=2)  # (k, m)
+    best = np.argmax(coh, axis=1)
+    return st[best, np.arange(st.shape[1])]

@@ -99,6 +99,9 @@ class ReflectorTracker:
         self.gate_bins = float(gate_bins)
         self.max_misses = int(max_misses)
         self.agreement_rate = float(agreement_rate)
+        self.vr_gate_mps = 0.15
+        self.vr_gate_rel = 0.1
+        self.max_accel_mps2 = 1.0
         self.tracks: dict[int, Track] = {}
         self._next_id = 0
 
@@ -125,7 +128,11 @@ class ReflectorTracker:
         return out
 
     def associate(
-        self, ranges_m: np.ndarray, time_s: float, ego_velocity_mps: float | None = None
+        self,
+        ranges_m: np.ndarray,
+        time_s: float,
+        ego_velocity_mps: float | None = None,
+        radial_velocity_mps: np.ndarray | None = None,
     ) -> Association:
         """Match peaks to tracks (greedy, nearest first, one peak per track).
 
@@ -137,6 +144,12 @@ class ReflectorTracker:
             Time of the frame, s.
         ego_velocity_mps : float, optional
             Last fused forward velocity (for the prediction).
+        radial_velocity_mps : ndarray, shape ``(k,)``, optional
+            Measured radial velocity of each peak: a peak continues a track only when it
+            is within ``vr_gate_mps + vr_gate_rel |v_r| + max_accel_mps2 dt`` of the
+            track's last radial velocity (a static reflector's changes only with the
+            platform's acceleration and its direction), so a person walking through a
+            static reflector's range bin does not take over its track.
         """
         r = np.asarray(ranges_m, dtype=np.float64).reshape(-1)
         k = r.size
@@ -145,6 +158,7 @@ class ReflectorTracker:
         agreement = np.full(k, 0.5)
         pred = self.predict(time_s, ego_velocity_mps)
         gate = self.gate_bins * self.bin_m
+        vr = None if radial_velocity_mps is None else np.asarray(radial_velocity_mps, float)
         pairs = sorted((abs(r[i] - pr), i, tid) for i in range(k) for tid, pr in pred.items())
         used_tracks: set[int] = set()
         for dist, i, tid in pairs:
@@ -152,6 +166,16 @@ class ReflectorTracker:
                 break
             if ids[i] >= 0 or tid in used_tracks:
                 continue
+            tr = self.tracks[tid]
+            if vr is not None and np.isfinite(vr[i]) and np.isfinite(tr.radial_velocity_mps):
+                dt = abs(time_s - tr.time_s)
+                lim = (
+                    self.vr_gate_mps
+                    + self.vr_gate_rel * abs(tr.radial_velocity_mps)
+                    + self.max_accel_mps2 * dt
+                )
+                if abs(vr[i] - tr.radial_velocity_mps) > lim:
+                    continue
             ids[i] = tid
             used_tracks.add(tid)
             consistent[i] = True

@@ -2,13 +2,14 @@
 
 The phase method (``method="phase"``), per frame:
 
-1. range profile from a few loops spread over the frame (windowed, DC-removed range
-   FFT, magnitude averaged over those loops and every virtual channel); near range
+1. detection map: range FFT of a few evenly spaced loops (windowed, DC-removed), a DFT
+   over those loops at each range bin, power summed over the virtual channels (a static
+   reflector gathers in one Doppler bin per channel, the noise does not); near range
    blanked (``min_range_m``);
-2. the ``peaks`` strongest local maxima (or CA-CFAR detections), refined to a fractional
-   bin;
-3. static-reflector consistency: peaks are matched to tracks of earlier frames within
-   ``gate_bins`` range bins of where the platform's own motion puts them
+2. the ``peaks`` strongest local maxima of that range-Doppler map (at most one per range
+   bin; or CA-CFAR detections), refined to a fractional bin;
+3. tracks: peaks are matched to tracks of earlier frames within ``gate_bins`` range bins
+   of where the platform's own motion puts them and near the track's radial velocity
    (:class:`mmphase.reflectors.ReflectorTracker`);
 4. for each kept bin, the complex value of every loop and virtual channel (a small
    ``(sample, bin)`` matrix product instead of a full FFT), its slow-time phase
@@ -18,9 +19,11 @@ The phase method (``method="phase"``), per frame:
 5. angle of arrival from the virtual array after TDM motion compensation (each TX slot
    ``k`` is rotated back by ``4 pi v_r k Tc / lambda``), forward speed
    ``v = -v_r / cos(theta)``;
-6. robust fusion: the largest group of mutually consistent reflectors (weighted by how
-   often each track agreed with past consensus, and by closeness to the previous
-   frame's velocity) wins; its members are averaged with inverse-variance weights.
+6. robust fusion, one reflector one vote (:func:`fuse_velocities`): the largest group of
+   mutually consistent reflectors wins (votes reduced for poor array coherence, the
+   micro-Doppler of an articulated mover, imprecision, zero radial velocity); track
+   history and the previous frame only break ties; its members are averaged with
+   inverse-variance weights.
 
 A frame without a usable reflector gets ``velocity_mps = nan`` and a ``status`` saying
 why.
@@ -104,6 +107,11 @@ class ReflectorEstimate:
     coherence : float
         Array coherence of the angle fit (1: one point scatterer; lower: several
         directions share the range bin), NaN when no angle was estimated.
+    slow_time_incoherence : float
+        Share of the reflector's signal energy beyond the noise that one point
+        scatterer (one array vector times one slow-time series) does not explain
+        (:func:`mmphase.dsp.rank_one_excess`): about 0 for a static point reflector,
+        larger for a person (torso and limbs moving differently). NaN when unknown.
     """
 
     range_m: float
@@ -119,6 +127,7 @@ class ReflectorEstimate:
     consistent: bool = False
     used: bool = False
     coherence: float = float("nan")
+    slow_time_incoherence: float = float("nan")
 
 
 @dataclass
@@ -198,7 +207,15 @@ class FrontEnd:
         self.remove_dc = remove_dc
         n_loop = config.loops_per_frame
         k = max(1, min(int(profile_loops), n_loop))
-        self.profile_idx = np.unique(np.round(np.linspace(0, n_loop - 1, k)).astype(int))
+        # evenly spaced (a constant stride, centred in the frame): the profile loops are
+        # also a uniformly sampled slow-time series for the range-Doppler detection map
+        stride = max(n_loop // k, 1)
+        first = (n_loop - 1 - stride * (k - 1)) // 2
+        self.profile_idx = first + stride * np.arange(k)
+        self.profile_stride = stride
+        # range bins of the detection map (the estimator narrows it to its range gate)
+        self.detection_bins = (0, config.n_range_bins)
+        self._doppler_dft: np.ndarray | None = None
         self.workers = workers
         self._sub_config = config.replace(loops_per_frame=len(self.profile_idx))
         self._raw_map = _chirp_raw_map(config)
@@ -210,13 +227,39 @@ class FrontEnd:
         return self._profile_of(cube[self.profile_idx])
 
     def _profile_of(self, loops: np.ndarray) -> np.ndarray:
-        spec = dsp.range_fft(
+        return dsp.range_profile(self._spectrum_of(loops))
+
+    def _spectrum_of(self, loops: np.ndarray) -> np.ndarray:
+        return dsp.range_fft(
             loops,
             window_kind=self.window_kind,
             remove_dc=self.remove_dc,
             workers=self.workers,
         )
-        return dsp.range_profile(spec)
+
+    def detection_map(self, cube: np.ndarray) -> np.ndarray:
+        """Range-Doppler power of the profile loops summed over channels, shape
+        ``(doppler, range_bin)`` (see :func:`mmphase.dsp.range_doppler_power`)."""
+        return self._detection_of(self._spectrum_of(cube[self.profile_idx]))
+
+    def detection_map_raw(self, values: np.ndarray) -> np.ndarray:
+        """As :meth:`detection_map`, from the raw int16 values of the frame."""
+        return self._detection_of(self._spectrum_of(self._profile_loops_raw(values)))
+
+    def _detection_of(self, spec: np.ndarray) -> np.ndarray:
+        if self._doppler_dft is None:
+            self._doppler_dft = dsp.doppler_dft_matrix(spec.shape[0])
+        lo, hi = self.detection_bins
+        out = np.zeros((self._doppler_dft.shape[0], spec.shape[-1]), dtype=np.float32)
+        out[:, lo:hi] = dsp.range_doppler_power(spec[..., lo:hi], self._doppler_dft)
+        return out
+
+    def _profile_loops_raw(self, values: np.ndarray) -> np.ndarray:
+        from mmphase.capture import decode_frame
+
+        per_loop = self.config.frame_values // self.config.loops_per_frame
+        sub = np.asarray(values).reshape(self.config.loops_per_frame, per_loop)[self.profile_idx]
+        return decode_frame(sub.reshape(-1), self._sub_config)
 
     def bins(self, cube: np.ndarray, bins: np.ndarray) -> np.ndarray:
         """Complex value at fractional ``bins`` of every chirp: ``(loop, tx, rx, k)``."""
@@ -228,11 +271,7 @@ class FrontEnd:
     # --------------------------------------------------------------- raw path
     def profile_raw(self, values: np.ndarray) -> np.ndarray:
         """As :meth:`profile`, from the raw int16 values of the frame."""
-        from mmphase.capture import decode_frame
-
-        per_loop = self.config.frame_values // self.config.loops_per_frame
-        sub = np.asarray(values).reshape(self.config.loops_per_frame, per_loop)[self.profile_idx]
-        return self._profile_of(decode_frame(sub.reshape(-1), self._sub_config))
+        return self._profile_of(self._profile_loops_raw(values))
 
     def bins_raw(self, values: np.ndarray, bins: np.ndarray) -> np.ndarray:
         """As :meth:`bins`, from the raw int16 values (a real matrix product)."""
@@ -308,40 +347,60 @@ def fuse_velocities(
     sigma: np.ndarray,
     *,
     prior_weight: np.ndarray | None = None,
+    quality: np.ndarray | None = None,
+    share: np.ndarray | None = None,
     stationary: np.ndarray | None = None,
     previous: float | None = None,
     previous_gate_mps: float = 0.1,
-    previous_bonus: float = 0.3,
+    previous_bonus: float = 0.2,
+    prior_bonus: float = 0.4,
     abs_tol_mps: float = 0.003,
     rel_tol: float = 0.01,
     k_sigma: float = 4.0,
+    precision_mps: float = 0.05,
 ) -> tuple[float, float, np.ndarray]:
     """Robust consensus of per-reflector forward velocities.
 
     Every reflector proposes its velocity; the proposal whose neighbourhood
-    (``|v_j - v_i| <= tol``) carries the most weight wins. A reflector's weight is
-    ``0.5 + 0.5 * prior_weight`` (its track's past agreement with the consensus), halved
-    when it is ``stationary`` (zero radial velocity: a return that may ride on the
-    platform; when every reflector is stationary they are all halved alike, so a platform
-    at rest still gets its zero). A proposal near the previous frame's velocity gets a
-    small bonus (less than one reflector), and near-ties go to the smaller scatter. The
-    winner's neighbours are then averaged with inverse-variance weights, re-centred and
-    averaged again.
+    (``|v_j - v_i| <= tol``) carries the most votes wins. A reflector's vote is
+    ``0.85 + 0.15 * quality`` (``quality``: how much it looks like one static point
+    scatterer, 0..1), halved when it is ``stationary`` (zero radial velocity: a return
+    that may ride on the platform; when every reflector is stationary they are all
+    halved alike, so a platform at rest still gets its zero). History only breaks ties:
+    the mean ``prior_weight`` (a track's past agreement with the consensus) of the
+    neighbourhood adds up to ``prior_bonus`` and a proposal near the previous frame's
+    velocity gets ``previous_bonus``; together they are less than 0.7 vote, so two
+    agreeing precise moving reflectors always outvote a single one, whatever its past,
+    while history decides between one reflector and another. Near-ties
+    go to the smaller scatter. The winner's neighbours are then averaged with
+    inverse-variance weights, re-centred and averaged again.
 
     Parameters
     ----------
     v, sigma : ndarray, shape ``(k,)``
         Velocities and their standard errors, m/s.
     prior_weight : ndarray, shape ``(k,)``, optional
-        Trust in each reflector (0..1), e.g. a track's past agreement; default 1.
+        Trust in each reflector from its history (0..1), e.g. a track's past agreement;
+        default 1. Breaks ties only.
+    quality : ndarray, shape ``(k,)``, optional
+        Trust in each reflector from this frame's data (0..1, e.g. array and slow-time
+        coherence); default 1.
+    share : ndarray, shape ``(k,)``, optional
+        Number of peaks that belong to the same object as each reflector (adjacent
+        bins, same radial velocity and direction): they share one vote.
     stationary : ndarray of bool, shape ``(k,)``, optional
         Reflectors whose radial velocity is indistinguishable from zero.
     previous : float, optional
         Fused velocity of the previous frame, m/s.
     previous_gate_mps, previous_bonus : float
-        Proposals within the gate of ``previous`` get the bonus (in reflector weights).
+        Proposals within the gate of ``previous`` get the bonus (in votes).
+    prior_bonus : float
+        Votes added for a neighbourhood of fully trusted tracks.
     abs_tol_mps, rel_tol, k_sigma : float
-        Tolerance ``max(k_sigma * sqrt(s_i^2 + s_j^2), abs_tol + rel_tol |v|)``.
+        Reflector ``j`` supports the proposal of ``i`` when ``|v_j - v_i| <=
+        max(k_sigma * sqrt(s_j^2 + min(s_i, s_j)^2), abs_tol + rel_tol |v|)``.
+    precision_mps : float
+        A reflector's vote is divided by ``1 + (sigma / precision_mps)^2``.
 
     Returns
     -------
@@ -363,17 +422,30 @@ def fuse_velocities(
     k = v.size
     if k == 0:
         return float("nan"), float("nan"), np.zeros(0, dtype=bool)
-    q = np.ones(k) if prior_weight is None else np.asarray(prior_weight, dtype=np.float64)
-    q = 0.5 + 0.5 * np.clip(q, 0.0, 1.0)
+    prior = np.ones(k) if prior_weight is None else np.asarray(prior_weight, dtype=np.float64)
+    prior = np.clip(np.nan_to_num(prior, nan=0.5), 0.0, 1.0)
+    qual = np.ones(k) if quality is None else np.asarray(quality, dtype=np.float64)
+    qual = np.clip(np.nan_to_num(qual, nan=1.0), 0.0, 1.0)
+    # a fair reflector (quality >= 0.5) keeps most of its vote; a poor one (noise, a bin
+    # of many scatterers) loses it
+    q = (0.85 + 0.15 * qual) * np.minimum(1.0, 2.0 * qual)
+    if share is not None:
+        q = q / np.maximum(np.asarray(share, dtype=np.float64), 1.0)
     if stationary is not None:
         q = np.where(np.asarray(stationary, dtype=bool), 0.5 * q, q)
 
     def tolerance(center: float, si: np.ndarray, sj: np.ndarray) -> np.ndarray:
         return np.maximum(k_sigma * np.sqrt(si**2 + sj**2), abs_tol_mps + rel_tol * abs(center))
 
-    tol = tolerance(float(np.median(v)), s[:, None], s[None, :])
+    # reflector j supports the proposal of reflector i within its own error (combined
+    # with the smaller of the two): an imprecise proposal cannot gather reflectors that
+    # disagree with each other
+    tol = tolerance(float(np.median(v)), s[None, :], np.minimum(s[:, None], s[None, :]))
     close = np.abs(v[:, None] - v[None, :]) <= tol
+    # an imprecise reflector carries little information: its vote shrinks
+    q = q / (1.0 + (s / precision_mps) ** 2)
     support = close.astype(float) @ q
+    support = support + prior_bonus * (close.astype(float) @ prior) / close.sum(axis=1)
     if previous is not None and np.isfinite(previous):
         support = support + previous_bonus * (np.abs(v - previous) <= previous_gate_mps)
     # near-ties: the neighbourhood with the smaller scatter wins
@@ -459,6 +531,8 @@ class Estimator:
                 f"(bin {self.bin_m:.4f} m)"
             )
         self.min_snr_db = float(min_snr_db)
+        # the detection map is computed over the range gate and one bin either side
+        self.front.detection_bins = (self.min_bin - 1, min(self.max_bin + 2, config.n_range_bins))
         self.lam = config.wavelength_m
         self.tr = config.chirp_repeat_s
         self.positions = config.virtual_positions.reshape(-1, 2)
@@ -477,7 +551,7 @@ class Estimator:
                 f"frame {frame_index}: cube shape {cube.shape} does not match the config's "
                 f"{self.config.cube_shape} (loop, tx, rx, sample)"
             )
-        profile = self.front.profile(cube)
+        profile = self._front_profile(cube)
         return self._estimate(profile, lambda b: self.front.bins(cube, b), frame_index)
 
     def process_raw(self, values: np.ndarray, frame_index: int) -> FrameEstimate:
@@ -488,8 +562,15 @@ class Estimator:
                 f"frame {frame_index}: {v.size} int16 values, a frame of "
                 f"{self.config.source} has {self.config.frame_values}"
             )
-        profile = self.front.profile_raw(v)
+        profile = self._front_profile_raw(v)
         return self._estimate(profile, lambda b: self.front.bins_raw(v, b), frame_index)
+
+    def _front_profile(self, cube: np.ndarray) -> np.ndarray:
+        """What :meth:`_estimate` detects on: the magnitude range profile here."""
+        return self.front.profile(cube)
+
+    def _front_profile_raw(self, values: np.ndarray) -> np.ndarray:
+        return self.front.profile_raw(values)
 
     def reset(self) -> None:
         """Forget the state carried across frames."""
@@ -578,6 +659,9 @@ class PhaseEstimator(Estimator):
     keep_tracks : bool
         Also evaluate trusted static tracks that are not among this frame's ``peaks``
         strongest maxima (a walker's or a ghost's peaks cannot crowd them out).
+    incoherence : bool
+        Compute each reflector's ``slow_time_incoherence`` (a diagnostic, not used in
+        the fusion; NaN otherwise).
     **kwargs
         Options of :class:`Estimator`.
     """
@@ -598,6 +682,7 @@ class PhaseEstimator(Estimator):
         fusion: dict[str, Any] | None = None,
         keep_phase: bool = False,
         keep_tracks: bool = True,
+        incoherence: bool = False,
         **kwargs: Any,
     ) -> None:
         super().__init__(config, **kwargs)
@@ -613,7 +698,10 @@ class PhaseEstimator(Estimator):
         self.keep_phase = keep_phase
         self.stationary_mps = 1e-3
         self.keep_tracks = keep_tracks
+        self.incoherence = incoherence
         self.incoherence_scale = 0.2
+        self.articulation_m = 0.6
+        self.articulation_mps = 0.1
         self.reflector_phases: list[np.ndarray] = []
         self.tracker = ReflectorTracker(self.bin_m, gate_bins=gate_bins)
         self.previous: float | None = None
@@ -624,14 +712,23 @@ class PhaseEstimator(Estimator):
         self.previous = None
         self._previous_frame = -1
 
-    def _candidates(self, profile: np.ndarray, floor: float) -> np.ndarray:
-        thr = floor * 10 ** (self.min_snr_db / 20)
+    def _front_profile(self, cube: np.ndarray) -> np.ndarray:
+        return self.front.detection_map(cube)
+
+    def _front_profile_raw(self, values: np.ndarray) -> np.ndarray:
+        return self.front.detection_map_raw(values)
+
+    def _candidates(
+        self, rd_map: np.ndarray, power: np.ndarray, floor: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Range bins and Doppler bins of the candidates, strongest first."""
+        thr = floor * 10 ** (self.min_snr_db / 10)
         if self.detector == "cfar":
-            det = dsp.ca_cfar(profile**2)
+            det = dsp.ca_cfar(power)
             det[: self.min_bin] = False
             det[self.max_bin + 1 :] = False
-            masked = np.where(det, profile, 0.0)
-            return dsp.local_maxima(
+            masked = np.where(det, power, 0.0)
+            bins = dsp.local_maxima(
                 masked,
                 self.n_peaks,
                 lo=self.min_bin,
@@ -639,8 +736,9 @@ class PhaseEstimator(Estimator):
                 min_separation=self.min_separation,
                 threshold=thr,
             )
-        return dsp.local_maxima(
-            profile,
+            return bins, rd_map.argmax(axis=0)[bins]
+        return dsp.range_doppler_maxima(
+            rd_map,
             self.n_peaks,
             lo=self.min_bin,
             hi=self.max_bin + 1,
@@ -648,9 +746,24 @@ class PhaseEstimator(Estimator):
             threshold=thr,
         )
 
+    def _initial_steps(self, zk: np.ndarray, dop: np.ndarray, n_dop: int) -> np.ndarray:
+        """First estimate of each candidate's phase step per ``Tr``: among the aliases of
+        its Doppler bin in the detection map (the profile loops are ``stride`` loops
+        apart) and the pulse-pair estimate, the one with the most coherent power over
+        the whole frame (the pulse-pair alone follows whatever dominates the bin)."""
+        pulse_pair = dsp.coherent_phase_step(zk)
+        stride = self.front.profile_stride
+        d = np.where(dop >= n_dop / 2, dop - n_dop, dop).astype(np.float64)
+        base = 2 * np.pi * d / n_dop
+        m = np.arange(stride)[:, None]
+        aliases = (base[None, :] + 2 * np.pi * (m - stride // 2)) / stride
+        aliases = np.angle(np.exp(1j * aliases))
+        cands = np.concatenate((aliases, pulse_pair[None, :]), axis=0)
+        return dsp.doppler_step_candidates(zk, self.times, cands)
+
     def _keep_tracked(
         self,
-        profile: np.ndarray,
+        power: np.ndarray,
         floor: float,
         peaks: np.ndarray,
         time_s: float,
@@ -665,7 +778,7 @@ class PhaseEstimator(Estimator):
         """
         if not self.keep_tracks:
             return peaks
-        thr = floor * 10 ** (self.min_snr_db / 20)
+        thr = floor * 10 ** (self.min_snr_db / 10)
         pred = self.tracker.predict(time_s, previous)
         extra: list[int] = []
         taken = [int(b) for b in peaks]
@@ -680,7 +793,7 @@ class PhaseEstimator(Estimator):
             lo, hi = max(c - gate, self.min_bin), min(c + gate, self.max_bin) + 1
             if hi - lo < 3:
                 continue
-            found = dsp.local_maxima(profile, 1, lo=lo, hi=hi, threshold=thr)
+            found = dsp.local_maxima(power, 1, lo=lo, hi=hi, threshold=thr)
             if found.size and all(abs(int(found[0]) - b) >= self.min_separation for b in taken):
                 taken.append(int(found[0]))
                 extra.append(int(found[0]))
@@ -690,14 +803,27 @@ class PhaseEstimator(Estimator):
             return peaks
         return np.concatenate((peaks, np.asarray(extra, dtype=peaks.dtype)))
 
+    def _noise_variance(self, rd_map: np.ndarray) -> float:
+        """Noise variance of one complex range-bin value of one chirp and channel, from
+        the median cell of the range-Doppler map (a Gamma(channels) variable times
+        ``loops x variance``)."""
+        n_chan = self.config.n_tx * self.config.n_rx
+        cells = rd_map[:, self.min_bin : self.max_bin + 1]
+        med = float(np.median(cells)) if cells.size else float("nan")
+        # median of Gamma(c, 1) ~ c - 1/3 (within 1 % for c >= 2)
+        return med / (len(self.front.profile_idx) * max(n_chan - 1.0 / 3.0, 0.5))
+
     def _estimate(self, profile, get_bins, frame_index) -> FrameEstimate:
         time_s = self._time(frame_index)
-        if not np.all(np.isfinite(profile)):
+        rd_map = profile  # (doppler, range_bin) power summed over channels
+        if not np.all(np.isfinite(rd_map)):
             return self._empty(frame_index, BAD_FRAME)
-        floor = max(dsp.noise_floor(profile, self.min_bin, self.max_bin + 1), 1e-12)
-        peaks = self._candidates(profile, floor)
+        power = rd_map.max(axis=0).astype(np.float64)  # peak over Doppler of each range bin
+        floor = max(dsp.noise_floor(power, self.min_bin, self.max_bin + 1), 1e-30)
+        peaks, peak_dop = self._candidates(rd_map, power, floor)
         prev = self.previous if frame_index - self._previous_frame <= 5 else None
-        peaks = self._keep_tracked(profile, floor, peaks, time_s, prev)
+        n_detected = peaks.size
+        peaks = self._keep_tracked(power, floor, peaks, time_s, prev)
         if peaks.size == 0:
             self.tracker.update(
                 self.tracker.associate(np.zeros(0), time_s),
@@ -708,8 +834,12 @@ class PhaseEstimator(Estimator):
                 None,
             )
             return self._empty(frame_index, NO_REFLECTORS)
-        fbins = np.array([dsp.refine_peak(profile, int(b)) for b in peaks])
-        snr = 20 * np.log10(np.maximum(profile[peaks], 1e-30) / floor)
+        dop = rd_map.argmax(axis=0)[peaks]
+        dop[:n_detected] = peak_dop
+        fbins = np.array(
+            [dsp.refine_peak(rd_map[d], int(b)) for b, d in zip(peaks, dop, strict=True)]
+        )
+        snr = 10 * np.log10(np.maximum(rd_map[dop, peaks], 1e-30) / floor)
         z = get_bins(fbins)  # (loop, tx, rx, k)
         n_loop = z.shape[0]
         zk = z.reshape(n_loop, -1, z.shape[-1])
@@ -717,8 +847,12 @@ class PhaseEstimator(Estimator):
         refl: list[ReflectorEstimate] = []
         self.reflector_phases = []
         ranges = fbins * self.bin_m
-        step0 = dsp.coherent_phase_step(zk)
+        step0 = self._initial_steps(zk, dop, rd_map.shape[0])
         steps, steps_std, avec, phases = dsp.fit_phase_slope(zk, self.times, step0)
+        if self.incoherence:
+            incoh = dsp.rank_one_excess(zk, self.times, steps, avec, self._noise_variance(rd_map))
+        else:
+            incoh = np.full(fbins.size, np.nan)
         if self.keep_phase:
             self.reflector_phases = [phases[:, i] for i in range(fbins.size)]
         if self.use_angle:
@@ -744,35 +878,67 @@ class PhaseEstimator(Estimator):
                     velocity_mps=float(fwd),
                     snr_db=float(snr[i]),
                     coherence=coh,
+                    slow_time_incoherence=float(incoh[i]),
                 )
             )
-        assoc = self.tracker.associate(ranges, time_s, prev)
+        vr_all = np.array([r.radial_velocity_mps for r in refl])
+        assoc = self.tracker.associate(ranges, time_s, prev, vr_all)
         v = np.array([r.velocity_mps for r in refl])
         # a range bin shared by scatterers in several directions (low array coherence)
         # has a biased angle: its forward speed gets an uncertainty that grows with the
         # incoherence, and less say in the consensus
         coh = np.array([1.0 if not np.isfinite(r.coherence) else r.coherence for r in refl])
+        coh = np.clip(coh, 0.0, 1.0)
         sig = np.array([r.radial_velocity_std_mps / max(r.cos_boresight, 1e-6) for r in refl])
-        sig = np.hypot(sig, self.incoherence_scale * np.abs(v) * (1.0 - np.clip(coh, 0, 1)))
+        sig = np.hypot(sig, self.incoherence_scale * np.abs(v) * (1.0 - coh))
         cosb = np.array([r.cos_boresight for r in refl])
+        vr_sig = np.array([r.radial_velocity_std_mps for r in refl])
         for r, tid, c in zip(refl, assoc.track_ids, assoc.consistent, strict=True):
             r.track_id, r.consistent = int(tid), bool(c)
         eligible = np.isfinite(v) & np.isfinite(sig) & (cosb >= self.min_cos)
-        consistent = eligible & assoc.consistent
-        pool = consistent if consistent.sum() >= 2 else eligible
+        # one vote per object: peaks of the same object (adjacent bins, same radial
+        # velocity and direction: a walker's torso over two bins, a wall) share a vote
+        az_all = np.nan_to_num(np.array([r.angle_deg for r in refl]), nan=0.0)
+        d_vr = vr_all[None, :] - vr_all[:, None]  # [i, j]: v_r of j minus v_r of i
+        tol_vr = np.maximum(
+            4 * np.hypot(vr_sig[:, None], vr_sig[None, :]), 0.003 + 0.01 * np.abs(vr_all)[:, None]
+        )
+        near_az = ~(np.abs(az_all[:, None] - az_all[None, :]) > 5.0)
+        same = (
+            (np.abs(fbins[:, None] - fbins[None, :]) <= self.min_separation + 0.5)
+            & (np.abs(d_vr) <= tol_vr)
+            & near_az
+            & eligible[None, :]
+        )
+        share = np.maximum(same.sum(axis=1), 1)
+        # the rank-one excess (``slow_time_incoherence``) is reported but not weighted:
+        # in the walker scenes it stayed near 0 for the torso and, for weak static
+        # reflectors, it depends on the noise estimate more than on the scatterer
+        # micro-Doppler: a person's torso and limbs are returns within half a metre of
+        # each other in the same direction moving differently; two static points that
+        # close in range and direction move alike. Such a return is part of (or right
+        # beside) a moving object: its velocity is suspect
+        beside = (
+            (np.abs(ranges[:, None] - ranges[None, :]) <= self.articulation_m)
+            & ~(np.abs(az_all[:, None] - az_all[None, :]) > 15.0)
+            & np.isfinite(d_vr)
+        )
+        dv_min = np.maximum(tol_vr, self.articulation_mps)
+        articulated = (beside & (np.abs(d_vr) > dv_min)).any(axis=1)
+        quality = coh**2 * np.where(articulated, 0.25, 1.0)
         status = OK
         velocity = std = float("nan")
         n_used = 0
         inlier_all = None
-        if pool.any():
-            idx = np.flatnonzero(pool)
-            vr_arr = np.array([r.radial_velocity_mps for r in refl])[idx]
-            vr_sig = np.array([r.radial_velocity_std_mps for r in refl])[idx]
-            still = np.abs(vr_arr) <= np.maximum(4 * vr_sig, self.stationary_mps)
+        if eligible.any():
+            idx = np.flatnonzero(eligible)
+            still = np.abs(vr_all[idx]) <= np.maximum(4 * vr_sig[idx], self.stationary_mps)
             velocity, std, inl = fuse_velocities(
                 v[idx],
                 sig[idx],
-                prior_weight=assoc.agreement[idx] * coh[idx] ** 2,
+                prior_weight=assoc.agreement[idx],
+                quality=quality[idx],
+                share=share[idx],
                 stationary=still,
                 previous=prev,
                 **self.fusion,
@@ -780,16 +946,20 @@ class PhaseEstimator(Estimator):
             n_used = int(inl.sum())
             for j in idx[inl]:
                 refl[j].used = True
-            # every reflector (in the pool or not) that agrees with the consensus earns
-            # its track trust; the others lose some
+            # every reflector that agrees with the consensus earns its track trust; the
+            # others lose some
             tol = np.maximum(4 * sig, 0.003 + 0.01 * abs(velocity))
             inlier_all = eligible & (np.abs(v - velocity) <= tol)
             inlier_all[idx[inl]] = True
-            self.previous = velocity
+            if n_used < 2:
+                # a consensus of one reflector says nothing about who is static: the
+                # tracks' trust stays as it was (a mover cannot lock itself in)
+                inlier_all = None
+            # the next frame's tie-break bonus only for a consensus of two or more
+            self.previous = velocity if n_used >= 2 else None
             self._previous_frame = frame_index
         else:
             status = NO_REFLECTORS
-        vr_all = np.array([r.radial_velocity_mps for r in refl])
         self.tracker.update(
             assoc, ranges, time_s, vr_all, cosb, None if inlier_all is None else inlier_all
         )

@@ -107,7 +107,8 @@ def add_method_arguments(parser: argparse.ArgumentParser) -> None:
         "--detector",
         choices=("peaks", "cfar"),
         default="peaks",
-        help="candidates from the strongest local maxima or CA-CFAR (default: peaks)",
+        help="phase method: candidates from the strongest maxima of the range-Doppler "
+        "map, or CA-CFAR on its peak-over-Doppler profile (default: peaks)",
     )
     g.add_argument(
         "--min-range",
@@ -134,7 +135,8 @@ def add_method_arguments(parser: argparse.ArgumentParser) -> None:
         type=float,
         default=None,
         metavar="DB",
-        help="minimum peak SNR over the profile's median, dB (default: 2.5)",
+        help="minimum peak power over the median of the detection profile, dB "
+        "(phase: range-Doppler power; doppler: range-profile magnitude; default: 2.5)",
     )
     g.add_argument(
         "--max-angle",
@@ -153,7 +155,8 @@ def add_method_arguments(parser: argparse.ArgumentParser) -> None:
         "--profile-loops",
         type=int,
         default=None,
-        help="loops averaged for the range profile (default: 32)",
+        help="evenly spaced loops of the range profile and (phase) the range-Doppler "
+        "detection map (default: 32)",
     )
     g.add_argument(
         "--no-angle",
