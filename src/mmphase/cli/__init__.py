@@ -42,12 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"mmphase {__version__}")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in COMMANDS:
-        try:
-            module = importlib.import_module(f"mmphase.cli.{name}")
-        except ModuleNotFoundError as exc:  # a command still being written
-            if exc.name == f"mmphase.cli.{name}":
-                continue
-            raise
+        module = importlib.import_module(f"mmphase.cli.{name}")
         module.register(subparsers)
     return parser
 
