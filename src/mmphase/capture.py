@@ -37,6 +37,8 @@ Examples
 from __future__ import annotations
 
 import bisect
+import contextlib
+import mmap
 import os
 import re
 import struct
@@ -122,7 +124,11 @@ def _as_values(values: np.ndarray, config: RadarConfig) -> np.ndarray:
 
 
 def decode_frame(
-    values: np.ndarray, config: RadarConfig, *, check_range: bool = False
+    values: np.ndarray,
+    config: RadarConfig,
+    *,
+    check_range: bool = False,
+    out: np.ndarray | None = None,
 ) -> np.ndarray:
     """Decode the int16 values of one frame into a complex cube.
 
@@ -160,8 +166,15 @@ def decode_frame(
                 f"{config.source} (wrong adcCfg bits, or offset-binary data?)"
             )
     n_loop, n_tx, n_rx, n = config.cube_shape
-    out = np.empty((n_loop, n_tx, n_rx, n), dtype=np.complex64)
-    re_im = out.view(np.float32).reshape(n_loop, n_tx, n_rx, n, 2)
+    if out is None:
+        out = np.empty((n_loop, n_tx, n_rx, n), dtype=np.complex64)
+    elif (
+        out.shape != (n_loop, n_tx, n_rx, n)
+        or out.dtype not in (np.complex64, np.complex128)
+        or not out.flags.c_contiguous
+    ):
+        raise ValueError(f"out must be a C-contiguous complex cube of shape {config.cube_shape}")
+    re_im = out.view(out.real.dtype).reshape(n_loop, n_tx, n_rx, n, 2)
     slots = config.tx_slots
     identity = slots == tuple(range(n_tx))
     first = 1 if config.iq_swap else 0  # where the first value of a pair (A) goes
@@ -244,6 +257,18 @@ def _expand_paths(paths: PathLike | Sequence[PathLike]) -> list[Path]:
     return out
 
 
+def _advise_sequential(mm: np.memmap) -> None:
+    """Tell the kernel a capture map is read front to back (larger read-ahead, fewer
+    page faults per frame); a no-op where ``madvise`` is unavailable."""
+    m = getattr(mm, "_mmap", None)
+    advise = getattr(m, "madvise", None)
+    flag = getattr(mmap, "MADV_SEQUENTIAL", None)
+    if advise is None or flag is None:
+        return
+    with contextlib.suppress(OSError, ValueError):  # advisory only
+        advise(flag)
+
+
 class _ByteStream:
     """Several files read as one continuous read-only byte stream (memory-mapped)."""
 
@@ -254,11 +279,12 @@ class _ByteStream:
             try:
                 size = p.stat().st_size
                 # a plain ndarray view of the map: slicing the np.memmap subclass is slow
-                mapped = (
-                    np.memmap(p, dtype=np.uint8, mode="r").view(np.ndarray)
-                    if size
-                    else np.zeros(0, dtype=np.uint8)
-                )
+                if size:
+                    mm = np.memmap(p, dtype=np.uint8, mode="r")
+                    _advise_sequential(mm)
+                    mapped = mm.view(np.ndarray)
+                else:
+                    mapped = np.zeros(0, dtype=np.uint8)
             except OSError as exc:
                 raise CaptureError(f"{p}: cannot read capture: {exc.strerror}") from None
             self._maps.append(mapped)

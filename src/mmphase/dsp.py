@@ -23,6 +23,7 @@ Examples
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 
 import numpy as np
@@ -70,6 +71,12 @@ def window(n: int, kind: str = "hann") -> np.ndarray:
     """
     if kind not in WINDOWS:
         raise ValueError(f"unknown window {kind!r}; choose one of {', '.join(WINDOWS)}")
+    return _window(int(n), kind).copy()
+
+
+@functools.lru_cache(maxsize=32)
+def _window(n: int, kind: str) -> np.ndarray:
+    """:func:`window`, computed once per ``(n, kind)`` (callers get a copy)."""
     if kind == "rect" or n == 1:
         w = np.ones(n)
     else:
@@ -350,10 +357,19 @@ def unwrap_phase(z: np.ndarray, axis: int = 0, *, centre: bool = True) -> np.nda
         return np.unwrap(ph, axis=axis)
     ph = np.moveaxis(ph, axis, 0)
     mid = ph.shape[0] // 2
-    fwd = np.unwrap(ph[mid:], axis=0)
-    bwd = np.unwrap(ph[: mid + 1][::-1], axis=0)[::-1]
-    out = np.concatenate((bwd[:-1], fwd), axis=0)
-    # both halves start from ph[mid]; the result is continuous across the middle
+    if ph.shape[0] < 2:
+        return np.moveaxis(ph.astype(np.float64), 0, axis)
+    # np.unwrap of ph[mid:] forwards and of ph[:mid + 1] backwards, in one pass: the
+    # steps away from the middle, their 2 pi corrections (np.unwrap's rule), summed
+    # outwards; both halves start from ph[mid], so the result is continuous there
+    step = np.concatenate((ph[mid - 1 :: -1] - ph[mid:0:-1], ph[mid + 1 :] - ph[mid:-1]))
+    corr = np.mod(step + np.pi, 2 * np.pi) - np.pi
+    np.copyto(corr, np.pi, where=(corr == -np.pi) & (step > 0))
+    corr -= step
+    np.copyto(corr, 0.0, where=np.abs(step) < np.pi)
+    out = np.array(ph, dtype=np.float64)
+    out[mid + 1 :] += np.cumsum(corr[mid:], axis=0)
+    out[mid - 1 :: -1] += np.cumsum(corr[:mid], axis=0) if mid else 0.0
     return np.moveaxis(out, 0, axis)
 
 
@@ -767,7 +783,9 @@ def doppler_dft_matrix(n_loops: int, n_fft: int | None = None) -> np.ndarray:
     return np.exp(-2j * np.pi * k / n_fft).astype(np.complex64)
 
 
-def range_doppler_power(spectrum: np.ndarray, doppler_matrix: np.ndarray) -> np.ndarray:
+def range_doppler_power(
+    spectrum: np.ndarray, doppler_matrix: np.ndarray, *, work: dict | None = None
+) -> np.ndarray:
     """Range-Doppler power map summed non-coherently over channels.
 
     Coherent integration over slow time concentrates a static reflector (one radial
@@ -783,6 +801,9 @@ def range_doppler_power(spectrum: np.ndarray, doppler_matrix: np.ndarray) -> np.
         Range FFT of evenly spaced loops (any channel axes in between).
     doppler_matrix : ndarray of complex, shape ``(doppler, loop)``
         From :func:`doppler_dft_matrix`.
+    work : dict, optional
+        Scratch buffers kept by the caller between calls of the same shapes (spares
+        the page faults of fresh intermediate arrays; the result is the same).
 
     Returns
     -------
@@ -791,10 +812,22 @@ def range_doppler_power(spectrum: np.ndarray, doppler_matrix: np.ndarray) -> np.
     """
     s = np.asarray(spectrum)
     n_loop, n_bin = s.shape[0], s.shape[-1]
-    y = doppler_matrix @ np.ascontiguousarray(s.reshape(n_loop, -1), dtype=np.complex64)
-    p = np.abs(y)
+    n_dop = doppler_matrix.shape[0]
+    if work is None:
+        work = {}
+    key = (s.shape, n_dop)
+    if work.get("key") != key:
+        work.clear()
+        work["key"] = key
+        work["x"] = np.empty(s.shape, dtype=np.complex64)
+        work["y"] = np.empty((n_dop, s.size // n_loop), dtype=np.complex64)
+        work["p"] = np.empty((n_dop, s.size // n_loop), dtype=np.float32)
+    x, y, p = work["x"], work["y"], work["p"]
+    np.copyto(x, s)  # contiguous complex64
+    np.matmul(doppler_matrix, x.reshape(n_loop, -1), out=y)
+    np.abs(y, out=p)
     p *= p
-    return p.reshape(y.shape[0], -1, n_bin).sum(axis=1)
+    return p.reshape(n_dop, -1, n_bin).sum(axis=1)
 
 
 def rank_one_excess(
