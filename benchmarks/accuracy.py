@@ -1,4 +1,4 @@
-"""Independent, adversarial accuracy benchmark of ``mmphase estimate`` (engineer F).
+"""Independent, adversarial accuracy benchmark of ``mmphase estimate``.
 
 For every target family of the estimator issue, this script builds several scenes the
 estimator was *not* tuned on (waveforms other than the paper's, random reflector

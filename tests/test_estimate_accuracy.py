@@ -1,7 +1,7 @@
 """Accuracy targets of the phase method on simulated scenes and the real static capture.
 
 The scenes live in ``benchmarks/accuracy_estimate.py`` (which also prints the table of
-``docs/readme/method.md``): static reflectors with the speed ramping 0.01 -> 0.45 m/s on
+the README's method section): static reflectors with the speed ramping 0.01 -> 0.45 m/s on
 several waveforms (<= 5 mm/s), crawling 0.01 -> 0.03 m/s (<= 3 mm/s), reflectors 15-35
 degrees off boresight only at 1.2 -> 2.0 m/s (<= 20 mm/s), and a walker toward the radar
 as the strongest return with vibration, low SNR and a return riding on the platform at
@@ -29,7 +29,7 @@ _spec.loader.exec_module(acc)
 FAST = acc.scenes(fast=True)
 FULL = acc.scenes(fast=False)
 
-# the adversarial benchmark of engineer F (benchmarks/accuracy.py): the walker recordings
+# the adversarial benchmark (benchmarks/accuracy.py): the walker recordings
 # on which the phase method followed the person (0.5-1.3 m/s error) before the estimator
 # detected on a range-Doppler map and voted one reflector, one vote
 _spec_f = importlib.util.spec_from_file_location("accuracy_f", REPO / "benchmarks" / "accuracy.py")
