@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pytest
 
-from mmphase.config import SPEED_OF_LIGHT_MPS, parse_sdk_cfg
+from mmphase.config import SPEED_OF_LIGHT_MPS, example_config, parse_sdk_cfg
 from mmphase.errors import CaptureError, ConfigError
 from mmphase.velocity import (
     FrameEstimate,
@@ -33,15 +33,6 @@ chirpCfg 1 1 0 0 0 0 0 4
 chirpCfg 2 2 0 0 0 0 0 2
 frameCfg 0 2 64 10 100 1 0
 """
-CFG_2TX = """
-channelCfg 15 5 0
-adcCfg 2 1
-adcbufCfg -1 0 0 1 1
-profileCfg 0 77 10 6 50 0 0 21.002 1 128 4000 0 0 30
-chirpCfg 0 0 0 0 0 0 0 1
-chirpCfg 1 1 0 0 0 0 0 4
-frameCfg 0 1 96 10 100 1 0
-"""
 
 
 @pytest.fixture(scope="module")
@@ -51,7 +42,7 @@ def cfg3():
 
 @pytest.fixture(scope="module")
 def cfg2():
-    return parse_sdk_cfg(CFG_2TX)
+    return example_config(loops_per_frame=96, num_frames=10)
 
 
 def synth(cfg, scatterers, v, *, frame=0, noise=0.0, seed=0, elevation=None):

@@ -1143,16 +1143,8 @@ def make_estimator(config: RadarConfig, method: str = "phase", **options: Any) -
 
     Examples
     --------
-    >>> from mmphase.config import parse_sdk_cfg
-    >>> cfg = parse_sdk_cfg('''
-    ... channelCfg 15 5 0
-    ... adcCfg 2 1
-    ... profileCfg 0 77 10 6 50 0 0 21.002 1 128 4000 0 0 30
-    ... chirpCfg 0 0 0 0 0 0 0 1
-    ... chirpCfg 1 1 0 0 0 0 0 4
-    ... frameCfg 0 1 64 4 100 1 0
-    ... ''')
-    >>> est = make_estimator(cfg, "phase", peaks=3)
+    >>> from mmphase.config import example_config
+    >>> est = make_estimator(example_config(loops_per_frame=64), "phase", peaks=3)
     >>> est.method
     'phase'
     """

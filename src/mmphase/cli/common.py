@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import os
+import sys
 from pathlib import Path
 
 
@@ -29,3 +31,15 @@ def load_config_from_args(args: argparse.Namespace):  # -> RadarConfig
     from mmphase.config import load_config
 
     return load_config(args.config, layout=args.layout)
+
+
+def single_threaded_blas() -> None:
+    """One BLAS thread unless the user chose (call before numpy is imported).
+
+    The per-frame matrix products are small: BLAS threads spinning on a loaded machine
+    cost more than they give, and in `stream` they would compete with the receiver.
+    """
+    if "numpy" in sys.modules:
+        return
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")

@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
-from mmphase.cli.common import add_config_argument
+from mmphase.cli.common import add_config_argument, single_threaded_blas
 from mmphase.errors import CaptureError, ConfigError
 
 DESCRIPTION = """\
@@ -239,17 +238,8 @@ def _resolve_inputs(args: argparse.Namespace) -> tuple[list[Path], Path]:
     return paths, config
 
 
-def _single_threaded_blas() -> None:
-    """One BLAS thread unless the user chose: the per-frame products are small, and
-    OpenBLAS threads spinning on a loaded machine cost more than they give."""
-    if "numpy" in sys.modules:
-        return
-    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(var, "1")
-
-
 def run(args: argparse.Namespace) -> int:
-    _single_threaded_blas()
+    single_threaded_blas()
     import numpy as np
 
     from mmphase.capture import open_capture

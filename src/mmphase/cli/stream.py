@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
-from mmphase.cli.common import add_config_argument, load_config_from_args
+from mmphase.cli.common import (
+    add_config_argument,
+    load_config_from_args,
+    single_threaded_blas,
+)
 from mmphase.cli.estimate import add_method_arguments, method_options
 
 
@@ -139,17 +142,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(run=run)
 
 
-def _single_threaded_blas() -> None:
-    """One BLAS thread unless the user chose (as `mmphase estimate` does): the per-frame
-    products are small, and spinning BLAS threads would compete with the receiver."""
-    if "numpy" in sys.modules:
-        return
-    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(var, "1")
-
-
 def run(args: argparse.Namespace) -> int:
-    _single_threaded_blas()
+    single_threaded_blas()
     import json
 
     from mmphase.errors import StreamError
