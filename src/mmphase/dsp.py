@@ -254,14 +254,17 @@ def refine_peak(profile: np.ndarray, index: int) -> float:
     float
         Fractional bin in ``[index - 0.5, index + 0.5]``.
     """
-    p = np.asarray(profile, dtype=np.float64)
+    p = np.asarray(profile)
     if index <= 0 or index >= p.size - 1:
         return float(index)
-    a, b, c = np.log(np.maximum(p[index - 1 : index + 2], 1e-30))
+    a, b, c = np.log(np.maximum(p[index - 1 : index + 2].astype(np.float64), 1e-30))
     den = a - 2 * b + c
     if den >= 0:
         return float(index)
-    return float(index + np.clip(0.5 * (a - c) / den, -0.5, 0.5))
+    off = 0.5 * (a - c) / den
+    if off == off:  # np.clip to [-0.5, 0.5] (NaN stays NaN), without its overhead
+        off = min(max(off, -0.5), 0.5)
+    return float(index + off)
 
 
 def dft_matrix(
@@ -392,8 +395,13 @@ def coherent_phase_step(z: np.ndarray, axis: int = 0) -> np.ndarray:
 
 
 def fit_phase_slope(
-    z: np.ndarray, times: np.ndarray, step0: float | np.ndarray, *, iterations: int = 2
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    z: np.ndarray,
+    times: np.ndarray,
+    step0: float | np.ndarray,
+    *,
+    iterations: int = 2,
+    with_phase: bool = True,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
     """Slope of the slow-time phase of reflectors seen on several channels.
 
     The series is demodulated by a first estimate of the slope, the channels are
@@ -415,6 +423,9 @@ def fit_phase_slope(
         (:func:`coherent_phase_step`).
     iterations : int
         Demodulate-and-fit passes.
+    with_phase : bool
+        Also return the unwrapped phase (otherwise ``phase`` is None, which spares its
+        unwrapping).
 
     Returns
     -------
@@ -428,7 +439,7 @@ def fit_phase_slope(
         vector for angle estimation.
     phase : ndarray of float, shape ``(loop[, k])``
         Unwrapped slow-time phase of the combined channels (demodulation added back),
-        radians, for plotting.
+        radians, for plotting; None unless ``with_phase``.
     """
     z = np.asarray(z)
     single = z.ndim == 2
@@ -442,38 +453,42 @@ def fit_phase_slope(
     sxx = float(tc @ tc)
     step = np.broadcast_to(np.asarray(step0, dtype=np.float64), (k,)).copy()
     step_std = np.full(k, np.inf)
+    zt = np.ascontiguousarray(np.moveaxis(z, 2, 0))  # (k, loop, channel)
 
-    def demod(st: np.ndarray) -> np.ndarray:
-        rot = (
-            np.exp(-1j * np.multiply.outer(tl, st))[:, None, :]
-            * np.exp(-1j * np.multiply.outer(frac, st))[None, :, :]
-        )
-        return z * rot
+    def combine(st: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Channel vector ``a`` (k, channel) and combined series ``s`` (k, loop) of
+        ``y = z exp(-i st t)``: the rotation splits into a loop and a channel factor, so
+        the only frame-sized product is ``z`` times the loop factor."""
+        ra = np.exp(-1j * np.multiply.outer(st, tl))  # (k, loop)
+        rb = np.exp(-1j * np.multiply.outer(st, frac))  # (k, channel)
+        w = zt * ra[:, :, None]
+        a = rb * w.mean(axis=1)  # mean of y over loops
+        s = np.matmul(w, (rb * np.conj(a))[:, :, None])[:, :, 0]  # sum_c y conj(a)
+        return a, s
 
     for _ in range(max(iterations, 1)):
-        y = demod(step)
-        a = y.mean(axis=0)  # (channel, k)
-        s = np.einsum("lck,ck->lk", y, np.conj(a))
-        resid = unwrap_phase(s, axis=0)
+        a, s = combine(step)
+        resid = unwrap_phase(s, axis=1)
         if sxx <= 0 or n_loop < 3:
             break
-        resid = resid - resid.mean(axis=0)
-        b = tc @ resid / sxx
+        resid = resid - resid.mean(axis=1, keepdims=True)
+        b = resid @ tc / sxx
         step = step + b
-        r = resid - np.multiply.outer(tc, b)
-        rr = (r * r).sum(axis=0)
+        r = resid - np.multiply.outer(b, tc)
+        rr = (r * r).sum(axis=1)
         step_std = np.sqrt(rr / max(n_loop - 2, 1) / sxx)
         # residuals correlated along slow time (vibration, phase noise) carry fewer
         # independent samples: inflate by sqrt((1 + rho) / (1 - rho)), rho the lag-1
         # autocorrelation of the residual
-        rho = np.clip((r[1:] * r[:-1]).sum(axis=0) / np.maximum(rr, 1e-300), 0.0, 0.95)
+        rho = np.clip((r[:, 1:] * r[:, :-1]).sum(axis=1) / np.maximum(rr, 1e-300), 0.0, 0.95)
         step_std = step_std * np.sqrt((1 + rho) / (1 - rho))
-    y = demod(step)
-    a = y.mean(axis=0)
-    phase = unwrap_phase(np.einsum("lck,ck->lk", y, np.conj(a)), axis=0)
-    phase = phase + np.multiply.outer(tl, step)
+    a, s = combine(step)
+    a = a.T
+    phase = None
+    if with_phase:
+        phase = (unwrap_phase(s, axis=1) + np.multiply.outer(step, tl)).T
     if single:
-        return step[0], step_std[0], a[:, 0], phase[:, 0]
+        return step[0], step_std[0], a[:, 0], None if phase is None else phase[:, 0]
     return step, step_std, a, phase
 
 
@@ -927,8 +942,11 @@ def range_doppler_maxima(
     empty = np.zeros(0, dtype=np.intp)
     if hi - lo < 1 or n < 1:
         return empty, empty
-    padded = np.pad(p, ((1, 1), (1, 1)), mode="wrap")
-    padded[:, 0], padded[:, -1] = -np.inf, -np.inf  # range edges are no neighbours
+    # Doppler wraps around; the range edges are no neighbours
+    padded = np.empty((n_dop + 2, n_bin + 2))
+    padded[1:-1, 1:-1] = p
+    padded[0, 1:-1], padded[-1, 1:-1] = p[-1], p[0]
+    padded[:, 0], padded[:, -1] = -np.inf, -np.inf
     c = padded[1:-1, 1:-1]
     is_max = np.ones_like(c, dtype=bool)
     for dd in (-1, 0, 1):

@@ -13,6 +13,7 @@ disagreeing, weighs less in later frames.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -116,11 +117,11 @@ class ReflectorTracker:
             dt = time_s - tr.time_s
             if (
                 ego_velocity_mps is not None
-                and np.isfinite(ego_velocity_mps)
-                and np.isfinite(tr.cos_boresight)
+                and math.isfinite(ego_velocity_mps)
+                and math.isfinite(tr.cos_boresight)
             ):
                 vr = -ego_velocity_mps * tr.cos_boresight
-            elif np.isfinite(tr.radial_velocity_mps):
+            elif math.isfinite(tr.radial_velocity_mps):
                 vr = tr.radial_velocity_mps
             else:
                 vr = 0.0
@@ -167,7 +168,7 @@ class ReflectorTracker:
             if ids[i] >= 0 or tid in used_tracks:
                 continue
             tr = self.tracks[tid]
-            if vr is not None and np.isfinite(vr[i]) and np.isfinite(tr.radial_velocity_mps):
+            if vr is not None and math.isfinite(vr[i]) and math.isfinite(tr.radial_velocity_mps):
                 dt = abs(time_s - tr.time_s)
                 lim = (
                     self.vr_gate_mps

@@ -325,7 +325,8 @@ class FrontEnd:
         raw = np.asarray(values).reshape(-1, n_block)
         out = self._raw_product(raw, mr)  # (loop*slot*rx, 2k)
         k = m.shape[1]
-        z = (out[:, :k] + 1j * out[:, k:]).astype(np.complex64)
+        z = np.empty((out.shape[0], k), dtype=np.complex64)
+        z.real, z.imag = out[:, :k], out[:, k:]
         z = z.reshape(cfg.loops_per_frame, cfg.chirps_per_loop, cfg.n_rx, k)
         if tuple(self._slot_of_tx) != tuple(range(cfg.n_tx)):
             z = z[:, self._slot_of_tx]
@@ -422,6 +423,19 @@ def _chirp_raw_map(config: RadarConfig) -> tuple[np.ndarray, np.ndarray, int] | 
 
 
 # ====================================================================== fusion
+def _median(x: np.ndarray) -> float:
+    """``np.median`` of a small 1-D float array (the same value, without its overhead)."""
+    x = np.asarray(x, dtype=np.float64).reshape(-1)
+    n = x.size
+    if n == 0 or n > 64:
+        return float(np.median(x))
+    srt = np.sort(x)  # NaN sorts last
+    if np.isnan(srt[-1]):
+        return float("nan")
+    m = n // 2
+    return float(srt[m]) if n % 2 else float((srt[m - 1] + srt[m]) / 2)
+
+
 def fuse_velocities(
     v: np.ndarray,
     sigma: np.ndarray,
@@ -520,7 +534,7 @@ def fuse_velocities(
     # reflector j supports the proposal of reflector i within its own error (combined
     # with the smaller of the two): an imprecise proposal cannot gather reflectors that
     # disagree with each other
-    tol = tolerance(float(np.median(v)), s[None, :], np.minimum(s[:, None], s[None, :]))
+    tol = tolerance(_median(v), s[None, :], np.minimum(s[:, None], s[None, :]))
     close = np.abs(v[:, None] - v[None, :]) <= tol
     # an imprecise reflector carries little information: its vote shrinks
     q = q / (1.0 + (s / precision_mps) ** 2)
@@ -538,7 +552,7 @@ def fuse_velocities(
         if w.sum() <= 0:
             break
         center = float((w * v).sum() / w.sum())
-        inlier = np.abs(v - center) <= tolerance(center, s, np.median(s[inlier]))
+        inlier = np.abs(v - center) <= tolerance(center, s, _median(s[inlier]))
         if not inlier.any():
             inlier[best] = True
     w = inlier / s**2
@@ -928,57 +942,57 @@ class PhaseEstimator(Estimator):
         self.reflector_phases = []
         ranges = fbins * self.bin_m
         step0 = self._initial_steps(zk, dop, rd_map.shape[0])
-        steps, steps_std, avec, phases = dsp.fit_phase_slope(zk, self.times, step0)
+        steps, steps_std, avec, phases = dsp.fit_phase_slope(
+            zk, self.times, step0, with_phase=self.keep_phase
+        )
         if self.incoherence:
             incoh = dsp.rank_one_excess(zk, self.times, steps, avec, self._noise_variance(rd_map))
         else:
             incoh = np.full(fbins.size, np.nan)
         if self.keep_phase:
             self.reflector_phases = [phases[:, i] for i in range(fbins.size)]
+        k = fbins.size
+        vr_all = np.asarray(steps, dtype=np.float64) * scale
+        vr_sig = np.asarray(steps_std, dtype=np.float64) * scale
         if self.use_angle:
             az_a, el_a, cos_a, coh_a = self._angles(avec, self.elevation)
-        for i in range(fbins.size):
-            vr = float(steps[i]) * scale
-            vr_std = float(steps_std[i]) * scale
-            if self.use_angle:
-                az, el = float(az_a[i]), float(el_a[i])
-                cos_b, coh = float(cos_a[i]), float(coh_a[i])
-            else:
-                az, el, cos_b, coh = 0.0, 0.0, 1.0, float("nan")
-            fwd = -vr / cos_b if cos_b > 1e-6 else float("nan")
+            az_a, el_a = np.asarray(az_a, dtype=np.float64), np.asarray(el_a, dtype=np.float64)
+            cosb = np.asarray(cos_a, dtype=np.float64)
+            coh_a = np.asarray(coh_a, dtype=np.float64)
+        else:
+            az_a, el_a = np.zeros(k), np.zeros(k)
+            cosb, coh_a = np.ones(k), np.full(k, np.nan)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            v = np.where(cosb > 1e-6, -vr_all / np.where(cosb > 1e-6, cosb, 1.0), np.nan)
+        for i in range(k):
             refl.append(
                 ReflectorEstimate(
                     range_m=float(ranges[i]),
                     range_bin=float(fbins[i]),
-                    angle_deg=az,
-                    elevation_deg=el,
-                    cos_boresight=cos_b,
-                    radial_velocity_mps=float(vr),
-                    radial_velocity_std_mps=float(vr_std),
-                    velocity_mps=float(fwd),
+                    angle_deg=float(az_a[i]),
+                    elevation_deg=float(el_a[i]),
+                    cos_boresight=float(cosb[i]),
+                    radial_velocity_mps=float(vr_all[i]),
+                    radial_velocity_std_mps=float(vr_sig[i]),
+                    velocity_mps=float(v[i]),
                     snr_db=float(snr[i]),
-                    coherence=coh,
+                    coherence=float(coh_a[i]),
                     slow_time_incoherence=float(incoh[i]),
                 )
             )
-        vr_all = np.array([r.radial_velocity_mps for r in refl])
         assoc = self.tracker.associate(ranges, time_s, prev, vr_all)
-        v = np.array([r.velocity_mps for r in refl])
         # a range bin shared by scatterers in several directions (low array coherence)
         # has a biased angle: its forward speed gets an uncertainty that grows with the
         # incoherence, and less say in the consensus
-        coh = np.array([1.0 if not np.isfinite(r.coherence) else r.coherence for r in refl])
-        coh = np.clip(coh, 0.0, 1.0)
-        sig = np.array([r.radial_velocity_std_mps / max(r.cos_boresight, 1e-6) for r in refl])
+        coh = np.clip(np.where(np.isfinite(coh_a), coh_a, 1.0), 0.0, 1.0)
+        sig = vr_sig / np.maximum(cosb, 1e-6)
         sig = np.hypot(sig, self.incoherence_scale * np.abs(v) * (1.0 - coh))
-        cosb = np.array([r.cos_boresight for r in refl])
-        vr_sig = np.array([r.radial_velocity_std_mps for r in refl])
         for r, tid, c in zip(refl, assoc.track_ids, assoc.consistent, strict=True):
             r.track_id, r.consistent = int(tid), bool(c)
         eligible = np.isfinite(v) & np.isfinite(sig) & (cosb >= self.min_cos)
         # one vote per object: peaks of the same object (adjacent bins, same radial
         # velocity and direction: a walker's torso over two bins, a wall) share a vote
-        az_all = np.nan_to_num(np.array([r.angle_deg for r in refl]), nan=0.0)
+        az_all = np.nan_to_num(az_a, nan=0.0)
         d_vr = vr_all[None, :] - vr_all[:, None]  # [i, j]: v_r of j minus v_r of i
         tol_vr = np.maximum(
             4 * np.hypot(vr_sig[:, None], vr_sig[None, :]), 0.003 + 0.01 * np.abs(vr_all)[:, None]
