@@ -72,9 +72,9 @@ from mmphase.sim import (
     SpeedProfile,
     Vibration,
     Walker,
-    get_waveform,
     make_scenario,
     simulate,
+    waveform_from_ti_units,
 )
 
 REPO = Path(__file__).resolve().parents[1]
@@ -109,18 +109,18 @@ def waveform(
     iq_swap: bool,
 ) -> RadarConfig:
     """A radar waveform (AWR1843BOOST, 4 RX) from the usual TI units."""
-    base = get_waveform("paper")
-    cfg = base.replace(
-        start_freq_hz=start_ghz * 1e9,
-        idle_time_s=idle_us * 1e-6,
-        adc_start_time_s=adc_start_us * 1e-6,
-        ramp_end_time_s=ramp_end_us * 1e-6,
-        slope_hz_per_s=slope_mhz_us * 1e12,
-        num_samples=samples,
-        sample_rate_hz=ksps * 1e3,
-        chirp_tx_masks=tuple(1 << tx for tx in tx_order),
-        loops_per_frame=loops,
-        frame_period_s=period_ms * 1e-3,
+    cfg = waveform_from_ti_units(
+        "accuracy",
+        start_ghz,
+        idle_us,
+        adc_start_us,
+        ramp_end_us,
+        slope_mhz_us,
+        samples,
+        ksps,
+        tx_order,
+        loops,
+        period_ms,
         iq_swap=iq_swap,
     )
     assert adc_start_us + samples / (ksps * 1e-3) <= ramp_end_us, "ADC window past the ramp"

@@ -11,7 +11,8 @@ Public API
   :class:`Vibration`;
 - :class:`Synthesizer` / :func:`synthesize_frames` (frame cubes in memory) and
   :func:`simulate` (a recording directory) returning :class:`SimulationResult`;
-- :data:`WAVEFORMS` / :func:`get_waveform`: named radar configurations.
+- :data:`WAVEFORMS` / :func:`get_waveform`: named radar configurations;
+  :func:`waveform_from_ti_units` builds one from GHz, us, MHz/us, ksps, ms.
 
 Example
 -------
@@ -43,7 +44,7 @@ from mmphase.sim.scenario import (
 from mmphase.sim.scene import ExtendedObject, Ghost, PlatformReturn, Reflector, Scene, Walker
 from mmphase.sim.synth import Synthesizer, quantize, sample_times, synthesize_frames
 from mmphase.sim.trajectory import Motion, PlatformPath, SpeedProfile, Vibration
-from mmphase.sim.waveforms import WAVEFORMS, get_waveform
+from mmphase.sim.waveforms import WAVEFORMS, get_waveform, waveform_from_ti_units
 
 __all__ = [
     "FILE_NAMES",
@@ -78,4 +79,5 @@ __all__ = [
     "scenario_to_toml",
     "simulate",
     "synthesize_frames",
+    "waveform_from_ti_units",
 ]

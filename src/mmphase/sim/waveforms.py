@@ -24,7 +24,7 @@ from mmphase.config import LaneLayout, RadarConfig
 from mmphase.errors import ConfigError
 
 
-def _waveform(
+def waveform_from_ti_units(
     name: str,
     start_ghz: float,
     idle_us: float,
@@ -36,9 +36,15 @@ def _waveform(
     tx_order: tuple[int, ...],
     loops: int,
     period_ms: float,
+    *,
+    iq_swap: bool = False,
 ) -> RadarConfig:
-    # the same unit conversions as the SDK/Studio parsers, so that a written radar.cfg
-    # reads back to an equal RadarConfig
+    """An AWR1843BOOST waveform (4 RX) from the units of TI's tools.
+
+    GHz, us, MHz/us, ksps and ms, converted as the SDK/Studio parsers do, so that a
+    written ``radar.cfg`` reads back to an equal RadarConfig; ``tx_order`` is the TX of
+    each chirp slot of a loop.
+    """
     return RadarConfig(
         start_freq_hz=start_ghz * 1e9,
         idle_time_s=idle_us * 1e-6,
@@ -51,15 +57,20 @@ def _waveform(
         chirp_tx_masks=tuple(1 << tx for tx in tx_order),
         loops_per_frame=loops,
         frame_period_s=period_ms * 1e-3,
+        iq_swap=iq_swap,
         source=f"waveform:{name}",
     )
 
 
 WAVEFORMS: dict[str, RadarConfig] = {
-    "paper": _waveform("paper", 77, 10, 6, 32, 60, 256, 10000, (0, 2, 1), 182, 200),
-    "demo": _waveform("demo", 77, 8, 5, 32, 50, 128, 5000, (0, 2, 1), 128, 100),
-    "2tx-128": _waveform("2tx-128", 77, 10, 6, 50, 21.002, 128, 4000, (0, 2), 255, 100),
-    "3tx-64loops": _waveform("3tx-64loops", 77, 7, 5, 40, 40, 192, 6000, (0, 1, 2), 64, 150),
+    "paper": waveform_from_ti_units("paper", 77, 10, 6, 32, 60, 256, 10000, (0, 2, 1), 182, 200),
+    "demo": waveform_from_ti_units("demo", 77, 8, 5, 32, 50, 128, 5000, (0, 2, 1), 128, 100),
+    "2tx-128": waveform_from_ti_units(
+        "2tx-128", 77, 10, 6, 50, 21.002, 128, 4000, (0, 2), 255, 100
+    ),
+    "3tx-64loops": waveform_from_ti_units(
+        "3tx-64loops", 77, 7, 5, 40, 40, 192, 6000, (0, 1, 2), 64, 150
+    ),
 }
 """Built-in waveforms: ``paper`` (3 TX x 4 RX, 256 samples, 182 loops, 5 FPS),
 ``demo`` (3 TX, 128 samples, 128 loops, 10 FPS), ``2tx-128`` (the real static capture's
