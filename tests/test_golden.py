@@ -16,7 +16,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent / "golden"))
 
-import commands  # noqa: E402
+import commands
 
 
 @pytest.fixture(scope="module")

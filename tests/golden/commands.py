@@ -74,7 +74,10 @@ def _commands(has_learned: bool) -> list[tuple[str, list[str]]]:
         ("info-cfg", ["info", "--config", "rec/radar.cfg", "--json"]),
         (
             "info-json",
-            ["info", "--config", "rec/radar.mmwave.json", "--json", "--capture", "rec/adc_data.bin"],
+            [
+                "info", "--config", "rec/radar.mmwave.json", "--json", "--capture",
+                "rec/adc_data.bin",
+            ],
         ),
         ("estimate-phase", ["estimate", "rec", "--out", "phase.csv"]),
         ("estimate-phase-json", ["estimate", "rec", "--out", "phase.jsonl"]),
@@ -91,7 +94,10 @@ def _commands(has_learned: bool) -> list[tuple[str, list[str]]]:
             ],
         ),
         ("estimate-3d", ["estimate", "climb", "--motion", "3d", "--out", "est3d.csv"]),
-        ("truth-vicon", ["truth", "rec/vicon.csv", "--config", "rec/radar.cfg", "--out", "truth.csv"]),
+        (
+            "truth-vicon",
+            ["truth", "rec/vicon.csv", "--config", "rec/radar.cfg", "--out", "truth.csv"],
+        ),
         (
             "truth-planar",
             [
