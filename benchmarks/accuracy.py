@@ -61,7 +61,7 @@ from typing import Any
 
 import numpy as np
 
-from mmphase.config import RadarConfig
+from mmphase.radar.config import RadarConfig
 from mmphase.sim import (
     ExtendedObject,
     Ghost,

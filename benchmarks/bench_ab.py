@@ -50,7 +50,7 @@ def rename_package(source: str, new: str = REF) -> str:
 
     Examples
     --------
-    >>> rename_package("from mmphase.config import x\\nimport mmphase\\n'mmphase estimate'")
+    >>> rename_package("from mmphase.radar.config import x\\nimport mmphase\\n'mmphase estimate'")
     "from mmphase_ref.config import x\\nimport mmphase_ref\\n'mmphase estimate'"
     """
     out = []
@@ -100,8 +100,8 @@ def main(argv=None) -> int:
     motions = args.motion or ["forward", "planar", "3d"]
     if "forward" not in motions:
         motions.insert(0, "forward")
-    from mmphase.capture import open_capture
-    from mmphase.config import load_config
+    from mmphase.radar.capture import open_capture
+    from mmphase.radar.config import load_config
     from mmphase.velocity import make_estimator
 
     with tempfile.TemporaryDirectory() as tmp:

@@ -39,7 +39,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
-from mmphase import campaign as cp  # noqa: E402
+from mmphase.pipeline import campaign as cp  # noqa: E402
 
 
 def _burn(n: int) -> float:
@@ -88,8 +88,8 @@ def _warm(client, camp: Path, root: Path) -> None:
         import matplotlib  # noqa: F401
         import scipy.signal  # noqa: F401
 
-        import mmphase.evaluate
-        import mmphase.truth  # noqa: F401
+        import mmphase.evaluate.metrics
+        import mmphase.truth.motion_capture  # noqa: F401
 
         return os.getpid()
 
@@ -151,8 +151,8 @@ def _batch(camp: Path, root: Path, workers: int, methods: tuple[str, ...]) -> di
 
 def _estimate_in_process(camp: Path) -> dict:
     """``mmphase estimate --method phase``'s loop over every run, in this process."""
-    from mmphase.capture import open_capture
-    from mmphase.config import load_config
+    from mmphase.radar.capture import open_capture
+    from mmphase.radar.config import load_config
     from mmphase.velocity import estimate_capture
 
     frames, wall, cpu = 0, 0.0, 0.0

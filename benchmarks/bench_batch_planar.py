@@ -36,7 +36,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_batch import machine_parallelism  # noqa: E402
-from mmphase import campaign as cp  # noqa: E402
+from mmphase.pipeline import campaign as cp  # noqa: E402
 
 
 def _warm(client, camp: Path, root: Path) -> None:

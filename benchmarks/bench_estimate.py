@@ -54,9 +54,9 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from mmphase.capture import decode_frame, open_capture  # noqa: E402
-from mmphase.config import load_config  # noqa: E402
 from mmphase.errors import ConfigError  # noqa: E402
+from mmphase.radar.capture import decode_frame, open_capture  # noqa: E402
+from mmphase.radar.config import load_config  # noqa: E402
 from mmphase.velocity import METHODS, make_estimator  # noqa: E402
 
 WAVEFORMS = ("paper", "demo", "2tx-128", "3tx-64loops")
@@ -90,9 +90,9 @@ def make_recording(
     Six static reflectors at 1.5-5.5 m, -40 to +30 degrees, the radar moving along its
     boresight at 0.1 -> 0.4 m/s, 25 dB per-sample SNR.
     """
+    from mmphase.radar.capture_writer import encode_frame, write_capture
+    from mmphase.radar.config_writers import to_sdk_cfg
     from mmphase.sim import SpeedProfile, Synthesizer, make_scenario, reflectors_at
-    from mmphase.sim.config_writers import to_sdk_cfg
-    from mmphase.sim.rawfile import encode_frame, write_capture
 
     scene = reflectors_at([1.5, 2.2, 3.0, 3.8, 4.6, 5.5], azimuths_deg=[-25, 12, -8, 30, -40, 5])
     sc = make_scenario(

@@ -53,12 +53,12 @@ def main(argv: list[str] | None = None) -> int:
 
     import jax.numpy as jnp
 
-    from mmphase.capture import open_capture
     from mmphase.learned import DEFAULT_MODEL
     from mmphase.learned.features import imu_features, radar_features
     from mmphase.learned.heatmap import range_azimuth_heatmap
     from mmphase.learned.model import load_model
     from mmphase.learned.train import _predict
+    from mmphase.radar.capture import open_capture
     from mmphase.sim import get_scenario, get_waveform, simulate
     from mmphase.velocity import make_estimator
 

@@ -1,9 +1,9 @@
 """Recording benchmark: does writing the stream to disk cost packets or rate?
 
-An in-process DCA1000 sender (:class:`mmphase.stream.emulator.StreamSender`, unpaced,
+An in-process DCA1000 sender (:class:`mmphase.live.emulator.StreamSender`, unpaced,
 capped at ``--mbps``) sends the paper's 2.24 MB frames over 127.0.0.1 into a
-:class:`mmphase.stream.live.LiveStream` whose frames are consumed by a no-op, once
-without and once with a :class:`mmphase.stream.recorder.Recorder` (writer thread, fsync
+:class:`mmphase.live.loop.LiveStream` whose frames are consumed by a no-op, once
+without and once with a :class:`mmphase.live.recorder.Recorder` (writer thread, fsync
 every second). Reported for each: achieved input rate (Mb/s), frames per second, packets
 lost, and the ratio recorder / baseline. Also: the time the mismatch check of three
 frames takes (off the estimator's thread in `stream`).
@@ -25,11 +25,11 @@ from pathlib import Path
 
 import numpy as np
 
-from mmphase.config import load_config
-from mmphase.stream.emulator import StreamSender
-from mmphase.stream.live import LiveStream
-from mmphase.stream.mismatch import check_values
-from mmphase.stream.recorder import Recorder
+from mmphase.live.emulator import StreamSender
+from mmphase.live.loop import LiveStream
+from mmphase.live.recorder import Recorder
+from mmphase.radar.config import load_config
+from mmphase.radar.mismatch import check_values
 
 
 def _paper_recording(root: Path) -> Path:

@@ -30,9 +30,9 @@ import numpy as np  # noqa: E402
 
 
 def _estimate(rec: Path):
-    from mmphase.capture import open_capture
-    from mmphase.config import load_config
-    from mmphase.interop.foxglove_view import tap_detection_map
+    from mmphase.io.foxglove import tap_detection_map
+    from mmphase.radar.capture import open_capture
+    from mmphase.radar.config import load_config
     from mmphase.velocity import make_estimator
 
     config = load_config(rec / "radar.cfg")
@@ -50,7 +50,7 @@ def _estimate(rec: Path):
 
 
 def _write_seconds(estimates, path: Path, fmt: str) -> float:
-    from mmphase.tables import ESTIMATE_COLUMNS, open_estimate_writer
+    from mmphase.io.tables import ESTIMATE_COLUMNS, open_estimate_writer
 
     t0 = time.perf_counter()
     w = open_estimate_writer(path, fmt, ESTIMATE_COLUMNS)
@@ -94,8 +94,8 @@ def main() -> None:
     import foxglove  # noqa: F401
     from websockets.sync.client import connect
 
-    from mmphase.interop.foxglove_view import FoxgloveView
-    from mmphase.stream.live import LiveRow
+    from mmphase.io.foxglove import FoxgloveView
+    from mmphase.live.loop import LiveRow
 
     view = FoxgloveView("127.0.0.1", 0, queue_frames=n + 1)
     ws = connect(f"ws://127.0.0.1:{view.port}", subprotocols=["foxglove.sdk.v1"]).__enter__()

@@ -1,7 +1,7 @@
 """Live-stream benchmark: latency, the paper's data rate, and a stress test on loopback.
 
 Runs `mmphase replay` (a separate process, like the DCA1000) into an in-process
-:class:`mmphase.stream.live.LiveStream` with the real estimator, over 127.0.0.1:
+:class:`mmphase.live.loop.LiveStream` with the real estimator, over 127.0.0.1:
 
 1. latency: 0.39 MB frames (the `default` scene with 64 loops) at their real rate
    (10 FPS), 2 packets dropped in 3 frames and 1 % reordered: rows, incomplete frames,
@@ -36,8 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
-from mmphase.config import load_config
-from mmphase.stream.live import LiveStream, estimate_live, frame_estimator, warm_up
+from mmphase.live.loop import LiveStream, estimate_live, frame_estimator, warm_up
+from mmphase.radar.config import load_config
 from mmphase.velocity import make_estimator
 
 

@@ -33,8 +33,8 @@ from pathlib import Path
 import numpy as np
 
 from mmphase.cli import main as mmphase
+from mmphase.io.tables import read_estimates
 from mmphase.learned.data import find_runs, read_groundtruth
-from mmphase.tables import read_estimates
 
 METHODS = ("phase", "doppler", "imu", "learned")
 LATERAL_METHODS = ("phase", "learned")

@@ -27,8 +27,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from mmphase.imu import read_imu_csv
-from mmphase.odometry import (
+from mmphase.odometry.integrate import (
     FrameVelocities,
     end_point_error,
     gyro_heading,
@@ -38,6 +37,7 @@ from mmphase.odometry import (
 )
 from mmphase.sim import get_scenario
 from mmphase.sim.recording import write_truth_files
+from mmphase.velocity.imu import read_imu_csv
 
 REPO = Path(__file__).resolve().parents[1]
 SCENARIOS = ("diff-drive-turn", "holonomic-slide", "rotate-in-place", "handheld-oblique")

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from mmphase.config import RadarConfig, example_config
+from mmphase.radar.config import RadarConfig, example_config
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 REAL_CAPTURE_DIR = REPO_ROOT.parent / "shared" / "data" / "real-static-awr1843"

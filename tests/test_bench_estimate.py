@@ -62,8 +62,8 @@ def test_rename_package_for_the_side_by_side_benchmark():
     import bench_ab
 
     src = (
-        "from mmphase.config import load_config\n"
-        "from mmphase import dsp\n"
+        "from mmphase.radar.config import load_config\n"
+        "from mmphase.velocity import dsp\n"
         "import mmphase\n"
         "import mmphase.velocity as v\n"
         "    from mmphase.sim import simulate  # lazy\n"
@@ -72,8 +72,8 @@ def test_rename_package_for_the_side_by_side_benchmark():
         "mmphase_extra = 1\n"
     )
     want = (
-        "from mmphase_ref.config import load_config\n"
-        "from mmphase_ref import dsp\n"
+        "from mmphase_ref.radar.config import load_config\n"
+        "from mmphase_ref.velocity import dsp\n"
         "import mmphase_ref\n"
         "import mmphase_ref.velocity as v\n"
         "    from mmphase_ref.sim import simulate  # lazy\n"

@@ -26,7 +26,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-from mmphase.demo import run_demo
+from mmphase.pipeline.demo import run_demo
 
 REPO = Path(__file__).resolve().parents[2]
 FIGURES = {

@@ -276,7 +276,7 @@ def _snapshot(work: Path, root: str) -> dict[str, Any]:
 
 def _write_packets(work: Path) -> None:
     """DART-style HDF5 packets of the default recording, 1 ms apart (the dataset input)."""
-    from mmphase.sim.datasets import write_dart_packets
+    from mmphase.io.datasets.writers import write_dart_packets
 
     stream = np.fromfile(work / "rec" / "adc_data.bin", dtype="<i2")
     n_packets = -(-stream.size // 728)

@@ -205,7 +205,7 @@ def run(args: argparse.Namespace) -> int:
     from mmphase.cli.common import single_threaded_blas
 
     single_threaded_blas()
-    from mmphase import campaign as cp
+    from mmphase.pipeline import campaign as cp
 
     check_outputs(
         args, [("--out", args.out)], [("--calibration", args.calibration)], directories=["--out"]
@@ -223,7 +223,7 @@ def run(args: argparse.Namespace) -> int:
         f"--calibration {args.calibration}: not found (or not a file)",
     )
     if args.calibration is not None:  # its format now; its channels against each run's config
-        from mmphase.calibration import calibration_channels, load_angle_sigma
+        from mmphase.velocity.calibration import calibration_channels, load_angle_sigma
 
         calibration_channels(args.calibration)
         load_angle_sigma(args.calibration)

@@ -80,10 +80,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     single_threaded_blas()
-    from mmphase.calibration import calibrate_capture, read_truth_velocity, save_calibration
-    from mmphase.capture import open_capture
-    from mmphase.config import load_config
     from mmphase.errors import CaptureError
+    from mmphase.radar.capture import open_capture
+    from mmphase.radar.config import load_config
+    from mmphase.velocity.calibration import (
+        calibrate_capture,
+        read_truth_velocity,
+        save_calibration,
+    )
 
     paths, config_path = resolve_recording(args)
     check_outputs(

@@ -80,7 +80,7 @@ def resolve_recording(args: argparse.Namespace) -> tuple[list[Path], Path]:
 
 def load_config_from_args(args: argparse.Namespace):  # -> RadarConfig
     """The RadarConfig that ``--config`` and ``--layout`` name."""
-    from mmphase.config import load_config
+    from mmphase.radar.config import load_config
 
     return load_config(args.config, layout=args.layout)
 
@@ -302,7 +302,7 @@ udp_url.__name__ = "URL"
 
 def mount(text: str) -> str:
     """A ``type=`` for ``FWD,LEFT[,YAW_DEG]``: two or three finite numbers (m, m, deg),
-    the yaw within +-180 deg (the text is kept; :meth:`mmphase.mount.Mount.parse` reads it).
+    the yaw within +-180 deg (the text is kept; :meth:`mmphase.radar.mount.Mount.parse` reads it).
 
     >>> mount("0.3,0,90")
     '0.3,0,90'
@@ -375,9 +375,9 @@ def require(condition: bool, message: str) -> None:
 
 
 def check_outputs(args: argparse.Namespace, outputs, inputs=(), directories=(), stdout=()) -> None:
-    """:func:`mmphase.outputs.check_outputs` (imported lazily): outputs checked before any
+    """:func:`mmphase.files.outputs.check_outputs` (imported lazily): outputs checked before any
     work; ``stdout`` names the options that may be ``-``."""
-    from mmphase.outputs import check_outputs as check
+    from mmphase.files.outputs import check_outputs as check
 
     check(outputs, inputs, directories=directories, stdout=stdout)
 

@@ -95,16 +95,16 @@ def run(args: argparse.Namespace) -> int:
     ]
     check_outputs(args, [("--out", args.out)], inputs, directories=["--out"])
     if args.dataset == "coloradar":
-        from mmphase.interop.datasets.coloradar import convert_run
+        from mmphase.io.datasets.coloradar import convert_run
 
         out = convert_run(args.run_dir, args.out, args.calib)
     elif args.dataset == "rosbag":
-        from mmphase.interop.datasets.rosbag_adc import convert_bag
+        from mmphase.io.datasets.rosbag_adc import convert_bag
 
         out = convert_bag(args.bag, args.out, args.topic)
     elif args.dataset == "hdf5":
-        from mmphase.config import load_config
-        from mmphase.interop.datasets.hdf5 import convert_packets
+        from mmphase.io.datasets.hdf5 import convert_packets
+        from mmphase.radar.config import load_config
 
         out = convert_packets(args.packets, args.out, load_config(args.config))
     else:  # pragma: no cover - argparse restricts the choices

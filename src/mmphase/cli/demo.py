@@ -35,7 +35,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from mmphase.demo import headline, run_demo
+    from mmphase.pipeline.demo import headline, run_demo
     from mmphase.sim import get_scenario
 
     check_outputs(args, [("DIR", args.directory)], directories=["DIR"])

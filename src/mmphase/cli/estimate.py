@@ -274,7 +274,7 @@ def method_options(args: argparse.Namespace) -> dict:
 
 def _check_output_format(args: argparse.Namespace) -> str | None:
     """The format of ``--out`` (None for stdout), checked before any work."""
-    from mmphase.tables import ROS_FORMATS, output_format
+    from mmphase.io.tables import ROS_FORMATS, output_format
 
     if args.out is None or str(args.out) == "-":
         fmt = args.format
@@ -286,7 +286,7 @@ def _check_output_format(args: argparse.Namespace) -> str | None:
             raise ConfigError(f"--frame-id {args.frame_id!r} must be non-empty without spaces")
         if args.out is None or str(args.out) == "-":
             raise ConfigError(f"--format {fmt} needs --out")
-        from mmphase.interop.bag import check_bag_output
+        from mmphase.io.bag import check_bag_output
 
         check_bag_output(args.out, fmt)
     return fmt
@@ -295,7 +295,7 @@ def _check_output_format(args: argparse.Namespace) -> str | None:
 def _written_path(out, fmt: str | None):
     """What ``--out`` became: a rosbag2 ``NAME.db3`` is the directory ``NAME``."""
     if fmt == "rosbag2":
-        from mmphase.interop.bag import bag_path
+        from mmphase.io.bag import bag_path
 
         return bag_path(out, fmt)
     return out
@@ -303,7 +303,7 @@ def _written_path(out, fmt: str | None):
 
 def _ros_options(args: argparse.Namespace, fmt: str | None, paths: list, config) -> dict:
     """Keyword arguments of the ROS 2 estimate writer (empty for a table)."""
-    from mmphase.tables import ROS_FORMATS
+    from mmphase.io.tables import ROS_FORMATS
 
     if fmt not in ROS_FORMATS:
         return {}
@@ -319,7 +319,7 @@ def _recording_extras(args: argparse.Namespace) -> tuple[dict | None, str | None
     paths = list(args.recording)
     if len(paths) != 1 or not paths[0].is_dir():
         return None, None
-    from mmphase.stream.recorder import LOG_NAME, read_frame_log, recording_layout
+    from mmphase.live.recorder import LOG_NAME, read_frame_log, recording_layout
 
     log = paths[0] / LOG_NAME
     arrivals = read_frame_log(log) if log.is_file() else None
@@ -335,10 +335,7 @@ def run(args: argparse.Namespace) -> int:
     single_threaded_blas()
     import numpy as np
 
-    from mmphase.capture import open_capture
-    from mmphase.config import load_config
-    from mmphase.stream.clock import ARRIVAL_COLUMNS
-    from mmphase.tables import (
+    from mmphase.io.tables import (
         REFLECTOR_COLUMNS,
         ROS_FORMATS,
         TableWriter,
@@ -347,6 +344,9 @@ def run(args: argparse.Namespace) -> int:
         open_estimate_writer,
         reflector_rows,
     )
+    from mmphase.live.clock import ARRIVAL_COLUMNS
+    from mmphase.radar.capture import open_capture
+    from mmphase.radar.config import load_config
     from mmphase.velocity import estimate_capture
 
     paths, config_path = resolve_recording(args)
@@ -405,7 +405,7 @@ def run(args: argparse.Namespace) -> int:
         if args.start >= len(capture):
             raise CaptureError(f"--start {args.start}: the recording has {len(capture)} frames")
         if args.method == "learned":
-            from mmphase.learned.cli_support import learned_rows
+            from mmphase.learned.rows import learned_rows
 
             rows, learned_motion = learned_rows(
                 capture, config, args, paths[0], start=args.start, stop=stop

@@ -160,10 +160,10 @@ def print_table(metrics: dict, file=None) -> None:
 def _planar_inputs(args: argparse.Namespace, estimates):
     """Per-axis and trajectory errors when the inputs allow them (None otherwise)."""
 
-    from mmphase.evaluate import parse_named_path
-    from mmphase.pose_truth import read_vector_truth_csv
-    from mmphase.truth import detect_format
-    from mmphase.vector_eval import evaluate_planar, read_vector_estimate
+    from mmphase.evaluate.metrics import parse_named_path
+    from mmphase.evaluate.vector import evaluate_planar, read_vector_estimate
+    from mmphase.truth.motion_capture import detect_format
+    from mmphase.truth.poses import read_vector_truth_csv
 
     truth = None
     if detect_format(args.truth) == "frames":
@@ -218,8 +218,8 @@ def print_planar(metrics: dict, file=None) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from mmphase.evaluate import evaluate, parse_named_path, read_estimates_csv
-    from mmphase.truth import FrameTruth, load_truth
+    from mmphase.evaluate.metrics import evaluate, parse_named_path, read_estimates_csv
+    from mmphase.truth.motion_capture import FrameTruth, load_truth
 
     named = [parse_named_path(text) for text in args.estimate]
     names = [name or path.stem for name, path in named]

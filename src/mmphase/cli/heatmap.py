@@ -151,10 +151,10 @@ def run(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from mmphase.capture import open_capture
-    from mmphase.config import load_config
     from mmphase.errors import CaptureError
     from mmphase.learned.heatmap import HeatmapGrid, range_azimuth_heatmap
+    from mmphase.radar.capture import open_capture
+    from mmphase.radar.config import load_config
 
     grid = HeatmapGrid(
         n_range=args.n_range,
@@ -178,7 +178,7 @@ def run(args: argparse.Namespace) -> int:
 
             it = tqdm(frames, desc="heatmap", unit="frame", file=sys.stderr, disable=None)
         maps = np.stack([range_azimuth_heatmap(capture.frame(i), config, grid) for i in it])
-    from mmphase.outputs import temp_path
+    from mmphase.files.outputs import temp_path
 
     made_dir = not args.out.exists()
     args.out.mkdir(exist_ok=True)

@@ -80,9 +80,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from mmphase.evaluate import write_velocity_csv
-    from mmphase.imu import imu_forward_velocity, read_imu_csv
-    from mmphase.truth import per_frame_truth
+    from mmphase.evaluate.metrics import write_velocity_csv
+    from mmphase.truth.motion_capture import per_frame_truth
+    from mmphase.velocity.imu import imu_forward_velocity, read_imu_csv
 
     check_outputs(
         args,
@@ -137,7 +137,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _write_csv_stdout(time_s, velocity_mps, frame) -> None:
-    """What :func:`mmphase.evaluate.write_velocity_csv` writes, on stdout."""
+    """What :func:`mmphase.evaluate.metrics.write_velocity_csv` writes, on stdout."""
     import math
 
     out = ["frame,time_s,velocity_mps\n" if frame is not None else "time_s,velocity_mps\n"]

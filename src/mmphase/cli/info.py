@@ -53,7 +53,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _capture_summary(args: argparse.Namespace, config) -> dict:
-    from mmphase.capture import open_capture
+    from mmphase.radar.capture import open_capture
 
     mode = {"no": False, "yes": True, "auto": "auto"}[args.packet_headers]
     source = args.capture[0] if len(args.capture) == 1 else args.capture
@@ -72,10 +72,10 @@ def _capture_summary(args: argparse.Namespace, config) -> dict:
 
 
 def _mismatch(capture, config) -> list[str]:
-    """What :mod:`mmphase.stream.mismatch` finds in the first frames (empty: they fit)."""
+    """What :mod:`mmphase.radar.mismatch` finds in the first frames (empty: they fit)."""
     import numpy as np
 
-    from mmphase.stream.mismatch import check_file_size, check_values
+    from mmphase.radar.mismatch import check_file_size, check_values
 
     count = min(capture.total_bytes, 4 * config.frame_bytes, 64 << 20) // 2
     values = np.fromfile(capture.paths[0], dtype="<i2", count=count)

@@ -168,7 +168,7 @@ def calibration_options(path, config, motion: str = "forward") -> dict:
     if path is None:
         comp = config.channel_compensation
         return {} if comp is None else {"channel_calibration": comp}
-    from mmphase.calibration import load_angle_sigma, load_calibration
+    from mmphase.velocity.calibration import load_angle_sigma, load_calibration
 
     out: dict = {"channel_calibration": load_calibration(path, config)}
     if motion != "forward":

@@ -124,7 +124,7 @@ def _out_format(path: Path, given: str | None) -> str:
         ".jsonl": "jsonl",
         ".ndjson": "jsonl",
         ".parquet": "parquet",
-        ".mcap": "mcap",  # ROS 2 nav_msgs/Odometry + /tf (mmphase.interop.bag)
+        ".mcap": "mcap",  # ROS 2 nav_msgs/Odometry + /tf (mmphase.io.bag)
         ".db3": "rosbag2",
     }.get(suffix, "tum")
 
@@ -155,13 +155,13 @@ def run(args: argparse.Namespace) -> int:
             what = "is a directory" if path.is_dir() else "not found"
             raise MmphaseError(f"{option} {path}: {what}")
     if fmt in ("mcap", "rosbag2"):
-        from mmphase.interop.bag import check_bag_output
+        from mmphase.io.bag import check_bag_output
 
         check_bag_output(args.out, fmt)
     # the same frame-time log as `estimate --time-base wallclock` (beside EST.csv)
     stamp_log = frame_time_log(args, args.estimate)
 
-    from mmphase.odometry import (
+    from mmphase.odometry.integrate import (
         Mount,
         gyro_heading,
         integrate,
@@ -185,7 +185,7 @@ def run(args: argparse.Namespace) -> int:
     stamps = stamp_function(stamp_log, frame_period)
     gyro = None
     if args.imu is not None:
-        from mmphase.imu import read_imu_csv
+        from mmphase.velocity.imu import read_imu_csv
 
         log = read_imu_csv(args.imu)
         still = args.imu_still
@@ -210,16 +210,16 @@ def run(args: argparse.Namespace) -> int:
     for w in warnings + odo.warnings:
         print(f"warning: {w}", file=sys.stderr)
     # with --table, --out is staged as OUT.part (removed on any failure, see
-    # mmphase.outputs) and moved into place only once the table is written too:
+    # mmphase.files.outputs) and moved into place only once the table is written too:
     # both outputs or neither (a rosbag2 directory is written in place)
-    from mmphase.outputs import temp_path
+    from mmphase.files.outputs import temp_path
 
     staged = args.out if args.table is None or fmt == "rosbag2" else temp_path(args.out, ".part")
     shown = args.out
     if fmt == "tum":
         write_tum(odo, staged)
     elif fmt in ("mcap", "rosbag2"):
-        from mmphase.interop.bag import bag_path, write_odometry_result
+        from mmphase.io.bag import bag_path, write_odometry_result
 
         # the twist is the radar's: only when the poses are the radar frame's
         radar_frame = args.output_frame != "platform"

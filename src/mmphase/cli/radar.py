@@ -76,10 +76,10 @@ def add_radar_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def open_radar_session(args: argparse.Namespace, warn=None):
-    """A configured :class:`~mmphase.stream.radar.RadarSession` for ``--radar-port``, or None."""
+    """A configured :class:`~mmphase.live.uart.RadarSession` for ``--radar-port``, or None."""
     if getattr(args, "radar_port", None) is None:
         return None
-    from mmphase.stream.radar import RadarSession
+    from mmphase.live.uart import RadarSession
 
     session = RadarSession.from_args(
         args.radar_port,
@@ -124,7 +124,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from mmphase.stream.radar import RadarCli, read_sdk_cfg
+    from mmphase.live.uart import RadarCli, read_sdk_cfg
 
     text = source = None
     if args.radar_action == "configure":

@@ -85,7 +85,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--no-check",
         action="store_true",
-        help="do not check that the data fit the config (mmphase.stream.mismatch)",
+        help="do not check that the data fit the config (mmphase.radar.mismatch)",
     )
     add_stream_network_arguments(parser)
     add_radar_arguments(parser)
@@ -100,8 +100,8 @@ def run(args: argparse.Namespace) -> int:
     import json
 
     from mmphase.errors import StreamError
-    from mmphase.stream.live import LiveStream
-    from mmphase.stream.recorder import check_output_dir
+    from mmphase.live.loop import LiveStream
+    from mmphase.live.recorder import check_output_dir
 
     check_outputs(args, [("OUT_DIR", args.out_dir)], [("--config", args.config)], ["OUT_DIR"])
     check_output_dir(args.out_dir, (args.config,))
@@ -170,7 +170,7 @@ def start_dca1000(args: argparse.Namespace, config):
 
     Returns the client and the FPGA version text.
     """
-    from mmphase.stream.control import DCA1000Client, FpgaConfig, PacketConfig, parse_address
+    from mmphase.live.control import DCA1000Client, FpgaConfig, PacketConfig, parse_address
 
     client = DCA1000Client(
         parse_address(args.board, 4096),
@@ -216,8 +216,8 @@ class BenchSession:
     def open(
         cls, args: argparse.Namespace, config, *, max_frames=None, check: bool = True
     ) -> BenchSession:
-        from mmphase.stream.mismatch import MismatchMonitor
-        from mmphase.stream.recorder import Recorder, check_output_dir
+        from mmphase.live.recorder import Recorder, check_output_dir
+        from mmphase.radar.mismatch import MismatchMonitor
 
         out = getattr(args, "record", None)
         recorder = None

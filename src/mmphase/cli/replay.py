@@ -169,10 +169,10 @@ def run(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from mmphase.capture import open_capture
     from mmphase.errors import StreamError
-    from mmphase.stream.control import parse_address
-    from mmphase.stream.emulator import DCA1000Emulator, Impairments, StreamSender
+    from mmphase.live.control import parse_address
+    from mmphase.live.emulator import DCA1000Emulator, Impairments, StreamSender
+    from mmphase.radar.capture import open_capture
 
     config = load_config_from_args(args)
     recording = args.recording

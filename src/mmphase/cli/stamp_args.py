@@ -59,7 +59,7 @@ def check_stamp_options(args: argparse.Namespace, ros_output: bool) -> None:
 
 def frame_time_log(args: argparse.Namespace, beside: Path) -> Path | None:
     """The frame-time log of ``--time-base wallclock`` (``--frame-times``, else the log
-    beside ``beside``: :func:`mmphase.interop.stamps.find_frame_times`); None for
+    beside ``beside``: :func:`mmphase.io.stamps.find_frame_times`); None for
     ``--time-base radar``.
 
     Raises
@@ -69,7 +69,7 @@ def frame_time_log(args: argparse.Namespace, beside: Path) -> Path | None:
     """
     if args.time_base != "wallclock":
         return None
-    from mmphase.interop.stamps import find_frame_times
+    from mmphase.io.stamps import find_frame_times
 
     log = args.frame_times or find_frame_times(beside)
     if log is None:
@@ -85,6 +85,6 @@ def stamp_function(log: Path | None, frame_period_s: float):  # -> Callable | No
     writers' default)."""
     if log is None:
         return None
-    from mmphase.interop.stamps import wallclock_stamps
+    from mmphase.io.stamps import wallclock_stamps
 
     return wallclock_stamps(log, frame_period_s)

@@ -88,7 +88,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--max-loss",
         type=probability,
-        default=0.05,  # = mmphase.stream.live.DEFAULT_MAX_LOSS (a test checks)
+        default=0.05,  # = mmphase.live.loop.DEFAULT_MAX_LOSS (a test checks)
         metavar="F",
         help="estimate a frame with holes zero-filled only when it misses at "
         "most this fraction of its bytes, else status 'incomplete' "
@@ -208,13 +208,13 @@ def run(args: argparse.Namespace) -> int:
     import json
 
     from mmphase.errors import StreamError
-    from mmphase.stream.control import (
+    from mmphase.live.control import (
         DCA1000Client,
         FpgaConfig,
         PacketConfig,
         parse_address,
     )
-    from mmphase.stream.live import (
+    from mmphase.live.loop import (
         CsvRowWriter,
         LiveStream,
         UdpPublisher,
@@ -232,7 +232,7 @@ def run(args: argparse.Namespace) -> int:
         directories=["--record"],
     )
     if args.record is not None:
-        from mmphase.stream.recorder import check_output_dir
+        from mmphase.live.recorder import check_output_dir
 
         check_output_dir(args.record, (args.config, args.out))
     config = load_config_from_args(args)
@@ -244,7 +244,7 @@ def run(args: argparse.Namespace) -> int:
         publish = UdpPublisher(parse_address(args.publish, 0))
     view_address = None
     if args.foxglove is not None:
-        from mmphase.interop.foxglove_view import parse_view_address
+        from mmphase.io.foxglove import parse_view_address
 
         view_address = parse_view_address(args.foxglove)
     options = method_options(args)
@@ -261,7 +261,7 @@ def run(args: argparse.Namespace) -> int:
     view = bench = None
     try:
         if view_address is not None:
-            from mmphase.interop.foxglove_view import FoxgloveView
+            from mmphase.io.foxglove import FoxgloveView
 
             view = FoxgloveView(*view_address)
             estimate = view.attach(estimator, estimate)

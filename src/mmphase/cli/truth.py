@@ -159,15 +159,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from mmphase.errors import DataError
-    from mmphase.evaluate import Alignment, align_time_offset, read_estimates_csv
-    from mmphase.truth import (
+    from mmphase.evaluate.metrics import Alignment, align_time_offset, read_estimates_csv
+    from mmphase.truth.motion_capture import (
         ForwardVelocity,
         per_frame_truth,
         read_trajectory,
         select_markers,
         write_truth_csv,
     )
-    from mmphase.truth import forward_velocity as to_velocity
+    from mmphase.truth.motion_capture import forward_velocity as to_velocity
 
     check_outputs(
         args,
@@ -209,7 +209,7 @@ def run(args: argparse.Namespace) -> int:
         frames = estimate.frame
     truth = per_frame_truth(signal, config, frames=frames, time_offset_s=alignment.time_offset_s)
     if str(args.out) == "-":
-        from mmphase.truth import truth_csv_text
+        from mmphase.truth.motion_capture import truth_csv_text
 
         sys.stdout.write(truth_csv_text(truth))
         sys.stdout.flush()
@@ -234,7 +234,7 @@ def run(args: argparse.Namespace) -> int:
 def _parse_mount(text: str | None) -> tuple[float, float, float] | None:
     if text is None:
         return None
-    from mmphase.mount import Mount
+    from mmphase.radar.mount import Mount
 
     m = Mount.parse(text)
     return (m.forward_m, m.left_m, m.yaw_deg)
@@ -247,15 +247,15 @@ def _run_planar(args: argparse.Namespace, config) -> int:
     import numpy as np
 
     from mmphase.errors import DataError
-    from mmphase.evaluate import Alignment, read_estimates_csv
-    from mmphase.pose_truth import (
+    from mmphase.evaluate.metrics import Alignment, read_estimates_csv
+    from mmphase.truth.motion_capture import detect_format, read_trajectory, select_markers
+    from mmphase.truth.poses import (
         poses_from_markers,
         poses_from_tum,
         read_marker_layout,
         vector_truth,
         write_vector_truth_csv,
     )
-    from mmphase.truth import detect_format, read_trajectory, select_markers
 
     mount = _parse_mount(args.mount)  # ranges checked by the option's type, outputs by run()
     fmt = detect_format(args.trajectory) if args.truth_format == "auto" else args.truth_format
@@ -282,7 +282,7 @@ def _run_planar(args: argparse.Namespace, config) -> int:
     elif align == "auto":
         if estimate is None:
             raise DataError("--align auto needs --estimate EST.csv to match speed profiles")
-        from mmphase.vector_eval import align_pose_truth
+        from mmphase.evaluate.vector import align_pose_truth
 
         search = None if args.max_offset is None else (-args.max_offset, args.max_offset)
         alignment = align_pose_truth(

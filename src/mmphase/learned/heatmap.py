@@ -3,7 +3,7 @@
 Per frame, from the cube ``(loop, tx, rx, sample)``:
 
 1. **Range DFT on the grid**: the windowed range DFT is evaluated directly at the grid's
-   ranges (fractional bins ``r / range_resolution``, :func:`mmphase.dsp.dft_matrix`), so
+   ranges (fractional bins ``r / range_resolution``, :func:`mmphase.velocity.dsp.dft_matrix`), so
    any waveform lands on the same range axis with band-limited interpolation. Only the
    chirp mean is removed (the ADC DC offset); nothing is subtracted along slow time, so
    static clutter - what an ego-motion network looks at - stays in.
@@ -42,9 +42,9 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from mmphase.config import RadarConfig
-from mmphase.dsp import dft_matrix, window
 from mmphase.errors import ConfigError
+from mmphase.radar.config import RadarConfig
+from mmphase.velocity.dsp import dft_matrix, window
 
 __all__ = [
     "HeatmapGrid",
@@ -204,7 +204,7 @@ def normalise_heatmap(
 def capture_heatmaps(
     capture, grid: HeatmapGrid | None = None, *, start: int = 0, stop: int | None = None
 ) -> Iterator[np.ndarray]:
-    """:func:`range_azimuth_heatmap` of every frame of a :class:`~mmphase.capture.Capture`.
+    """:func:`range_azimuth_heatmap` of every frame of a :class:`~mmphase.radar.capture.Capture`.
 
     Yields
     ------

@@ -10,7 +10,7 @@ network). Frame 0 takes the frame period before it.
 Examples
 --------
 >>> import numpy as np
->>> from mmphase.imu import ImuLog
+>>> from mmphase.velocity.imu import ImuLog
 >>> t = np.arange(0.0, 2.0, 0.005)
 >>> acc = np.tile([0.5, 0.0, 9.80665], (t.size, 1))
 >>> log = ImuLog(t, acc, np.zeros((t.size, 3)))
@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from mmphase.errors import DataError
-from mmphase.imu import STANDARD_GRAVITY, ImuLog
+from mmphase.velocity.imu import STANDARD_GRAVITY, ImuLog
 
 __all__ = ["frame_centres_s", "imu_windows"]
 

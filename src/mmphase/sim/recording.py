@@ -1,8 +1,8 @@
 """Write a complete simulated recording directory (what ``mmphase simulate`` does).
 
 Files (the "Recording directory" contract): ``adc_data.bin`` (headerless xWR18xx 2-lane
-complex int16, written frame by frame with :func:`mmphase.sim.rawfile.write_capture`),
-``radar.cfg`` and ``radar.mmwave.json`` (:mod:`mmphase.sim.config_writers`),
+complex int16, written frame by frame with :func:`mmphase.radar.capture_writer.write_capture`),
+``radar.cfg`` and ``radar.mmwave.json`` (:mod:`mmphase.radar.config_writers`),
 ``groundtruth.csv``, ``groundtruth.tum``, ``vicon.csv``, ``imu.csv``
 (:mod:`mmphase.sim.sensors`) and ``simulation.json`` (metadata). Every file is written as
 ``NAME.tmp`` and renamed.
@@ -22,9 +22,9 @@ import numpy as np
 
 from mmphase import __version__
 from mmphase.errors import MmphaseError
-from mmphase.outputs import temp_path
-from mmphase.sim.config_writers import to_mmwave_json, to_sdk_cfg
-from mmphase.sim.rawfile import write_capture
+from mmphase.files.outputs import temp_path
+from mmphase.radar.capture_writer import write_capture
+from mmphase.radar.config_writers import to_mmwave_json, to_sdk_cfg
 from mmphase.sim.scenario import Scenario, scenario_to_toml
 from mmphase.sim.sensors import (
     MARKERS_BODY_M,

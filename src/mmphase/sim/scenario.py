@@ -64,8 +64,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from mmphase.config import RadarConfig
 from mmphase.errors import ConfigError
+from mmphase.radar.config import RadarConfig
 from mmphase.sim.scene import (
     ExtendedObject,
     Ghost,

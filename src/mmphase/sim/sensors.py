@@ -35,9 +35,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mmphase.pose_truth import VECTOR_TRUTH_COLUMNS
 from mmphase.sim.scenario import Scenario
 from mmphase.sim.trajectory import PlatformPath, forward_axis, right_axis
+from mmphase.truth.poses import VECTOR_TRUTH_COLUMNS
 
 GRAVITY_MPS2 = 9.80665
 
@@ -45,7 +45,7 @@ TUM_RATE_HZ = 100.0
 """Rate of the poses in ``groundtruth.tum`` (besides every frame start), Hz."""
 
 GROUNDTRUTH_COLUMNS = VECTOR_TRUTH_COLUMNS
-"""Columns of ``groundtruth.csv`` (the planar per-frame truth CSV :mod:`mmphase.pose_truth`
+"""Columns of ``groundtruth.csv`` (the planar per-frame truth CSV :mod:`mmphase.truth.poses`
 writes too)."""
 
 MARKERS_BODY_M = (
@@ -171,7 +171,7 @@ def tum_times(scenario: Scenario, frames: int, rate_hz: float = TUM_RATE_HZ) -> 
 
 def tum_text(t: np.ndarray, position: np.ndarray, yaw: np.ndarray) -> str:
     """TUM trajectory text ``t x y z qx qy qz qw`` (a rotation about z by ``yaw``)."""
-    from mmphase.tum import tum_text as planar_tum_text
+    from mmphase.io.tum import tum_text as planar_tum_text
 
     return planar_tum_text(
         t, position, yaw, header="timestamp tx ty tz qx qy qz qw (radar frame at t=0, REP 103)"

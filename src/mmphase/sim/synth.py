@@ -45,7 +45,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mmphase.config import (
+from mmphase.radar.config import (
     AWR1843BOOST_RX_POSITIONS,
     AWR1843BOOST_TX_POSITIONS,
     SPEED_OF_LIGHT_MPS,
@@ -463,7 +463,7 @@ class Synthesizer:
         """One frame as the ADC delivers it: complex64 ``(loop, tx, rx, sample)``.
 
         With ``quantized`` (default) the values are integers within the ADC range, ready
-        for :func:`mmphase.sim.rawfile.encode_frame`.
+        for :func:`mmphase.radar.capture_writer.encode_frame`.
         """
         cube = self.clean_frame(frame)
         if self.channel_factors is not None:

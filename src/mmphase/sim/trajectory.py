@@ -50,7 +50,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mmphase.errors import ConfigError
-from mmphase.mount import Mount
+from mmphase.radar.mount import Mount
 
 VIBRATION_ONSET_S = 0.5
 """Time over which the vibration fades in (smoothstep) after the platform starts moving, s."""

@@ -1,7 +1,7 @@
 """Named radar waveforms for the simulator, and the ``[radar]`` table of a scenario TOML.
 
 The ``[radar]`` table uses file-friendly units (GHz, us, MHz/us, ksps, ms); every key
-may also be given by its :class:`~mmphase.config.RadarConfig` field name in SI units
+may also be given by its :class:`~mmphase.radar.config.RadarConfig` field name in SI units
 (e.g. ``slope_hz_per_s``). ``waveform = "NAME"`` starts from a named waveform of
 :data:`WAVEFORMS` and the other keys override it.
 
@@ -20,8 +20,8 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-from mmphase.config import LaneLayout, RadarConfig
 from mmphase.errors import ConfigError
+from mmphase.radar.config import LaneLayout, RadarConfig
 
 
 def waveform_from_ti_units(

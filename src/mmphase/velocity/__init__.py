@@ -10,7 +10,7 @@ The phase method (``method="phase"``), per frame:
    bin; or CA-CFAR detections), refined to a fractional bin;
 3. tracks: peaks are matched to tracks of earlier frames within ``gate_bins`` range bins
    of where the platform's own motion puts them and near the track's radial velocity
-   (:class:`mmphase.reflectors.ReflectorTracker`);
+   (:class:`mmphase.velocity.reflectors.ReflectorTracker`);
 4. for each kept bin, the complex value of every loop and virtual channel (a small
    ``(sample, bin)`` matrix product instead of a full FFT), its slow-time phase
    demodulated, combined over channels, unwrapped from the centre in both directions and

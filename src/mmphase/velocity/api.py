@@ -8,8 +8,8 @@ from typing import Any
 
 import numpy as np
 
-from mmphase.config import RadarConfig
 from mmphase.errors import ConfigError
+from mmphase.radar.config import RadarConfig
 from mmphase.velocity.base import Estimator
 from mmphase.velocity.doppler import DopplerEstimator
 from mmphase.velocity.phase import PhaseEstimator
@@ -37,7 +37,7 @@ def make_estimator(config: RadarConfig, method: str = "phase", **options: Any) -
 
     Examples
     --------
-    >>> from mmphase.config import example_config
+    >>> from mmphase.radar.config import example_config
     >>> est = make_estimator(example_config(loops_per_frame=64), "phase", peaks=3)
     >>> est.method
     'phase'
@@ -79,7 +79,7 @@ def estimate_capture(
     Parameters
     ----------
     capture : Capture
-        From :func:`mmphase.capture.open_capture` (``raw_frame(i)`` is used when present,
+        From :func:`mmphase.radar.capture.open_capture` (``raw_frame(i)`` is used when present,
         else ``frame(i)``).
     config : RadarConfig, optional
         Default ``capture.config``.

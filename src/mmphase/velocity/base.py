@@ -6,9 +6,9 @@ import math
 
 import numpy as np
 
-from mmphase import dsp
-from mmphase.config import RadarConfig
 from mmphase.errors import CaptureError, ConfigError
+from mmphase.radar.config import RadarConfig
+from mmphase.velocity import dsp
 from mmphase.velocity.detect import FrontEnd
 from mmphase.velocity.results import FrameEstimate
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from mmphase import dsp
-from mmphase.config import RadarConfig
+from mmphase.radar.config import RadarConfig
+from mmphase.velocity import dsp
 
 
 class FrontEnd:
@@ -83,7 +83,7 @@ class FrontEnd:
 
     def detection_map(self, cube: np.ndarray) -> np.ndarray:
         """Range-Doppler power of the profile loops summed over channels, shape
-        ``(doppler, range_bin)`` (see :func:`mmphase.dsp.range_doppler_power`)."""
+        ``(doppler, range_bin)`` (see :func:`mmphase.velocity.dsp.range_doppler_power`)."""
         return self._detection_of(self._spectrum_of(cube[self.profile_idx]))
 
     def detection_map_raw(self, values: np.ndarray) -> np.ndarray:
@@ -93,8 +93,8 @@ class FrontEnd:
     def _spectrum_raw(self, values: np.ndarray) -> np.ndarray:
         """Range spectrum of the profile loops from the raw values, ``(loop, tx, rx,
         range_bin)`` complex128: :meth:`_spectrum_of` of the decoded loops
-        (:func:`mmphase.dsp.range_fft`) before its rounding to complex64 (which
-        :func:`mmphase.dsp.range_doppler_power` does on the bins it uses), computed in a
+        (:func:`mmphase.velocity.dsp.range_fft`) before its rounding to complex64 (which
+        :func:`mmphase.velocity.dsp.range_doppler_power` does on the bins it uses), computed in a
         reused buffer (the returned array is overwritten by the next call)."""
         if self.workers is not None:
             return self._spectrum_of(self._profile_loops_raw(values))
@@ -117,7 +117,7 @@ class FrontEnd:
 
     def _profile_loops_raw(self, values: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Decoded profile loops ``(loop, tx, rx, sample)`` (into ``out`` when given)."""
-        from mmphase.capture import decode_frame
+        from mmphase.radar.capture import decode_frame
 
         if out is not None and self._profile_take is not None:
             # one gather of the raw values in decoded order (exact integers)
@@ -145,7 +145,7 @@ class FrontEnd:
         """As :meth:`bins`, from the raw int16 values (a real matrix product)."""
         cfg = self.config
         if self._raw_map is None:
-            from mmphase.capture import decode_frame
+            from mmphase.radar.capture import decode_frame
 
             return self.bins(decode_frame(values, cfg), bins)
         sample_of, _, n_block = self._raw_map
@@ -190,7 +190,7 @@ def _profile_take_index(
     """Positions in a frame's raw values of the decoded profile loops.
 
     ``values[take]`` viewed as ``(loop, tx, rx, sample, re/im)`` is what
-    :func:`mmphase.capture.decode_frame` gives for ``loops`` (TX in ``config.tx_indices``
+    :func:`mmphase.radar.capture.decode_frame` gives for ``loops`` (TX in ``config.tx_indices``
     order), for the layouts :func:`_chirp_raw_map` describes.
 
     Returns
@@ -215,13 +215,13 @@ def _chirp_raw_map(config: RadarConfig) -> tuple[np.ndarray, np.ndarray, int] | 
     """How the raw int16 values of one RX block map to complex samples.
 
     Decodes one chirp whose raw values are their own positions (1, 2, 3, ...) with
-    :func:`mmphase.capture.decode_frame`. When every RX occupies its own contiguous block
+    :func:`mmphase.radar.capture.decode_frame`. When every RX occupies its own contiguous block
     of values with the same pattern (the 2-lane layouts), returns
     ``(sample_of, imag_of, block_len)``: raw value ``q`` of a block is the real
     (``imag_of[q]`` False) or imaginary part of sample ``sample_of[q]``. Returns None
     for other layouts (the estimator then decodes the cube).
     """
-    from mmphase.capture import decode_frame
+    from mmphase.radar.capture import decode_frame
 
     one = config.replace(loops_per_frame=1, chirp_tx_masks=(1,))
     v = one.frame_values

@@ -7,8 +7,8 @@ from typing import Any
 
 import numpy as np
 
-from mmphase import dsp
-from mmphase.config import RadarConfig
+from mmphase.radar.config import RadarConfig
+from mmphase.velocity import dsp
 from mmphase.velocity.base import Estimator
 from mmphase.velocity.results import BAD_FRAME, NO_REFLECTORS, OK, FrameEstimate, ReflectorEstimate
 

@@ -1,8 +1,8 @@
 """Per-reflector measurement errors: the angle of arrival's standard error.
 
 The radial velocity and its error come from the slow-time phase fit
-(:func:`mmphase.dsp.fit_phase_slope`); the angle from the array vector
-(:class:`mmphase.dsp.AngleEstimator`). This module gives the angle's error, which a
+(:func:`mmphase.velocity.dsp.fit_phase_slope`); the angle from the array vector
+(:class:`mmphase.velocity.dsp.AngleEstimator`). This module gives the angle's error, which a
 velocity-vector fit needs: for one point scatterer of amplitude ``A`` on channels at
 ``x_c`` half wavelengths, with complex noise of variance ``sigma^2`` on each channel's
 mean over ``N`` loops (``sigma_n^2 / N``), the Cramer-Rao bound of the direction cosine

@@ -8,12 +8,11 @@ from typing import Any
 
 import numpy as np
 
-from mmphase import dsp
-from mmphase.config import RadarConfig
 from mmphase.errors import ConfigError
-from mmphase.motion_covariance import motion_covariance
-from mmphase.reflectors import ReflectorTracker
+from mmphase.radar.config import RadarConfig
+from mmphase.velocity import dsp
 from mmphase.velocity.base import Estimator
+from mmphase.velocity.covariance import motion_covariance
 from mmphase.velocity.measure import angle_sigma, elevation_offset_sigma, origin_step_correction
 from mmphase.velocity.motion import (
     MOTIONS,
@@ -27,6 +26,7 @@ from mmphase.velocity.motion import (
     line_of_sight,
     planar_elevation_covariance,
 )
+from mmphase.velocity.reflectors import ReflectorTracker
 from mmphase.velocity.results import (
     BAD_FRAME,
     NO_CONSENSUS,
@@ -119,7 +119,7 @@ class PhaseEstimator(Estimator):
         (degrees counter-clockwise from the platform's forward axis).
     channel_calibration : ndarray of complex, shape ``(n_tx * n_rx,)``, optional
         Per-virtual-channel correction multiplied into the array vectors before the angle
-        fit (``config.tx_indices`` order times RX; see :mod:`mmphase.calibration`).
+        fit (``config.tx_indices`` order times RX; see :mod:`mmphase.velocity.calibration`).
     angle_floor : float
         Direction-cosine error of the array's calibration assumed by the vector fit.
     angle_bias_sigma : float

@@ -48,7 +48,7 @@ class ReflectorEstimate:
     slow_time_incoherence : float
         Share of the reflector's signal energy beyond the noise that one point
         scatterer (one array vector times one slow-time series) does not explain
-        (:func:`mmphase.dsp.rank_one_excess`): about 0 for a static point reflector,
+        (:func:`mmphase.velocity.dsp.rank_one_excess`): about 0 for a static point reflector,
         larger for a person (torso and limbs moving differently). NaN when unknown.
     angle_std_deg : float
         Standard error of ``angle_deg`` (noise and the array's residual calibration
@@ -109,10 +109,10 @@ class FrameEstimate:
         Covariance of ``(vx, vy[, vz])``, m^2/s^2.
     twist_covariance : ndarray, shape ``(4, 4)``, optional
         Covariance of ``(vx, vy, vz, yaw rate)`` (m/s, rad/s; NaN for axes not
-        estimated, :func:`mmphase.motion_covariance.motion_covariance`): ``covariance``
+        estimated, :func:`mmphase.velocity.covariance.motion_covariance`): ``covariance``
         and, for a diff-drive platform, the yaw rate's correlations that the
         no-side-slip constraint implies. The table row carries it as correlation
-        columns (:data:`mmphase.motion_covariance.CORRELATION_COLUMNS`).
+        columns (:data:`mmphase.velocity.covariance.CORRELATION_COLUMNS`).
     platform_speed_mps : float
         Forward speed of the platform's reference point (the axle centre) for a
         diff-drive platform, m/s; NaN otherwise.
@@ -140,7 +140,7 @@ class FrameEstimate:
     def row(self) -> dict[str, Any]:
         """The CSV row: ``frame,time_s,velocity_mps,velocity_std_mps,n_reflectors,status``
         (and, for a planar or 3-D motion model, the columns of
-        :func:`mmphase.tables.estimate_columns`)."""
+        :func:`mmphase.io.tables.estimate_columns`)."""
         out = {
             "frame": self.frame,
             "time_s": self.time_s,
@@ -161,8 +161,8 @@ class FrameEstimate:
                 velocity_z_mps=self.velocity_z_mps, velocity_z_std_mps=self.velocity_z_std_mps
             )
         if self.motion != "forward":
-            from mmphase.motion_covariance import correlation_cells
-            from mmphase.tables import estimate_columns
+            from mmphase.io.tables import estimate_columns
+            from mmphase.velocity.covariance import correlation_cells
 
             cells = correlation_cells(self.twist_covariance)
             out.update({k: cells[k] for k in estimate_columns(self.motion) if k in cells})

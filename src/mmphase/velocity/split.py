@@ -8,7 +8,7 @@ where there are two. Doppler and range cannot separate them, the array can: the 
 vector of the cell (each virtual channel's mean over the frame after the TDM
 compensation) is ``a = b_1 e(u_1) + b_2 e(u_2) + noise`` with ``e_c(u, w) =
 exp(-i pi (x_c u + z_c w))`` (positions in half wavelengths, the convention of
-:class:`mmphase.dsp.AngleEstimator`), exactly, whatever the range offsets of the two
+:class:`mmphase.velocity.dsp.AngleEstimator`), exactly, whatever the range offsets of the two
 scatterers within the cell (they only scale ``b_1``, ``b_2``).
 
 :class:`DirectionSplitter` fits that two-direction model by deterministic maximum
@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mmphase.dsp import parabola_offset
+from mmphase.velocity.dsp import parabola_offset
 
 __all__ = ["DirectionSplitter", "TwoDirections", "separate_cell"]
 

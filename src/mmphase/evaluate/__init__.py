@@ -1,0 +1,1 @@
+"""Evaluation: estimates against truth, metrics, figures and reports."""

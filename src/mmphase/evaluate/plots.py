@@ -1,0 +1,392 @@
+"""Figures of an evaluation (matplotlib, Agg backend: no screen needed).
+
+Each function takes plain arrays and writes one PNG; :func:`write_figures` draws all of
+them from an :class:`mmphase.evaluate.metrics.Evaluation`:
+
+- ``error_boxplot.png``: absolute error per method and speed band (the paper's box plot);
+- ``velocity_timeseries.png``: estimated and true velocity over time, every method;
+- ``error_vs_speed.png``: signed error against the true speed;
+- ``error_cdf.png``: cumulative distribution of the absolute error.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mmphase.files.outputs import temp_path
+
+COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2")
+"""Colour of the n-th method."""
+
+DPI = 110
+
+LOG_FLOOR_MMPS = 0.01
+"""Smallest error drawn on a logarithmic axis, mm/s."""
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: str | os.PathLike[str]) -> Path:
+    out = Path(path)
+    tmp = temp_path(out.with_suffix(""), ".tmp.png")
+    fig.savefig(tmp, dpi=DPI, bbox_inches="tight")
+    os.replace(tmp, out)
+    return out
+
+
+def plot_error_boxplot(
+    abs_errors: Mapping[str, Mapping[str, np.ndarray]],
+    path: str | os.PathLike[str],
+    *,
+    band_labels: Mapping[str, str] | None = None,
+    log_scale: bool | None = None,
+) -> Path:
+    """Box plot of absolute error, boxes grouped by speed band, one colour per method.
+
+    Parameters
+    ----------
+    abs_errors : mapping method -> (mapping band -> ndarray)
+        Absolute errors in m/s (plotted in mm/s).
+    path : path-like
+        PNG to write.
+    band_labels : mapping band -> str, optional
+        Axis labels of the bands (e.g. ``"low\\n< 0.1 m/s"``).
+    log_scale : bool, optional
+        Default: logarithmic when the medians span more than a factor 20.
+    """
+    plt = _pyplot()
+    methods = list(abs_errors)
+    bands = list(next(iter(abs_errors.values()))) if methods else []
+    width_in = min(10.0, max(6.0, 2.0 + 0.6 * len(bands) * max(1, len(methods))))
+    fig, ax = plt.subplots(figsize=(width_in, 4.5))
+    width = 0.8 / max(1, len(methods))
+    groups: list[tuple[int, list[np.ndarray], list[float]]] = []
+    medians = []
+    for m, method in enumerate(methods):
+        data, pos = [], []
+        for b, band in enumerate(bands):
+            values = np.asarray(abs_errors[method][band], dtype=float) * 1e3
+            values = values[np.isfinite(values)]
+            if values.size == 0:
+                continue
+            data.append(values)
+            pos.append(b + (m - (len(methods) - 1) / 2) * width)
+            medians.append(float(np.median(values)))
+        groups.append((m, data, pos))
+    positive = [x for x in medians if x > 0]
+    if log_scale is None:
+        log_scale = bool(positive) and max(positive) / max(min(positive), 1e-9) > 20
+    for m, data, pos in groups:
+        color = COLORS[m % len(COLORS)]
+        ax.plot([], [], color=color, lw=8, alpha=0.55, label=methods[m])
+        if not data:
+            continue
+        if log_scale:  # exact zeros (a Doppler bin that happens to be right) on the floor
+            data = [np.maximum(d, LOG_FLOOR_MMPS) for d in data]
+        ax.boxplot(
+            data,
+            positions=pos,
+            widths=width * 0.85,
+            patch_artist=True,
+            boxprops={"facecolor": color, "alpha": 0.55, "edgecolor": color},
+            medianprops={"color": "black"},
+            whiskerprops={"color": color},
+            capprops={"color": color},
+            flierprops={"marker": ".", "markersize": 3, "markeredgecolor": color},
+            manage_ticks=False,
+        )
+    if log_scale:
+        ax.set_yscale("log")
+        ax.set_ylim(bottom=LOG_FLOOR_MMPS * 0.8)
+    labels = band_labels or {}
+    ax.set_xticks(range(len(bands)), [labels.get(b, b) for b in bands])
+    ax.set_xlim(-0.6, len(bands) - 0.4)
+    ax.set_ylabel("absolute error (mm/s)")
+    ax.set_title("Absolute velocity error by speed band")
+    ax.grid(axis="y", alpha=0.3, which="both")
+    if methods:
+        ax.legend(loc="best", fontsize=8)
+    out = _save(fig, path)
+    plt.close(fig)
+    return out
+
+
+def plot_timeseries(
+    time_s: np.ndarray,
+    truth_mps: np.ndarray,
+    estimates: Mapping[str, np.ndarray],
+    path: str | os.PathLike[str],
+) -> Path:
+    """Estimated and true velocity over time (one line per method, truth in black).
+
+    Parameters
+    ----------
+    time_s : ndarray, shape (frame,)
+        Frame start, s (radar clock).
+    truth_mps : ndarray, shape (frame,)
+    estimates : mapping method -> ndarray, shape (frame,)
+        NaN = no estimate (a gap in the line).
+    """
+    plt = _pyplot()
+    fig, (ax, ax_err) = plt.subplots(
+        2, 1, figsize=(9, 5.5), sharex=True, gridspec_kw={"height_ratios": [3, 2]}
+    )
+    ax.plot(time_s, truth_mps, color="black", lw=2.2, label="truth", zorder=1)
+    for m, (name, v) in enumerate(estimates.items()):
+        color = COLORS[m % len(COLORS)]
+        ax.plot(time_s, v, color=color, lw=1.0, marker=".", ms=2.5, label=name, zorder=2)
+        ax_err.plot(time_s, (np.asarray(v) - truth_mps) * 1e3, color=color, lw=0.8, label=name)
+    ax.set_ylabel("forward velocity (m/s)")
+    ax.set_title("Estimated and true velocity")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    ax_err.axhline(0, color="black", lw=0.8)
+    ax_err.set_ylabel("error (mm/s)")
+    ax_err.set_xlabel("time (s, radar clock)")
+    ax_err.grid(alpha=0.3)
+    out = _save(fig, path)
+    plt.close(fig)
+    return out
+
+
+def plot_error_vs_speed(
+    truth_mps: np.ndarray,
+    estimates: Mapping[str, np.ndarray],
+    path: str | os.PathLike[str],
+    *,
+    velocity_resolution_mps: float | None = None,
+    band_edges_mps: Sequence[float] = (),
+) -> Path:
+    """Signed error (mm/s) against true speed (m/s), one colour per method.
+
+    Half the Doppler resolution (the rounding error of a Doppler bin) is drawn as dashed
+    lines, band edges as dotted verticals.
+    """
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7.5, 4.5))
+    for m, (name, v) in enumerate(estimates.items()):
+        ax.scatter(
+            truth_mps,
+            (np.asarray(v) - truth_mps) * 1e3,
+            s=6,
+            alpha=0.6,
+            color=COLORS[m % len(COLORS)],
+            label=name,
+        )
+    ax.axhline(0, color="black", lw=0.8)
+    if velocity_resolution_mps:
+        half = velocity_resolution_mps / 2 * 1e3
+        ax.axhline(half, color="gray", ls="--", lw=0.8, label="± Doppler resolution / 2")
+        ax.axhline(-half, color="gray", ls="--", lw=0.8)
+    for edge in band_edges_mps:
+        ax.axvline(edge, color="gray", ls=":", lw=0.8)
+    ax.set_xlabel("true forward velocity (m/s)")
+    ax.set_ylabel("error (mm/s)")
+    ax.set_title("Error against speed")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8, markerscale=2)
+    out = _save(fig, path)
+    plt.close(fig)
+    return out
+
+
+def plot_error_cdf(abs_errors: Mapping[str, np.ndarray], path: str | os.PathLike[str]) -> Path:
+    """Empirical CDF of the absolute error (mm/s, log axis) per method."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    for m, (name, e) in enumerate(abs_errors.items()):
+        x = np.sort(np.asarray(e, dtype=float)[np.isfinite(e)]) * 1e3
+        if x.size == 0:
+            continue
+        y = np.arange(1, x.size + 1) / x.size
+        ax.step(np.maximum(x, 1e-3), y, where="post", color=COLORS[m % len(COLORS)], label=name)
+    ax.set_xscale("log")
+    ax.set_xlabel("absolute error (mm/s)")
+    ax.set_ylabel("fraction of frames")
+    ax.set_title("Cumulative distribution of the absolute error")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(loc="best", fontsize=8)
+    out = _save(fig, path)
+    plt.close(fig)
+    return out
+
+
+def write_figures(result: Any, out_dir: str | os.PathLike[str]) -> dict[str, Path]:
+    """All figures of an :class:`~mmphase.evaluate.metrics.Evaluation` into ``out_dir``.
+
+    Returns
+    -------
+    dict
+        role -> path: ``boxplot``, ``timeseries``, ``error_vs_speed``, ``cdf``.
+    """
+    from mmphase.evaluate.metrics import band_masks
+
+    out = Path(out_dir)
+    truth = result.truth.velocity_mps
+    edges = result.metrics["band_edges_mps"]
+    masks = band_masks(truth, edges)
+    labels = {
+        "low": f"low\n< {edges[0]:g} m/s",
+        "mid": f"mid\n{edges[0]:g}-{edges[1]:g} m/s",
+        "high": f"high\n≥ {edges[1]:g} m/s",
+    }
+    abs_err = {s.name: np.abs(s.velocity_mps - truth) for s in result.estimates}
+    boxes = {name: {b: e[masks[b]] for b in masks} for name, e in abs_err.items()}
+    series = {s.name: s.velocity_mps for s in result.estimates}
+    return {
+        "boxplot": plot_error_boxplot(boxes, out / "error_boxplot.png", band_labels=labels),
+        "timeseries": plot_timeseries(
+            result.truth.time_s, truth, series, out / "velocity_timeseries.png"
+        ),
+        "error_vs_speed": plot_error_vs_speed(
+            truth,
+            series,
+            out / "error_vs_speed.png",
+            velocity_resolution_mps=result.metrics["velocity_resolution_mps"],
+            band_edges_mps=edges,
+        ),
+        "cdf": plot_error_cdf(abs_err, out / "error_cdf.png"),
+    }
+
+
+# ====================================================================== planar motion
+AXIS_LABELS = {
+    "vx": ("vx forward", "m/s", 1.0),
+    "vy": ("vy left", "m/s", 1.0),
+    "vz": ("vz up", "m/s", 1.0),
+    "yaw_rate": ("yaw rate", "rad/s", 1.0),
+}
+
+
+def plot_axes_timeseries(
+    time_s: np.ndarray,
+    truth: Mapping[str, np.ndarray],
+    estimates: Mapping[str, Mapping[str, np.ndarray]],
+    path: str | os.PathLike[str],
+) -> Path:
+    """Per-axis velocity over time: one panel per axis (vx, vy, vz, yaw rate) with the
+    truth in black and one line per method; axes nobody estimated are left out."""
+    plt = _pyplot()
+    axes = [a for a in AXIS_LABELS if any(np.isfinite(e[a]).any() for e in estimates.values())]
+    axes = axes or ["vx"]
+    fig, panels = plt.subplots(len(axes), 1, figsize=(9, 2.2 * len(axes) + 0.6), sharex=True)
+    panels = np.atleast_1d(panels)
+    for ax, axis in zip(panels, axes, strict=True):
+        label, unit, _ = AXIS_LABELS[axis]
+        ax.plot(time_s, truth[axis], color="black", lw=2.0, label="truth")
+        for m, (name, est) in enumerate(estimates.items()):
+            ax.plot(time_s, est[axis], color=COLORS[m % len(COLORS)], lw=1.0, marker=".",
+                    ms=2.5, label=name)  # fmt: skip
+        ax.set_ylabel(f"{label} ({unit})")
+        ax.grid(alpha=0.3)
+    panels[0].set_title("Radar velocity per axis (radar frame, REP 103)")
+    panels[0].legend(loc="best", fontsize=8)
+    panels[-1].set_xlabel("time (s, radar clock)")
+    out = _save(fig, path)
+    plt.close(fig)
+    return out
+
+
+def plot_axes_error(
+    time_s: np.ndarray,
+    truth: Mapping[str, np.ndarray],
+    estimates: Mapping[str, Mapping[str, np.ndarray]],
+    path: str | os.PathLike[str],
+) -> Path:
+    """Error per axis over time (mm/s; yaw rate in mrad/s), one panel per axis."""
+    plt = _pyplot()
+    axes = [a for a in AXIS_LABELS if any(np.isfinite(e[a]).any() for e in estimates.values())]
+    axes = axes or ["vx"]
+    fig, panels = plt.subplots(len(axes), 1, figsize=(9, 1.9 * len(axes) + 0.6), sharex=True)
+    panels = np.atleast_1d(panels)
+    for ax, axis in zip(panels, axes, strict=True):
+        label, unit, _ = AXIS_LABELS[axis]
+        for m, (name, est) in enumerate(estimates.items()):
+            err = (np.asarray(est[axis]) - truth[axis]) * 1e3
+            ax.plot(time_s, err, color=COLORS[m % len(COLORS)], lw=0.9, marker=".", ms=2,
+                    label=name)  # fmt: skip
+        ax.axhline(0, color="black", lw=0.8)
+        ax.set_ylabel(f"{label}\nerror (m{unit})")
+        ax.grid(alpha=0.3)
+    panels[0].set_title("Error per axis")
+    panels[0].legend(loc="best", fontsize=8)
+    panels[-1].set_xlabel("time (s, radar clock)")
+    out = _save(fig, path)
+    plt.close(fig)
+    return out
+
+
+def plot_trajectory_top(
+    truth_xyz: np.ndarray,
+    estimates_xyz: Mapping[str, np.ndarray],
+    path: str | os.PathLike[str],
+    *,
+    title: str = "Trajectory seen from above",
+) -> Path:
+    """The trajectories from above: x forward (up the page), y left (to the left), m.
+
+    Parameters
+    ----------
+    truth_xyz : ndarray, shape (N, 3)
+        REP 103 positions relative to the first radar frame.
+    estimates_xyz : mapping name -> ndarray, shape (M, 3)
+    """
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.5, 6.5))
+    # seen from above with x forward up the page: plot (-y, x)
+    ax.plot(-truth_xyz[:, 1], truth_xyz[:, 0], color="black", lw=2.2, label="truth")
+    ax.plot(-truth_xyz[-1, 1], truth_xyz[-1, 0], "o", color="black", ms=5)
+    for m, (name, xyz) in enumerate(estimates_xyz.items()):
+        color = COLORS[m % len(COLORS)]
+        ax.plot(-xyz[:, 1], xyz[:, 0], color=color, lw=1.2, label=name)
+        ax.plot(-xyz[-1, 1], xyz[-1, 0], "o", color=color, ms=4)
+    ax.plot(0, 0, "k^", ms=8, label="start")
+    ax.set_aspect("equal", adjustable="datalim")
+    ticks = ax.get_xticks()
+    ax.set_xticks(ticks, [f"{-t + 0.0:g}" for t in ticks])
+    ax.set_xlabel("y, left (m)")
+    ax.set_ylabel("x, forward (m)")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    out = _save(fig, path)
+    plt.close(fig)
+    return out
+
+
+def write_planar_figures(planar: Any, out_dir: str | os.PathLike[str]) -> dict[str, Path]:
+    """The planar figures of an evaluation's ``planar`` part (see
+    :class:`mmphase.evaluate.metrics.PlanarInputs`): ``axes_timeseries``, ``axes_error`` and, with
+    trajectories, ``trajectory``."""
+    from mmphase.evaluate.vector import truth_axes
+
+    out = Path(out_dir)
+    paths: dict[str, Path] = {}
+    if planar.estimates:
+        truth = truth_axes(planar.truth)
+        series = {e.name: e.values for e in planar.estimates}
+        t = planar.truth.time_s
+        paths["axes_timeseries"] = plot_axes_timeseries(
+            t, truth, series, out / "velocity_axes.png"
+        )
+        paths["axes_error"] = plot_axes_error(t, truth, series, out / "error_axes.png")
+    if planar.trajectories:
+        first = next(iter(planar.trajectories.values()))
+        paths["trajectory"] = plot_trajectory_top(
+            first.truth_xyz,
+            {name: r.estimate_xyz for name, r in planar.trajectories.items()},
+            out / "trajectory.png",
+        )
+    return paths

@@ -1,0 +1,285 @@
+"""Write small runs in the layouts of public datasets, following the documented facts.
+
+Used to test the readers of :mod:`mmphase.io.datasets` on files written exactly the
+way their documentation says (``docs/datasets.md``); each writer states the same facts
+as its reader and nothing more.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from mmphase.radar.config import AWR1843BOOST_RX_POSITIONS, AWR1843BOOST_TX_POSITIONS, RadarConfig
+
+__all__ = [
+    "SIM_DATA_CUBE_TYPE",
+    "write_coloradar_run",
+    "write_dart_packets",
+    "write_data_cube_bag",
+]
+
+
+def _ints(cube: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return (
+        np.clip(np.rint(cube.real), -32768, 32767).astype("<i2"),
+        np.clip(np.rint(cube.imag), -32768, 32767).astype("<i2"),
+    )
+
+
+def write_coloradar_run(
+    root: str | os.PathLike[str],
+    run_name: str,
+    config: RadarConfig,
+    cubes: Iterable[np.ndarray],
+    timestamps_s: Sequence[float],
+    *,
+    poses: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+    base_to_radar: tuple[Sequence[float], Sequence[float]] | None = None,
+) -> Path:
+    """Write a ColoRadar-layout run ``root/run_name`` and calibration ``root/calib``.
+
+    Parameters
+    ----------
+    root : path-like
+        Directory (created) holding ``calib/`` and the run.
+    run_name : str
+    config : RadarConfig
+        Complex, one TX per chirp; the ColoRadar ``tx`` index k is chirp slot k
+        (physical TX ``config.tx_order[k]``), written to ``antenna_cfg.txt`` with that
+        TX's AWR1843BOOST position.
+    cubes : iterable of ndarray ``(loop, tx, rx, sample)``
+        mmphase cubes (``tx`` in ``config.tx_indices`` order), ADC counts.
+    timestamps_s : sequence of float
+        Stamp of each frame, s.
+    poses : (time_s, position (n, 3), quaternion (n, 4) xyzw), optional
+        Ground truth of the base frame.
+    base_to_radar : (translation (3,), quaternion (4,)), optional
+
+    Returns
+    -------
+    Path
+        The run directory.
+    """
+    root = Path(root)
+    run = root / run_name
+    calib = root / "calib"
+    data = run / "single_chip" / "adc_samples" / "data"
+    data.mkdir(parents=True)
+    (calib / "single_chip").mkdir(parents=True, exist_ok=True)
+    (calib / "transforms").mkdir(parents=True, exist_ok=True)
+    order = [config.tx_indices.index(t) for t in config.tx_order]
+    count = 0
+    for i, cube in enumerate(cubes):
+        c = np.asarray(cube)[:, order]  # (loop, slot, rx, sample)
+        c = c.transpose(1, 2, 0, 3)  # (tx, rx, chirp, sample)
+        re, im = _ints(c)
+        iq = np.stack([re, im], axis=-1)  # I then Q of each sample
+        iq.tofile(data / f"frame_{i}.bin")
+        count += 1
+    stamps = list(timestamps_s)
+    if len(stamps) != count:
+        raise ValueError(f"{len(stamps)} stamps for {count} frames")
+    (run / "single_chip" / "adc_samples" / "timestamps.txt").write_text(
+        "".join(f"{t:.6f}\n" for t in stamps)
+    )
+    wave = {
+        "num_rx": config.n_rx,
+        "num_tx": config.n_tx,
+        "num_adc_samples_per_chirp": config.num_samples,
+        "num_chirps_per_frame": config.loops_per_frame,
+        "adc_sample_frequency": repr(float(config.sample_rate_hz)),
+        "start_frequency": repr(float(config.start_freq_hz)),
+        "idle_time": repr(float(config.idle_time_s)),
+        "adc_start_time": repr(float(config.adc_start_time_s)),
+        "ramp_end_time": repr(float(config.ramp_end_time_s)),
+        "frequency_slope": repr(float(config.slope_hz_per_s)),
+    }
+    (calib / "single_chip" / "waveform_cfg.txt").write_text(
+        "".join(f"{k} {v}\n" for k, v in wave.items())
+    )
+    lines = ["# antenna layout in half wavelengths", f"num_rx {config.n_rx}"]
+    for k, r in enumerate(config.rx_indices):
+        x, y = AWR1843BOOST_RX_POSITIONS[r]
+        lines.append(f"rx {k} {int(x)} {int(y)}")
+    lines.append(f"num_tx {config.n_tx}")
+    for k, t in enumerate(config.tx_order):
+        x, y = AWR1843BOOST_TX_POSITIONS[t]
+        lines.append(f"tx {k} {int(x)} {int(y)}")
+    lines.append(f"F_design {config.start_freq_hz / 1e9:.1f}")
+    (calib / "single_chip" / "antenna_cfg.txt").write_text("\n".join(lines) + "\n")
+    nbins = config.num_samples
+    zeros = ",".join("0" for _ in range(2 * config.n_tx * config.n_rx * nbins))
+    (calib / "single_chip" / "coupling_calib.txt").write_text(
+        f"num_tx: {config.n_tx}\nnum_rx: {config.n_rx}\nnum_range_bins: {nbins}\n"
+        f"num_doppler_bins: {config.loops_per_frame}\ndata: {zeros}\n"
+    )
+    if poses is not None:
+        t, p, q = poses
+        gt = run / "groundtruth"
+        gt.mkdir()
+        (gt / "timestamps.txt").write_text("".join(f"{x:.6f}\n" for x in np.asarray(t)))
+        rows = np.concatenate([np.asarray(p), np.asarray(q)], axis=1)
+        (gt / "groundtruth_poses.txt").write_text(
+            "".join(" ".join(repr(float(v)) for v in row) + "\n" for row in rows)
+        )
+    if base_to_radar is not None:
+        bt, bq = base_to_radar
+        (calib / "transforms" / "base_to_single_chip.txt").write_text(
+            " ".join(repr(float(v)) for v in bt)
+            + "\n"
+            + " ".join(repr(float(v)) for v in bq)
+            + "\n"
+        )
+    return run
+
+
+SIM_DATA_CUBE_TYPE = "mmphase_sim/msg/DataCube"
+"""Type name of the data-cube messages the writer makes (the real driver's package name
+is not documented; readers recognise the topic by its fields)."""
+
+
+def write_data_cube_bag(
+    path: str | os.PathLike[str],
+    config: RadarConfig,
+    cubes: Iterable[np.ndarray],
+    timestamps_s: Sequence[float],
+    *,
+    topic: str = "/dca_node/data_cube",
+    ros_version: int = 1,
+) -> Path:
+    """Write raw ADC frames as data-cube messages (ColoRadar's DCA1000 driver) in a bag.
+
+    Parameters
+    ----------
+    path : path-like
+        ROS 1 ``.bag`` file (``ros_version=1``) or a new rosbag2 directory (2).
+    config : RadarConfig
+        ``tx_order`` (0-based physical TX of each chirp slot) goes to ``tx_order``;
+        ``samples`` holds the frame as ``(tx slot, rx, chirp, sample)``, I then Q.
+    cubes : iterable of ndarray ``(loop, tx, rx, sample)``
+        mmphase cubes (``tx`` in ``config.tx_indices`` order).
+    timestamps_s : sequence of float
+        ``header.stamp`` of each frame, s.
+    """
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    from mmphase.io.datasets.rosbag_adc import DATA_CUBE_MSG
+
+    p = Path(path)
+    store = get_typestore(Stores.ROS1_NOETIC if ros_version == 1 else Stores.ROS2_HUMBLE)
+    store.register(get_types_from_msg(DATA_CUBE_MSG, SIM_DATA_CUBE_TYPE))
+    cls = store.types[SIM_DATA_CUBE_TYPE]
+    time_cls = store.types["builtin_interfaces/msg/Time"]
+    header_cls = store.types["std_msgs/msg/Header"]
+    order = [config.tx_indices.index(t) for t in config.tx_order]
+    stamps = list(timestamps_s)
+    if ros_version == 1:
+        from rosbags.rosbag1 import Writer
+
+        writer = Writer(p)
+    else:
+        from rosbags.rosbag2 import Writer
+
+        writer = Writer(p, version=8)
+    with writer:
+        conn = writer.add_connection(topic, SIM_DATA_CUBE_TYPE, typestore=store)
+        for i, cube in enumerate(cubes):
+            c = np.asarray(cube)[:, order].transpose(1, 2, 0, 3)
+            re, im = _ints(c)
+            samples = np.stack([re, im], axis=-1).reshape(-1).astype(np.int16)
+            sec = int(stamps[i])
+            nsec = round((stamps[i] - sec) * 1e9)
+            hdr = {"stamp": time_cls(sec=sec, nanosec=nsec), "frame_id": "radar"}
+            if ros_version == 1:
+                hdr["seq"] = i
+            msg = cls(
+                header=header_cls(**hdr),
+                num_rx=config.n_rx,
+                num_tx=config.n_tx,
+                tx_order=np.asarray(config.tx_order, dtype=np.int8),
+                num_adc_samples_per_chirp=config.num_samples,
+                num_chirps_per_frame=config.loops_per_frame,
+                adc_sample_frequency=int(config.sample_rate_hz),
+                start_frequency=float(config.start_freq_hz),
+                idle_time=float(config.idle_time_s),
+                adc_start_time=float(config.adc_start_time_s),
+                ramp_end_time=float(config.ramp_end_time_s),
+                frequency_slope=float(config.slope_hz_per_s),
+                samples=samples,
+            )
+            data = (
+                store.serialize_ros1(msg, SIM_DATA_CUBE_TYPE)
+                if ros_version == 1
+                else store.serialize_cdr(msg, SIM_DATA_CUBE_TYPE)
+            )
+            writer.write(conn, sec * 1_000_000_000 + nsec, data)
+    return p
+
+
+def write_dart_packets(
+    path: str | os.PathLike[str],
+    stream: np.ndarray,
+    packet_times_s: np.ndarray,
+    *,
+    packet_values: int = 728,
+    first_packet: int = 0,
+    drop: Sequence[int] = (),
+    group: str | None = None,
+    compound: bool = False,
+) -> Path:
+    """Write a raw DCA1000 stream as DART's HDF5 packet arrays.
+
+    Parameters
+    ----------
+    path : path-like
+        New ``.h5`` file.
+    stream : ndarray of int16
+        The capture's values (e.g. ``adc_data.bin`` read as ``<i2``).
+    packet_times_s : ndarray
+        Receive time of each packet of the stream (``ceil(len / packet_values)``).
+    packet_values : int
+        int16 values per packet (728 = the DCA1000's 1456-byte payload).
+    first_packet : int
+        Packets before this one are not recorded (the recording starts mid-stream).
+    drop : sequence of int
+        Packets lost (not recorded).
+    group : str, optional
+        Group holding the four datasets (default the root).
+    compound : bool
+        One compound dataset ``packet`` with the four fields (the older PyTables table
+        layout) instead of four datasets.
+    """
+    import h5py
+
+    v = np.asarray(stream, dtype=np.int16).reshape(-1)
+    n = v.size // packet_values  # whole packets only
+    keep = [i for i in range(first_packet, n) if i not in set(drop)]
+    data = v[: n * packet_values].reshape(n, packet_values)[keep]
+    num = np.asarray(keep, dtype=np.uint32)
+    count = np.asarray(keep, dtype=np.uint64) * (2 * packet_values)
+    t = np.asarray(packet_times_s, dtype=np.float64)[keep]
+    p = Path(path)
+    with h5py.File(p, "w") as f:
+        g = f.require_group(group) if group else f
+        if compound:
+            dt = np.dtype(
+                [
+                    ("t", "<f8"),
+                    ("packet_num", "<u4"),
+                    ("byte_count", "<u8"),
+                    ("packet_data", "<i2", (packet_values,)),
+                ]
+            )
+            rec = np.zeros(len(keep), dtype=dt)
+            rec["t"], rec["packet_num"], rec["byte_count"], rec["packet_data"] = t, num, count, data
+            g.create_dataset("packet", data=rec)
+        else:
+            g.create_dataset("packet_data", data=data)
+            g.create_dataset("packet_num", data=num)
+            g.create_dataset("byte_count", data=count)
+            g.create_dataset("t", data=t)
+    return p

@@ -1,0 +1,640 @@
+"""Velocity-estimate tables: writers and readers for CSV, JSON Lines and Parquet.
+
+The estimate table has the columns of :data:`ESTIMATE_COLUMNS`
+(``frame,time_s,velocity_mps,velocity_std_mps,n_reflectors,status``); in CSV a frame
+without an estimate has an empty ``velocity_mps`` (and ``velocity_std_mps``), in JSON Lines
+a ``null``. Readers return a numpy structured array (NaN for missing velocities), so
+pandas is not needed. Extra columns of a CSV (e.g. the live stream's ``complete`` and
+``latency_ms``) are read when present as numbers.
+
+Files are written to ``PATH.tmp`` row by row and renamed to ``PATH`` when complete, so a
+crash never leaves a half-written file under the final name.
+
+Examples
+--------
+>>> import numpy as np, tempfile, os
+>>> rows = [{"frame": 0, "time_s": 0.0, "velocity_mps": 0.25, "velocity_std_mps": 0.001,
+...          "n_reflectors": 4, "status": "ok"},
+...         {"frame": 1, "time_s": 0.1, "velocity_mps": float("nan"),
+...          "velocity_std_mps": float("nan"), "n_reflectors": 0, "status": "no-reflectors"}]
+>>> path = os.path.join(tempfile.mkdtemp(), "est.csv")
+>>> write_estimates(rows, path)
+2
+>>> t = read_estimates(path)
+>>> t["velocity_mps"][0], bool(np.isnan(t["velocity_mps"][1])), str(t["status"][1])
+(np.float64(0.25), True, 'no-reflectors')
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import io
+import json
+import math
+import os
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mmphase.errors import DataError
+from mmphase.files.outputs import temp_path
+
+__all__ = [
+    "ESTIMATE_COLUMNS",
+    "PLANAR_COLUMNS",
+    "PLANAR_CORRELATION_COLUMNS",
+    "REFLECTOR_COLUMNS",
+    "VERTICAL_COLUMNS",
+    "VERTICAL_CORRELATION_COLUMNS",
+    "TableWriter",
+    "csv_line",
+    "estimate_columns",
+    "estimates_to_array",
+    "format_from_path",
+    "open_estimate_writer",
+    "output_format",
+    "read_estimates",
+    "reflector_rows",
+    "write_estimates",
+    "write_reflectors",
+]
+
+ESTIMATE_COLUMNS = (
+    "frame",
+    "time_s",
+    "velocity_mps",
+    "velocity_std_mps",
+    "n_reflectors",
+    "status",
+)
+"""Columns of an estimate table, in order."""
+
+PLANAR_COLUMNS = (
+    "velocity_y_mps",
+    "velocity_y_std_mps",
+    "yaw_rate_rps",
+    "yaw_rate_std_rps",
+)
+"""Columns added by a planar motion model (``estimate --motion planar``): the radar's
+lateral velocity (REP 103: y left) and the yaw rate (counter-clockwise; empty where the
+platform model does not observe it)."""
+
+VERTICAL_COLUMNS = ("velocity_z_mps", "velocity_z_std_mps")
+"""Columns added by the 3-D motion model (``estimate --motion 3d``): z up."""
+
+PLANAR_CORRELATION_COLUMNS = (
+    "velocity_xy_corr",
+    "velocity_x_yaw_rate_corr",
+    "velocity_y_yaw_rate_corr",
+)
+"""Correlation coefficients (dimensionless, -1..1) of the planar fit: ``vx`` with ``vy``,
+and the yaw rate with ``vx`` and ``vy`` (empty unless the platform model observes the yaw
+rate); with the standard deviations they give the full covariance
+(:mod:`mmphase.velocity.covariance`)."""
+
+VERTICAL_CORRELATION_COLUMNS = (
+    "velocity_xz_corr",
+    "velocity_yz_corr",
+    "velocity_z_yaw_rate_corr",
+)
+"""Correlation coefficients the 3-D motion model adds: ``vz`` with ``vx``, ``vy`` and the
+yaw rate."""
+
+
+def estimate_columns(motion: str = "forward") -> tuple[str, ...]:
+    """Columns of an estimate table for a motion model.
+
+    Parameters
+    ----------
+    motion : {"forward", "planar", "3d"}
+
+    Returns
+    -------
+    tuple of str
+        :data:`ESTIMATE_COLUMNS`, then :data:`PLANAR_COLUMNS` (planar and 3d), then
+        :data:`VERTICAL_COLUMNS` (3d), then :data:`PLANAR_CORRELATION_COLUMNS` (planar
+        and 3d) and :data:`VERTICAL_CORRELATION_COLUMNS` (3d).
+
+    Examples
+    --------
+    >>> estimate_columns("planar")[6:10]
+    ('velocity_y_mps', 'velocity_y_std_mps', 'yaw_rate_rps', 'yaw_rate_std_rps')
+    >>> estimate_columns("planar")[10:]
+    ('velocity_xy_corr', 'velocity_x_yaw_rate_corr', 'velocity_y_yaw_rate_corr')
+    """
+    if motion == "forward":
+        return ESTIMATE_COLUMNS
+    if motion == "planar":
+        return ESTIMATE_COLUMNS + PLANAR_COLUMNS + PLANAR_CORRELATION_COLUMNS
+    if motion == "3d":
+        return (
+            ESTIMATE_COLUMNS
+            + PLANAR_COLUMNS
+            + VERTICAL_COLUMNS
+            + PLANAR_CORRELATION_COLUMNS
+            + VERTICAL_CORRELATION_COLUMNS
+        )
+    raise DataError(f"unknown motion model {motion!r}: use forward, planar or 3d")
+
+REFLECTOR_COLUMNS = (
+    "frame",
+    "time_s",
+    "track_id",
+    "range_m",
+    "angle_deg",
+    "elevation_deg",
+    "radial_velocity_mps",
+    "radial_velocity_std_mps",
+    "velocity_mps",
+    "snr_db",
+    "consistent",
+    "used",
+    "coherence",
+)
+"""Columns of a per-reflector table (one row per reflector and frame)."""
+
+FORMATS = ("csv", "jsonl", "parquet")
+
+_INT_COLUMNS = {"frame", "n_reflectors", "track_id", "complete"}
+_BOOL_COLUMNS = {"consistent", "used"}
+_STR_COLUMNS = {"status", "arrival_utc"}
+
+
+def _checked_rows(reader, path, start: int):
+    """``enumerate(reader, start)``; a malformed CSV row is a DataError naming the line."""
+    no = start
+    while True:
+        try:
+            cells = next(reader)
+        except StopIteration:
+            return
+        except csv.Error as exc:
+            raise DataError(f"{path}:{reader.line_num}: malformed CSV: {exc}") from None
+        yield no, cells
+        no += 1
+
+
+def format_from_path(path: str | os.PathLike[str], default: str = "csv") -> str:
+    """``csv``, ``jsonl`` or ``parquet`` from a file name (``.json``/``.ndjson`` are jsonl)."""
+    suffix = Path(path).suffix.lower()
+    return {
+        ".csv": "csv",
+        ".jsonl": "jsonl",
+        ".ndjson": "jsonl",
+        ".json": "jsonl",
+        ".parquet": "parquet",
+        ".pq": "parquet",
+    }.get(suffix, default)
+
+
+ROS_FORMATS = ("mcap", "rosbag2")
+"""Bag formats of :func:`open_estimate_writer` (written by :mod:`mmphase.io.bag`)."""
+
+_SUFFIX_FORMATS = {
+    ".csv": "csv",
+    ".jsonl": "jsonl",
+    ".ndjson": "jsonl",
+    ".json": "jsonl",
+    ".parquet": "parquet",
+    ".pq": "parquet",
+    ".mcap": "mcap",
+    ".db3": "rosbag2",
+}
+
+
+def output_format(path: str | os.PathLike[str], format: str | None = None) -> str:
+    """The format of an output: ``format`` when given, else from the suffix of ``path``
+    (tables: ``.csv``, ``.jsonl``/``.ndjson``/``.json``, ``.parquet``/``.pq``; ROS 2:
+    ``.mcap``, ``.db3`` = rosbag2). A suffix that names no format raises DataError."""
+    if format is not None:
+        if format not in FORMATS + ROS_FORMATS:
+            raise DataError(f"{path}: unknown format {format!r}")
+        return format
+    suffix = Path(path).suffix.lower()
+    fmt = _SUFFIX_FORMATS.get(suffix)
+    if fmt is None:
+        raise DataError(
+            f"{path}: the suffix {suffix or '(none)'!r} names no known format "
+            "(.csv, .jsonl, .parquet, .mcap, .db3); rename it or give --format"
+        )
+    return fmt
+
+
+def open_estimate_writer(
+    path: str | os.PathLike[str],
+    format: str | None = None,
+    columns: Iterable[str] = ESTIMATE_COLUMNS,
+    **ros_options: Any,
+) -> Any:
+    """A writer of per-frame estimates (``write``, ``close``, ``abort``, ``count``).
+
+    A :class:`TableWriter` for csv/jsonl/parquet; for ``mcap`` / ``rosbag2`` an
+    :class:`mmphase.io.bag.EstimateRosWriter` (ROS 2 messages; ``ros_options``:
+    ``frame_id``, ``stamps``, ``reflectors``), which needs the ``ros`` extra.
+    """
+    fmt = output_format(path, format)
+    if fmt in ROS_FORMATS:
+        from mmphase.io.bag import EstimateRosWriter
+
+        return EstimateRosWriter(path, fmt, **ros_options)
+    return TableWriter(path, columns, fmt)
+
+
+def _row_of(item: Any) -> dict[str, Any]:
+    if isinstance(item, Mapping):
+        return dict(item)
+    if hasattr(item, "row"):
+        return item.row()
+    raise TypeError(f"cannot make a table row of {type(item).__name__}")
+
+
+def _csv_cell(value: Any, microseconds: bool = False) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, bool | np.bool_):
+        return "1" if value else "0"
+    if isinstance(value, int | np.integer):
+        return str(int(value))
+    if isinstance(value, float | np.floating):
+        f = float(value)
+        return "" if not math.isfinite(f) else format(f, ".6f" if microseconds else ".10g")
+    return str(value)
+
+
+_MICROSECOND_COLUMNS = {"arrival_unix_s"}
+"""Unix times: written with microseconds (10 significant digits would keep whole seconds)."""
+
+
+def csv_line(row: Mapping[str, Any], columns: Iterable[str] = ESTIMATE_COLUMNS) -> str:
+    """One CSV line (with the newline) of a row: NaN and None empty, booleans 1/0."""
+    return ",".join(_csv_cell(row.get(c), c in _MICROSECOND_COLUMNS) for c in columns) + "\n"
+
+
+def _json_cell(value: Any) -> Any:
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    if isinstance(value, int | np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        f = float(value)
+        return f if math.isfinite(f) else None
+    return value
+
+
+class TableWriter:
+    """Write table rows incrementally to ``PATH.tmp``; ``close()`` renames to ``PATH``.
+
+    Parameters
+    ----------
+    path : path-like
+        Final file name.
+    columns : sequence of str
+        Column order.
+    format : {"csv", "jsonl", "parquet"}, optional
+        Default from the file name (CSV when unknown).
+
+    Notes
+    -----
+    CSV and JSON Lines are flushed row by row; Parquet (needs ``pyarrow``, the
+    ``parquet`` extra) collects the rows and writes them at ``close()``. Used as a
+    context manager, an exception leaves no file behind.
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        columns: Iterable[str] = ESTIMATE_COLUMNS,
+        format: str | None = None,
+    ) -> None:
+        self.path = Path(path)
+        self.columns = tuple(columns)
+        self.format = format or format_from_path(self.path)
+        if self.format not in FORMATS:
+            raise DataError(
+                f"{self.path}: unknown table format {self.format!r}; use csv, jsonl or parquet"
+            )
+        if self.format == "parquet":
+            try:
+                import pyarrow  # noqa: F401
+            except ImportError:
+                raise DataError(
+                    f"{self.path}: writing Parquet needs pyarrow (pip install 'mmphase[parquet]')"
+                ) from None
+        self.tmp = temp_path(self.path)
+        self.count = 0
+        self._rows: list[dict[str, Any]] = []
+        self._fh: io.TextIOBase | None = None
+        if self.format != "parquet":
+            try:
+                self._fh = open(self.tmp, "w", encoding="utf-8", newline="")  # noqa: SIM115
+            except OSError as exc:
+                raise DataError(f"{self.path}: cannot write: {exc.strerror}") from None
+            if self.format == "csv":
+                self._fh.write(",".join(self.columns) + "\n")
+
+    def write(self, item: Any) -> None:
+        """Append one row (a mapping, or an object with ``.row()``)."""
+        row = _row_of(item)
+        self.count += 1
+        if self.format == "parquet":
+            self._rows.append({c: row.get(c) for c in self.columns})
+            return
+        assert self._fh is not None
+        if self.format == "csv":
+            self._fh.write(csv_line(row, self.columns))
+        else:
+            self._fh.write(json.dumps({c: _json_cell(row.get(c)) for c in self.columns}) + "\n")
+        self._fh.flush()
+
+    def close(self) -> None:
+        """Finish the file and move it to its final name."""
+        if self.format == "parquet":
+            _write_parquet(self._rows, self.columns, self.tmp)
+        elif self._fh is not None:
+            self._fh.close()
+            self._fh = None
+        os.replace(self.tmp, self.path)
+
+    def abort(self) -> None:
+        """Drop the temporary file."""
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(self.tmp)
+
+    def __enter__(self) -> TableWriter:
+        return self
+
+    def __exit__(self, exc_type: Any, *exc: object) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+
+
+def _write_parquet(rows: list[dict[str, Any]], columns: tuple[str, ...], path: Path) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    data: dict[str, Any] = {}
+    for c in columns:
+        values = [r.get(c) for r in rows]
+        if c in _STR_COLUMNS:
+            data[c] = pa.array([None if v is None else str(v) for v in values], pa.string())
+        elif c in _BOOL_COLUMNS:
+            data[c] = pa.array([None if v is None else bool(v) for v in values], pa.bool_())
+        elif c in _INT_COLUMNS:
+            data[c] = pa.array([None if v is None else int(v) for v in values], pa.int64())
+        else:
+            data[c] = pa.array(
+                [None if v is None or not math.isfinite(float(v)) else float(v) for v in values],
+                pa.float64(),
+            )
+    pq.write_table(pa.table(data), path)
+
+
+def write_estimates(
+    rows: Iterable[Any],
+    path: str | os.PathLike[str],
+    format: str | None = None,
+    motion: str = "forward",
+) -> int:
+    """Write an estimate table (``FrameEstimate`` objects or mappings); returns the rows.
+
+    Parameters
+    ----------
+    rows : iterable
+        ``FrameEstimate`` (``.row()``) or mappings with the :func:`estimate_columns` keys;
+        consumed lazily (a generator streams to disk).
+    path : path-like
+    format : {"csv", "jsonl", "parquet"}, optional
+        Default from the file name.
+    motion : {"forward", "planar", "3d"}
+        The motion model the rows come from: which columns are written.
+    """
+    with TableWriter(path, estimate_columns(motion), format) as w:
+        for r in rows:
+            w.write(r)
+    return w.count
+
+
+def reflector_rows(estimate: Any) -> list[dict[str, Any]]:
+    """Per-reflector rows (:data:`REFLECTOR_COLUMNS`) of one ``FrameEstimate``."""
+    out = []
+    for r in estimate.reflectors:
+        out.append(
+            {
+                "frame": estimate.frame,
+                "time_s": estimate.time_s,
+                "track_id": r.track_id,
+                "range_m": r.range_m,
+                "angle_deg": r.angle_deg,
+                "elevation_deg": r.elevation_deg,
+                "radial_velocity_mps": r.radial_velocity_mps,
+                "radial_velocity_std_mps": r.radial_velocity_std_mps,
+                "velocity_mps": r.velocity_mps,
+                "snr_db": r.snr_db,
+                "consistent": r.consistent,
+                "used": r.used,
+                "coherence": getattr(r, "coherence", float("nan")),
+            }
+        )
+    return out
+
+
+def write_reflectors(
+    estimates: Iterable[Any],
+    path: str | os.PathLike[str],
+    format: str | None = None,
+) -> int:
+    """Write the per-reflector details of ``FrameEstimate`` objects; returns the rows."""
+    with TableWriter(path, REFLECTOR_COLUMNS, format) as w:
+        for e in estimates:
+            for row in reflector_rows(e):
+                w.write(row)
+    return w.count
+
+
+def _dtype_for(columns: Iterable[str], width: int = 32) -> np.dtype:
+    fields = []
+    for c in columns:
+        if c in _STR_COLUMNS:
+            fields.append((c, f"U{width}"))
+        elif c in _INT_COLUMNS:
+            fields.append((c, np.int64))
+        elif c in _BOOL_COLUMNS:
+            fields.append((c, np.bool_))
+        else:
+            fields.append((c, np.float64))
+    return np.dtype(fields)
+
+
+def estimates_to_array(rows: Iterable[Any]) -> np.ndarray:
+    """Structured array (``ESTIMATE_COLUMNS``; NaN velocity when none) of estimates."""
+    items = [_row_of(r) for r in rows]
+    width = max([len(str(r.get("status", ""))) for r in items] + [8])
+    out = np.zeros(len(items), dtype=_dtype_for(ESTIMATE_COLUMNS, width))
+    for i, r in enumerate(items):
+        for c in ESTIMATE_COLUMNS:
+            v = r.get(c)
+            if c in _STR_COLUMNS:
+                out[c][i] = "" if v is None else str(v)
+            elif c in _INT_COLUMNS:
+                out[c][i] = 0 if v is None else int(v)
+            else:
+                out[c][i] = np.nan if v is None else float(v)
+    return out
+
+
+def _parse_cell(text: str, column: str, where: str) -> Any:
+    text = text.strip()
+    if column in _STR_COLUMNS:
+        return text
+    if column in _BOOL_COLUMNS:
+        if text.lower() in ("1", "true", "yes"):
+            return True
+        if text.lower() in ("0", "false", "no", ""):
+            return False
+        raise DataError(f"{where}: {column} {text!r} is not a boolean")
+    if text == "" or text.lower() in ("nan", "none", "null"):
+        if column in _INT_COLUMNS:
+            return 0
+        return float("nan")
+    try:
+        return int(text) if column in _INT_COLUMNS else float(text)
+    except ValueError:
+        try:
+            f = float(text)
+        except ValueError:
+            raise DataError(f"{where}: {column} {text!r} is not a number") from None
+        if column in _INT_COLUMNS and f.is_integer():
+            return int(f)
+        raise DataError(f"{where}: {column} {text!r} is not an integer") from None
+
+
+def read_estimates(path: str | os.PathLike[str], format: str | None = None) -> np.ndarray:
+    """Read an estimate table written by :func:`write_estimates` (or any CSV with at
+    least ``frame,time_s,velocity_mps``).
+
+    Parameters
+    ----------
+    path : path-like
+    format : {"csv", "jsonl", "parquet"}, optional
+        Default from the file name.
+
+    Returns
+    -------
+    ndarray, structured
+        Fields of :data:`ESTIMATE_COLUMNS` present in the file plus any extra columns
+        (numbers as float64); missing optional columns are filled (NaN std, 0 reflectors,
+        ``"ok"``/``"no-estimate"`` status from the velocity).
+
+    Raises
+    ------
+    DataError
+        The file is missing, a required column is absent, or a cell is malformed (the
+        message names the file and line).
+    """
+    p = Path(path)
+    fmt = format or format_from_path(p)
+    if not p.exists():
+        raise DataError(f"{p}: estimate file not found")
+    if p.is_dir() or p.suffix.lower() in (".mcap", ".db3"):
+        raise DataError(
+            f"{p}: a ROS bag or directory, not an estimate table; read tables from "
+            "CSV, JSON Lines or Parquet (estimate --out EST.csv writes one)"
+        )
+    if fmt in ("csv", "jsonl"):
+        with open(p, "rb") as fh:
+            head = fh.read(4096)
+        try:
+            head.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            if exc.start < len(head) - 4:  # not just a multi-byte character cut at 4096
+                raise DataError(
+                    f"{p}: not a text table (binary data); estimate tables are CSV, "
+                    "JSON Lines or Parquet"
+                ) from None
+    if fmt == "parquet":
+        try:
+            import pyarrow.parquet as pq
+        except ImportError:
+            raise DataError(
+                f"{p}: reading Parquet needs pyarrow (pip install 'mmphase[parquet]')"
+            ) from None
+        table = pq.read_table(p).to_pydict()
+        columns = list(table)
+        n = len(next(iter(table.values()))) if table else 0
+        records = [{c: table[c][i] for c in columns} for i in range(n)]
+        lines = [f"{p}: row {i + 1}" for i in range(n)]
+    elif fmt == "jsonl":
+        records, lines = [], []
+        columns = []
+        with open(p, encoding="utf-8-sig") as fh:
+            for no, line in enumerate(fh, 1):
+                if not line.strip():
+                    continue
+                try:
+                    obj = json.loads(line)
+                except json.JSONDecodeError as exc:
+                    raise DataError(f"{p}:{no}: malformed JSON: {exc.msg}") from None
+                except RecursionError:
+                    raise DataError(f"{p}:{no}: JSON nested too deeply") from None
+                if not isinstance(obj, dict):
+                    raise DataError(f"{p}:{no}: a JSON object per line expected")
+                for c in obj:
+                    if c not in columns:
+                        columns.append(c)
+                records.append(obj)
+                lines.append(f"{p}:{no}")
+    elif fmt == "csv":
+        with open(p, encoding="utf-8-sig", newline="") as fh:
+            reader = csv.reader(fh)
+            try:
+                header = [h.strip() for h in next(reader)]
+            except StopIteration:
+                raise DataError(
+                    f"{p}: empty file, expected a header {','.join(ESTIMATE_COLUMNS)}"
+                ) from None
+            columns = header
+            records, lines = [], []
+            for no, cells in _checked_rows(reader, p, 2):
+                if not cells or all(not c.strip() for c in cells):
+                    continue
+                if len(cells) != len(header):
+                    raise DataError(f"{p}:{no}: {len(cells)} cells, the header has {len(header)}")
+                records.append(
+                    {h: _parse_cell(c, h, f"{p}:{no}") for h, c in zip(header, cells, strict=True)}
+                )
+                lines.append(f"{p}:{no}")
+    else:
+        raise DataError(f"{p}: unknown table format {fmt!r}")
+    for required in ("frame", "time_s", "velocity_mps"):
+        if required not in columns:
+            raise DataError(f"{p}: no {required!r} column (columns: {', '.join(columns)})")
+    all_columns = list(ESTIMATE_COLUMNS) + [c for c in columns if c not in ESTIMATE_COLUMNS]
+    width = max([len(str(r.get("status", ""))) for r in records] + [12])
+    out = np.zeros(len(records), dtype=_dtype_for(all_columns, width))
+    for i, (r, where) in enumerate(zip(records, lines, strict=True)):
+        for c in all_columns:
+            v = r.get(c)
+            if c == "status" and (v is None or v == ""):
+                vel = r.get("velocity_mps")
+                ok = vel is not None and vel == vel
+                v = "ok" if ok else "no-estimate"
+            if c in _STR_COLUMNS:
+                out[c][i] = str(v)
+            elif v is None:
+                out[c][i] = 0 if c in _INT_COLUMNS else (False if c in _BOOL_COLUMNS else np.nan)
+            elif isinstance(v, str):
+                out[c][i] = _parse_cell(v, c, where)
+            else:
+                try:
+                    out[c][i] = v
+                except (TypeError, ValueError):
+                    raise DataError(f"{where}: {c} {v!r} is not a number") from None
+    return out

@@ -1,0 +1,63 @@
+"""The ``estimate --method learned`` glue: IMU and model lookup, rows in the table's form."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from mmphase.errors import MmphaseError
+
+__all__ = ["learned_rows"]
+
+
+def learned_rows(
+    capture, config, args: argparse.Namespace, recording: Path, *, start: int, stop: int | None
+) -> tuple[list[Any], str]:
+    """Rows of the learned method for ``mmphase estimate`` (``args.imu``, ``args.model``).
+
+    The IMU log is ``--imu``, else ``imu.csv`` beside the recording, else none (the model
+    then runs radar-only and says so on stderr). Returns the rows and their motion model:
+    ``"planar"`` when the model has a trained lateral output (the rows then carry
+    ``velocity_y_mps``), else ``"forward"``. The rows are
+    :class:`~mmphase.velocity.FrameEstimate` s (``method`` ``"learned"``, no reflectors),
+    so they write as the other methods' do.
+    """
+    from mmphase.learned import require_extra
+
+    require_extra()
+    from mmphase.learned.infer import estimate_learned
+    from mmphase.velocity.imu import read_imu_csv
+
+    if args.model is not None and not args.model.is_file():
+        raise MmphaseError(f"{args.model}: model file not found")
+    imu_path = args.imu
+    if imu_path is None and (recording.parent / "imu.csv").is_file():
+        imu_path = recording.parent / "imu.csv"
+    if imu_path is not None and not imu_path.is_file():
+        raise MmphaseError(f"{imu_path}: IMU log not found")
+    imu = read_imu_csv(imu_path) if imu_path is not None else None
+    if imu is None and not args.quiet:
+        print("note: no IMU log (--imu); the learned model runs radar-only", file=sys.stderr)
+    rows, info = estimate_learned(
+        capture,
+        config,
+        imu=imu,
+        model_path=args.model,
+        start=start,
+        stop=stop,
+        progress=not args.quiet,
+    )
+    if not args.quiet:
+        print(
+            f"learned: model {info['model']}; "
+            f"heatmaps {info['heatmap_ms_per_frame']:.1f} ms/frame, "
+            f"network {info['network_ms_per_frame']:.2f} ms/frame (+{info['compile_s']:.1f} s "
+            "compilation)",
+            file=sys.stderr,
+        )
+    motion = info["motion"]
+    from mmphase.velocity.results import FrameEstimate
+
+    return [FrameEstimate(**r, method="learned", motion=motion) for r in rows], motion

@@ -1,0 +1,1 @@
+"""Odometry: per-frame velocity (and yaw rate or gyro) integrated to a trajectory."""

@@ -1,0 +1,835 @@
+"""Campaigns: many runs estimated and evaluated as tasks on Dask, with per-run and pooled results.
+
+A campaign is a directory with one sub-directory per run (what ``mmphase simulate``
+writes is one), or a manifest (CSV or TOML) naming each run's files and options.
+:func:`discover_campaign` finds the runs, :func:`check_runs` checks every one of them
+before any work (config, capture size, truth and IMU files, methods and options; both
+in :mod:`mmphase.pipeline.runs`, with the methods and the fingerprints),
+:func:`run_campaign` runs them on a ``dask.distributed`` client and writes, per run,
+``OUT/<run>/`` exactly as ``mmphase estimate`` + ``imu`` + ``evaluate`` would by hand, and
+the campaign's ``campaign.json`` and ``campaign.md`` (:mod:`mmphase.pipeline.report`).
+
+Methods are pluggable: a name maps to a function.
+
+- *Frame methods* run frame by frame on the capture and can be split by frame ranges:
+  any name :func:`mmphase.velocity.make_estimator` knows (``phase``, ``doppler``,
+  ``doppler-interp``, and whatever it learns later), or ``NAME=package.module:factory``
+  where ``factory(config, **options)`` returns an object with
+  ``process_raw(values, frame_index)`` giving rows with ``.row()`` (importable on every
+  worker).
+- *Run methods* take the whole run at once (:data:`RUN_METHODS`; ``imu``: the IMU
+  baseline of ``mmphase imu``; ``learned``: the learned baseline of ``mmphase estimate
+  --method learned``, with the run's IMU log when it has one, needs the ``learned`` extra).
+
+Long runs are split into chunks of ``chunk_frames`` frames; each chunk starts its
+estimators ``overlap_frames`` frames early (the reflector tracks warm up) and keeps only
+its own frames. The stitched estimate equals the whole-run estimate within
+:data:`SPLIT_TOLERANCE_MPS` on the frames both estimate (tested).
+
+Examples
+--------
+>>> plan_chunks(10, chunk_frames=4, overlap_frames=2)
+[(0, 4, 0), (4, 8, 2), (8, 10, 6)]
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import logging
+import os
+import shutil
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from mmphase.errors import ConfigError, MmphaseError
+from mmphase.pipeline.runs import (
+    DEFAULT_METHODS,
+    RADAR_RUN_METHODS,
+    RUN_FILE,
+    RUN_METHODS,
+    CheckedRun,
+    RunSpec,
+    _estimator_options,
+    _load_config,
+    _open,
+    check_run,
+    check_runs,
+    discover_campaign,
+    fingerprint,
+    frame_estimator,
+    frame_options,
+    is_complete,
+    method_name,
+    motion_overrides,
+    parse_methods,
+    read_manifest,
+    run_from_directory,
+    truth_motion,
+    vector_motion,
+    with_motion_defaults,
+)
+
+DEFAULT_CHUNK_FRAMES = 1000
+"""Frames per task when a run is split (independent of the number of workers, so the
+results do not depend on the cluster)."""
+DEFAULT_OVERLAP_FRAMES = 8
+"""Frames each chunk after the first estimates before its own (track warm-up)."""
+SPLIT_TOLERANCE_MPS = 1e-3
+"""A split run's velocities equal the whole-run estimate within this (m/s) on the frames
+both estimate (see ``tests/test_campaign.py``)."""
+
+
+# ====================================================================== tasks
+def plan_chunks(
+    n_frames: int,
+    chunk_frames: int = DEFAULT_CHUNK_FRAMES,
+    overlap_frames: int = DEFAULT_OVERLAP_FRAMES,
+) -> list[tuple[int, int, int]]:
+    """Frame ranges of a run's tasks: ``(start, stop, warm_start)``.
+
+    Each task estimates frames ``warm_start .. stop - 1`` and keeps ``start .. stop - 1``;
+    ``warm_start = max(0, start - overlap_frames)``.
+    """
+    if chunk_frames < 1 or overlap_frames < 0:
+        raise ConfigError(
+            f"chunk frames must be >= 1 and overlap >= 0, got {chunk_frames}, {overlap_frames}"
+        )
+    return [
+        (a, min(a + chunk_frames, n_frames), max(0, a - overlap_frames))
+        for a in range(0, n_frames, chunk_frames)
+    ]
+
+
+def estimate_chunk(
+    spec: RunSpec, methods: Sequence[str], start: int, stop: int, warm_start: int
+) -> dict[str, Any]:
+    """Estimate frames ``warm_start .. stop-1`` of a run with every frame method (each
+    frame decoded once) and keep ``start .. stop-1`` (a Dask task).
+
+    Returns
+    -------
+    dict
+        ``rows`` (method name -> list of row dicts), ``frames``, ``seconds`` (wall time
+        of the estimation), ``cpu_seconds`` (CPU time of the task's thread) and
+        ``worker`` (process id).
+    """
+    t0 = time.perf_counter()
+    c0 = time.thread_time()  # the task's own thread (the worker's comms are others)
+    config = _load_config(spec)
+    estimators = {
+        method_name(m): frame_estimator(config, m, frame_options(spec, config, m))
+        for m in methods
+        if m not in RUN_METHODS
+    }
+    rows: dict[str, list[dict[str, Any]]] = {m: [] for m in estimators}
+    with _open(spec, config) as capture:
+        stop = min(stop, len(capture))
+        raw = hasattr(capture, "raw_frame")
+        for i in range(warm_start, stop):
+            values = capture.raw_frame(i) if raw else None
+            cube = None if raw else capture.frame(i)
+            for m, est in estimators.items():
+                r = est.process_raw(values, i) if raw else est.process(cube, i)
+                if i >= start:
+                    rows[m].append(r.row())
+    return {
+        "rows": rows,
+        "frames": stop - start,
+        "seconds": time.perf_counter() - t0,
+        "cpu_seconds": time.thread_time() - c0,
+        "worker": os.getpid(),
+    }
+
+
+def _stitch(chunks: Sequence[Mapping[str, Any]]) -> dict[str, list[dict[str, Any]]]:
+    out: dict[str, list[dict[str, Any]]] = {}
+    for c in chunks:
+        for m, rows in c["rows"].items():
+            out.setdefault(m, []).extend(rows)
+    return out
+
+
+PLANAR_TRUTH_FILE = "truth_planar.csv"
+"""A run's per-frame vx, vy, vz, yaw-rate truth from its TUM poses (``mmphase truth
+--motion planar`` of the run's truth against its reference estimate)."""
+AXES_FILE = "per_frame_axes.csv"  # campaign_report.AXES_FILE
+"""A run's per-frame per-axis truth, estimates and stds of its vector methods (the pooled
+per-axis metrics of the campaign are computed from these)."""
+ODOMETRY_DIR = "odometry"
+
+
+def _planar_truth(spec: RunSpec, config: Any, reference: Path, out: Path) -> tuple[Path, float]:
+    """``mmphase truth TRUTH.tum --motion planar --config CFG --estimate REFERENCE`` into
+    ``out/truth_planar.csv`` (clock aligned as that command aligns it: a known
+    ``time_offset_s``, ``align = none``, else auto against the reference estimate).
+
+    Returns the file and the truth's time offset, s.
+    """
+    from mmphase.evaluate.metrics import read_estimates_csv
+    from mmphase.evaluate.vector import align_pose_truth
+    from mmphase.truth.poses import poses_from_tum, vector_truth, write_vector_truth_csv
+
+    s = spec.settings
+    smooth = s.get("smooth_s", 0.3)
+    poses = poses_from_tum(spec.truth)
+    estimate = read_estimates_csv(reference)
+    if s.get("time_offset_s") is not None:
+        offset = float(s["time_offset_s"])
+    elif s.get("align") == "none":
+        offset = 0.0
+    else:  # the speed vector's profile when the reference estimate has one
+        m = s.get("max_offset_s")
+        search = None if m is None else (-m, m)
+        alignment = align_pose_truth(poses, reference, config, smooth_s=smooth, search_s=search)
+        offset = alignment.time_offset_s
+    truth = vector_truth(
+        poses, config, frames=estimate.frame, time_offset_s=offset, smooth_s=smooth
+    )
+    return write_vector_truth_csv(truth, out / PLANAR_TRUTH_FILE), offset
+
+
+def run_odometry(spec: RunSpec, config: Any, estimate: Path, out: Path) -> Any:
+    """``mmphase odometry EST.csv --config CFG`` (with ``--imu`` the run's IMU log when the
+    estimate has no yaw rate) into ``out``; returns the Odometry.
+
+    Raises
+    ------
+    MmphaseError
+        No frame with an estimate, an IMU log that does not cover the frames.
+    """
+    from mmphase.odometry.integrate import gyro_heading, integrate, read_frame_velocities, write_tum
+
+    velocities, _ = read_frame_velocities(estimate)
+    gyro = None
+    if not velocities.has_yaw_rate and spec.imu is not None:
+        from mmphase.velocity.imu import read_imu_csv
+
+        offset = spec.settings.get("imu_time_offset_s", 0.0)
+        gyro = gyro_heading(read_imu_csv(spec.imu), time_offset_s=offset)
+    odo = integrate(velocities, gyro=gyro, sample_offset_s=config.active_frame_time_s / 2)
+    write_tum(odo, out)
+    return odo
+
+
+def _planar_inputs(
+    spec: RunSpec,
+    config: Any,
+    paths: Mapping[str, Path],
+    truth_csv: Path | None,
+    poses_truth: Path | None,
+    out: Path,
+    warnings: list[str],
+) -> Any:
+    """Per-axis errors of the run's vector estimates against a per-frame planar truth and,
+    with the radar's TUM poses, trajectory errors of their odometry: what ``mmphase
+    evaluate --truth TRUTH.csv --trajectory NAME=odometry/NAME.tum --truth-trajectory
+    TRUTH.tum`` adds. None when the truth has no per-axis columns."""
+    from mmphase.evaluate.vector import evaluate_planar, read_vector_estimate
+    from mmphase.truth.poses import read_vector_truth_csv
+
+    truth = read_vector_truth_csv(truth_csv) if truth_csv is not None else None
+    if truth is None:
+        warnings.append(
+            "no per-axis metrics: the truth has no velocity_y_mps (give a per-frame planar "
+            "truth CSV or the radar's TUM poses)"
+        )
+        return None
+    vector = [v for n, p in paths.items() if (v := read_vector_estimate(p, n)) is not None]
+    planar = evaluate_planar(vector, truth)
+    if poses_truth is not None:
+        (out / ODOMETRY_DIR).mkdir(exist_ok=True)
+        for v in vector:
+            path = out / ODOMETRY_DIR / f"{v.name}.tum"
+            try:  # a trajectory that cannot be scored costs its odometry only, not the run
+                run_odometry(spec, config, paths[v.name], path)
+                planar.trajectories.update(
+                    evaluate_planar(
+                        [], None, trajectories=[(v.name, path)], truth_trajectory=poses_truth
+                    ).trajectories
+                )
+            except MmphaseError as exc:
+                warnings.append(f"odometry of {v.name} left out: {exc}")
+                path.unlink(missing_ok=True)
+    return planar
+
+
+def write_axes_table(planar: Any, path: Path) -> Path:
+    """``per_frame_axes.csv``: ``frame,time_s``, the truth (``truth_vx_mps``,
+    ``truth_vy_mps``, ``truth_vz_mps``, ``truth_yaw_rate_rps``) and per vector method
+    ``<name>_<axis>`` and ``<name>_<axis>_std`` (same units; empty = none), full precision."""
+    import math
+
+    from mmphase.evaluate.vector import AXES, truth_axes
+
+    unit = {"vx": "mps", "vy": "mps", "vz": "mps", "yaw_rate": "rps"}
+    truth = truth_axes(planar.truth)
+    header = ["frame", "time_s", *(f"truth_{a}_{unit[a]}" for a in AXES)]
+    cols = [planar.truth.frame, planar.truth.time_s, *(truth[a] for a in AXES)]
+    for est in planar.estimates:
+        for a in AXES:
+            header += [f"{est.name}_{a}_{unit[a]}", f"{est.name}_{a}_std_{unit[a]}"]
+            cols += [est.values[a], est.stds[a]]
+
+    def cell(x: Any) -> str:
+        x = float(x)
+        return repr(x) if math.isfinite(x) else ""
+
+    lines = [",".join(header)]
+    for k in range(len(planar.truth.frame)):
+        lines.append(",".join([str(int(cols[0][k]))] + [cell(c[k]) for c in cols[1:]]))
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
+
+
+def _tmp_dir(out: Path, name: str) -> Path:
+    tmp = out / f".{name}.tmp-{os.getpid()}-{time.time_ns()}"
+    tmp.mkdir()
+    return tmp
+
+
+def _replace_dir(tmp: Path, final: Path) -> None:
+    """Move a finished directory into place (an old one is removed after the move)."""
+    old = None
+    if final.exists():
+        old = final.with_name(f".{final.name}.old-{time.time_ns()}")
+        os.replace(final, old)
+    os.replace(tmp, final)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def finish_run(
+    spec: RunSpec,
+    methods: Sequence[str],
+    out_dir: str,
+    inputs: Mapping[str, Any],
+    band_edges_mps: Sequence[float],
+    figures: bool,
+    *chunks: Mapping[str, Any],
+) -> dict[str, Any]:
+    """Write a run's outputs from its estimated chunks (a Dask task).
+
+    ``OUT/<run>/estimates/<method>.csv`` (as ``mmphase estimate --out``; the IMU as
+    ``mmphase imu --config --frames N``), then with a truth file the files of
+    ``mmphase evaluate --estimate ... --truth TRUTH --config CFG --out OUT/<run>``
+    (``metrics.json``, ``per_frame.csv``, ``truth_aligned.csv``, figures, ``report.md``),
+    and ``run.json``: the record (status, metrics per method, timings, inputs, outputs).
+    Written in a temporary directory moved into place when complete.
+    """
+    from mmphase.evaluate.metrics import (
+        evaluate,
+        read_estimates_csv,
+        write_json,
+        write_velocity_csv,
+    )
+    from mmphase.io.tables import ESTIMATE_COLUMNS, TableWriter, estimate_columns
+    from mmphase.truth.motion_capture import load_truth
+    from mmphase.velocity.motion import MOTIONS
+
+    t0 = time.perf_counter()
+    c0 = time.thread_time()
+    out = Path(out_dir)
+    final = out / spec.name
+    tmp = _tmp_dir(out, spec.name)
+    try:
+        config = _load_config(spec)
+        rows = _stitch(chunks)
+        n_frames = sum(int(c["frames"]) for c in chunks)
+        est_dir = tmp / "estimates"
+        est_dir.mkdir()
+        paths: dict[str, Path] = {}
+        warnings: list[str] = []
+        for m in methods:
+            name = method_name(m)
+            paths[name] = est_dir / f"{name}.csv"
+            if m in RUN_METHODS:
+                try:  # a bad IMU log costs that baseline only, not the radar results
+                    series = RUN_METHODS[m](spec, config, n_frames)
+                except MmphaseError as exc:
+                    warnings.append(f"method {name} left out: {exc}")
+                    del paths[name]
+                    continue
+                if isinstance(series, list):  # estimate rows (learned)
+                    # a model with a lateral output writes vy (no std), as `estimate` does:
+                    # its table then joins the per-axis metrics of a planar run
+                    lateral = any("velocity_y_mps" in r for r in series)
+                    columns = estimate_columns("planar") if lateral else ESTIMATE_COLUMNS
+                    with TableWriter(paths[name], columns) as w:
+                        for r in series:
+                            w.write(r)
+                else:
+                    write_velocity_csv(
+                        paths[name], series.time_s, series.velocity_mps, series.frame
+                    )
+            else:
+                # a planar / 3-D motion model's columns too, as `estimate --motion` writes
+                motion = _estimator_options(spec, m).get("motion", "forward")
+                columns = estimate_columns(motion) if motion in MOTIONS else ESTIMATE_COLUMNS
+                with TableWriter(paths[name], columns) as w:
+                    for r in rows[name]:
+                        w.write(r)
+        t_est = time.perf_counter() - t0
+        metrics: dict[str, Any] = {}
+        planar_record: dict[str, Any] = {}
+        if spec.truth is not None:
+            from mmphase.truth.motion_capture import detect_format
+
+            s = spec.settings
+            fmt = s.get("truth_format", "auto")
+            fmt = detect_format(spec.truth) if fmt == "auto" else fmt
+            vector = [method_name(m) for m in methods if vector_motion(spec, m)]
+            radar = [m for m in methods if m not in RUN_METHODS] or [
+                m for m in methods if m in RADAR_RUN_METHODS and method_name(m) in paths
+            ]
+            if not radar:
+                raise MmphaseError(f"no radar estimate to evaluate: {'; '.join(warnings)}")
+            reference = method_name(radar[0])
+            poses_truth = None  # the radar's TUM poses: trajectory errors of the odometry
+            forward_poses = None  # forward methods on a TUM of the radar: its vx, all axes aligned
+            if vector and truth_motion(spec, fmt, True) == "planar":
+                # as `mmphase truth TUM --motion planar --estimate <reference>` writes it
+                truth_csv, offset = _planar_truth(spec, config, paths[reference], tmp)
+                truth = load_truth(truth_csv)
+                planar_record["truth_time_offset_s"] = offset
+                poses_truth = spec.truth
+            elif s.get("truth_motion") == "planar":
+                from mmphase.truth.poses import poses_from_tum, radar_velocity_axes
+
+                forward_poses = poses_from_tum(spec.truth)
+                truth = radar_velocity_axes(forward_poses, s.get("smooth_s", 0.3))["vx"]
+            else:
+                truth = load_truth(
+                    spec.truth,
+                    format=s.get("truth_format", "auto"),
+                    forward_axis=s.get("forward_axis"),
+                    max_gap_s=s.get("max_gap_s", 0.1),
+                    smooth_s=s.get("smooth_s", 0.3),
+                    markers=s.get("markers"),
+                )
+            from mmphase.truth.motion_capture import FrameTruth
+
+            align = s.get("align") or ("none" if isinstance(truth, FrameTruth) else "auto")
+            alignment = None
+            if forward_poses is not None and align == "auto" and s.get("time_offset_s") is None:
+                from mmphase.evaluate.vector import align_pose_truth
+
+                m = s.get("max_offset_s")
+                alignment = align_pose_truth(
+                    forward_poses, paths[reference], config, name=reference,
+                    smooth_s=s.get("smooth_s", 0.3), search_s=None if m is None else (-m, m),
+                )  # fmt: skip
+            if poses_truth is not None:  # aligned already, as `evaluate --truth truth.csv`
+                align = "none"
+            planar = None
+            if vector:
+                truth_file = tmp / PLANAR_TRUTH_FILE if poses_truth is not None else spec.truth
+                planar = _planar_inputs(
+                    spec, config, paths, truth_file if fmt == "frames" or poses_truth else None,
+                    poses_truth, tmp, warnings,
+                )  # fmt: skip
+            result = evaluate(
+                [read_estimates_csv(p, n) for n, p in paths.items()],
+                truth,
+                config,
+                align=align,
+                time_offset_s=s.get("time_offset_s"),
+                band_edges_mps=band_edges_mps,
+                reference=reference,
+                max_offset_s=s.get("max_offset_s"),
+                out_dir=tmp,
+                figures=figures,
+                title=f"mmphase evaluation: run {spec.name}",
+                alignment=alignment,
+                planar=planar,
+            )
+            metrics = result.metrics["estimates"]
+            if planar is not None and planar.metrics:
+                planar_record["planar"] = planar.metrics
+                if planar.trajectories:
+                    planar_record["trajectory"] = {
+                        n: r.metrics for n, r in planar.trajectories.items()
+                    }
+                write_axes_table(planar, tmp / AXES_FILE)
+        files = sorted(str(p.relative_to(tmp)) for p in tmp.rglob("*") if p.is_file())
+        outputs = [*files, RUN_FILE]
+        record = {
+            "name": spec.name,
+            "status": "ok",
+            "error": None,
+            "n_frames": n_frames,
+            "methods": list(paths),
+            "metrics": metrics,
+            **planar_record,
+            "warnings": warnings,
+            "timings": {
+                "estimate_s": sum(float(c["seconds"]) for c in chunks),
+                "estimate_cpu_s": sum(float(c["cpu_seconds"]) for c in chunks),
+                "write_s": t_est,
+                "evaluate_s": time.perf_counter() - t0 - t_est,
+                "finish_cpu_s": time.thread_time() - c0,
+                "chunks": len(chunks),
+                "workers": sorted({int(c["worker"]) for c in chunks}),
+            },
+            "inputs": inputs,
+            "outputs": outputs,
+        }
+        write_json(record, tmp / RUN_FILE)
+        _replace_dir(tmp, final)
+        return record
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+# ====================================================================== campaign
+@dataclass
+class CampaignResult:
+    """What :func:`run_campaign` did.
+
+    Attributes
+    ----------
+    runs : list of dict
+        Per run: ``name``, ``status`` (``ok``/``failed``), ``error``, ``metrics``,
+        ``timings``, ``skipped`` (resumed from an earlier run).
+    pooled : dict
+        Method -> frame-weighted metrics over every scored run.
+    pooled_axes : dict
+        Vector method -> frame-weighted per-axis metrics (``campaign.json``'s
+        ``pooled_axes``; empty without a vector-motion run).
+    paths : dict
+        ``json``, ``report`` and figure paths.
+    """
+
+    runs: list[dict[str, Any]]
+    pooled: dict[str, Any]
+    paths: dict[str, Path]
+    wall_s: float = 0.0
+    pooled_axes: dict[str, Any] = dataclasses.field(default_factory=dict)
+
+    @property
+    def n_failed(self) -> int:
+        return sum(r["status"] != "ok" for r in self.runs)
+
+
+def error_message(exc: BaseException) -> str:
+    """The one line the CLI would print for an exception raised in a task."""
+    if isinstance(exc, MmphaseError):
+        return str(exc)
+    name = type(exc).__name__
+    if name == "KilledWorker":
+        return f"a worker died running this run ({exc})"
+    return f"{name}: {exc}"
+
+
+def check_output(out: Path, specs: Sequence[RunSpec], campaign: Path) -> None:
+    """OUT is usable: not a file, its parent exists, not the campaign or a run's input.
+
+    Raises
+    ------
+    ConfigError
+    """
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out}: exists and is not a directory")
+    if not out.resolve().parent.is_dir():
+        raise ConfigError(f"--out {out}: parent directory does not exist")
+    o = out.resolve()
+    c = campaign.resolve()
+    if o == c or (c.is_dir() and c in o.parents) or (c.is_file() and o == c.parent):
+        raise ConfigError(f"--out {out}: inside the campaign {campaign}; choose another directory")
+    for s in specs:
+        for p in [*s.capture, s.config, s.truth, s.imu]:
+            if p is None:
+                continue
+            rp = p.resolve()
+            if rp == o or o in rp.parents:
+                raise ConfigError(f"--out {out}: holds an input of run {s.name} ({p})")
+
+
+WORKER_SATURATION = {"distributed.scheduler.worker-saturation": 1.0}
+"""Scheduler setting of the local cluster: no task queued on a busy worker (see
+:func:`make_client`); give it to ``dask scheduler`` too (docs/campaigns.md)."""
+
+
+def make_client(workers: int | None = None, scheduler: str | None = None):
+    """A ``dask.distributed`` client: of the cluster at ``scheduler``, or of a new
+    LocalCluster of ``workers`` processes with one thread and one BLAS thread each.
+
+    Returns
+    -------
+    (Client, LocalCluster or None)
+
+    Raises
+    ------
+    MmphaseError
+        Dask is not installed (``pip install 'mmphase[batch]'``), or the scheduler does not
+        answer.
+    """
+    dask, distributed = require_dask()
+    if scheduler is not None:
+        try:
+            timeout = dask.config.get("distributed.comm.timeouts.connect")  # dask's, 30 s
+            return distributed.Client(scheduler, timeout=timeout), None
+        except (OSError, TimeoutError) as exc:
+            raise MmphaseError(f"--scheduler {scheduler}: cannot connect: {exc}") from None
+    n = workers or 1
+    blas = {v: "1" for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
+    # one task on a worker at a time (WORKER_SATURATION): a worker that dies takes only
+    # the run it was running with it, never one merely queued there
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1, **WORKER_SATURATION}):
+        cluster = distributed.LocalCluster(
+            n_workers=n,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            env=blas,
+            silence_logs=logging.ERROR,  # no shutdown chatter on a loaded machine
+        )
+    return distributed.Client(cluster), cluster
+
+
+def require_dask():
+    """``(dask, dask.distributed)`` or a MmphaseError saying how to install them."""
+    try:
+        import dask
+        import dask.distributed as distributed
+    except ImportError:
+        raise MmphaseError("mmphase batch needs Dask: pip install 'mmphase[batch]'") from None
+    return dask, distributed
+
+
+def run_campaign(
+    checked: Sequence[CheckedRun],
+    out_dir: str | os.PathLike[str],
+    *,
+    client: Any = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    force: bool = False,
+    chunk_frames: int = DEFAULT_CHUNK_FRAMES,
+    overlap_frames: int = DEFAULT_OVERLAP_FRAMES,
+    band_edges_mps: Sequence[float] = (0.1, 0.3),
+    figures: bool = True,
+    progress: bool = True,
+    command: str = "",
+) -> CampaignResult:
+    """Run every checked run on ``client`` and write ``campaign.json`` and ``campaign.md``.
+
+    Runs with problems are recorded as failed without work; runs whose outputs are complete
+    and whose inputs are unchanged are skipped unless ``force``. A task that fails (a bad
+    capture, a worker that dies) fails its run only.
+
+    Parameters
+    ----------
+    checked : sequence of CheckedRun
+        From :func:`check_runs`.
+    out_dir : path-like
+    client : dask.distributed.Client, optional
+        Default: :func:`make_client` of ``workers`` / ``scheduler``, made only when some
+        run needs work and closed at the end.
+    workers : int, optional
+        Worker processes of that local cluster (default 1).
+    scheduler : str, optional
+        Address of a running scheduler (``tcp://host:8786``) instead.
+    force : bool
+        Redo complete runs.
+    chunk_frames, overlap_frames : int
+        Split of long runs (:func:`plan_chunks`).
+    band_edges_mps : (float, float)
+    figures : bool
+        Per-run and campaign figures.
+    progress : bool
+        Progress bars on stderr (quiet when not a terminal).
+    command : str
+        The command line, for the report.
+
+    Returns
+    -------
+    CampaignResult
+    """
+    from mmphase.pipeline import report as campaign_report
+
+    t_start = time.perf_counter()
+    out = Path(out_dir)
+    created = not out.exists()
+    out.mkdir(exist_ok=True)
+    for stale in out.glob(".*.tmp-*"):  # left by an interrupted run
+        shutil.rmtree(stale, ignore_errors=True)
+    settings = {
+        "chunk_frames": chunk_frames,
+        "overlap_frames": overlap_frames,
+        "band_edges_mps": list(band_edges_mps),
+        "figures": figures,
+    }
+    records: dict[str, dict[str, Any]] = {}
+    futures: dict[Any, tuple[CheckedRun, dict[str, Any], list[Any]]] = {}
+    frame_total = sum(c.n_frames for c in checked if c.ok)
+    skipped_frames = 0
+    todo: list[tuple[CheckedRun, dict[str, Any]]] = []
+    for c in checked:
+        if not c.ok:
+            records[c.spec.name] = _failed(c.spec.name, "; ".join(c.problems), {})
+            continue
+        inputs = fingerprint(c, settings)
+        if not force and is_complete(out / c.spec.name, inputs):
+            rec = json.loads((out / c.spec.name / RUN_FILE).read_text(encoding="utf-8"))
+            rec["skipped"] = True
+            records[c.spec.name] = rec
+            skipped_frames += c.n_frames
+            continue
+        todo.append((c, inputs))
+    bars = _Bars(len(checked), frame_total, progress)
+    bars.update(
+        runs=len(records),
+        frames=skipped_frames,
+        failed=sum(r["status"] != "ok" for r in records.values()),
+    )
+    own = None
+    try:
+        if todo and client is None:
+            client, cluster = make_client(workers=workers, scheduler=scheduler)
+            own = (client, cluster)
+        chunk_of: dict[Any, int] = {}
+
+        def submit_run(c: CheckedRun, inputs: dict[str, Any]) -> Any:
+            spec = c.spec
+            chunk_futs = []
+            for k, (a, b, w) in enumerate(plan_chunks(c.n_frames, chunk_frames, overlap_frames)):
+                f = client.submit(
+                    estimate_chunk, spec, c.methods, a, b, w, pure=False,
+                    key=f"estimate-{spec.name}-{k}-{time.time_ns()}",
+                )  # fmt: skip
+                chunk_futs.append(f)
+                chunk_of[f] = b - a
+            fin = client.submit(
+                finish_run, spec, c.methods, str(out.resolve()), inputs, tuple(band_edges_mps),
+                figures, *chunk_futs, pure=False, key=f"finish-{spec.name}-{time.time_ns()}",
+            )  # fmt: skip
+            futures[fin] = (c, inputs, chunk_futs)
+            return fin
+
+        for c, inputs in todo:
+            submit_run(c, inputs)
+        _, distributed = require_dask()
+        watched = list(futures) + list(chunk_of)
+        pending = distributed.as_completed(watched) if watched else ()
+        retried: set[str] = set()
+        for fut in pending:
+            if fut in chunk_of:
+                if fut.status == "finished":
+                    bars.update(frames=chunk_of[fut])
+                continue
+            c, inputs, chunk_futs = futures[fut]
+            try:
+                rec = fut.result()
+            except Exception as exc:  # a task's error, or a dead worker
+                if type(exc).__name__ == "KilledWorker" and c.spec.name not in retried:
+                    # a dying worker also takes the tasks waiting on it: run this one
+                    # again once; the run that kills its worker dies again and is reported
+                    retried.add(c.spec.name)
+                    fin = submit_run(c, inputs)
+                    pending.update([fin, *futures[fin][2]])
+                    continue
+                rec = _failed(c.spec.name, error_message(exc), {})
+                done = sum(chunk_of[f] for f in chunk_futs if f.status == "finished")
+                bars.update(frames=c.n_frames - done)
+            rec["skipped"] = False
+            records[c.spec.name] = rec
+            bars.update(runs=1, failed=int(rec["status"] != "ok"))
+    except BaseException:
+        if created and not any(out.iterdir()):  # e.g. no scheduler: leave no empty OUT
+            out.rmdir()
+        if client is not None and futures:
+            with contextlib.suppress(Exception):
+                client.cancel(list(futures) + [f for *_, fs in futures.values() for f in fs])
+        raise
+    finally:
+        bars.close()
+        if own is not None:
+            for closable in own:
+                if closable is not None:
+                    with contextlib.suppress(Exception):
+                        closable.close()
+    runs = [records[c.spec.name] for c in checked]
+    result = campaign_report.write_campaign(
+        runs, out, band_edges_mps=band_edges_mps, figures=figures, command=command,
+        wall_s=time.perf_counter() - t_start,
+    )  # fmt: skip
+    return result
+
+
+def _failed(name: str, error: str, timings: dict[str, Any]) -> dict[str, Any]:
+    return {"name": name, "status": "failed", "error": error, "metrics": {}, "timings": timings}
+
+
+class _Bars:
+    """Two tqdm bars on stderr (runs, frames) with the failure count; quiet in pipes."""
+
+    def __init__(self, n_runs: int, n_frames: int, enabled: bool) -> None:
+        from tqdm import tqdm
+
+        disable = None if enabled else True
+        self.runs = tqdm(total=n_runs, desc="runs", unit="run", file=sys.stderr, disable=disable)
+        self.frames = tqdm(
+            total=n_frames, desc="frames", unit="frame", file=sys.stderr, disable=disable
+        )
+        self.failed = 0
+
+    def update(self, runs: int = 0, frames: int = 0, failed: int = 0) -> None:
+        self.failed += failed
+        if runs:
+            self.runs.update(runs)
+        if frames:
+            self.frames.update(frames)
+        if failed or runs:
+            self.runs.set_postfix(failed=self.failed)
+
+    def close(self) -> None:
+        for bar in (self.frames, self.runs):
+            with contextlib.suppress(Exception):
+                bar.close()
+
+
+def read_campaign(out_dir: str | os.PathLike[str]) -> dict[str, Any]:
+    """``OUT/campaign.json`` as a dict."""
+    return json.loads((Path(out_dir) / "campaign.json").read_text(encoding="utf-8"))
+
+
+__all__ = [
+    "DEFAULT_CHUNK_FRAMES",
+    "DEFAULT_METHODS",
+    "DEFAULT_OVERLAP_FRAMES",
+    "RUN_METHODS",
+    "SPLIT_TOLERANCE_MPS",
+    "CampaignResult",
+    "CheckedRun",
+    "RunSpec",
+    "check_output",
+    "check_run",
+    "check_runs",
+    "discover_campaign",
+    "error_message",
+    "estimate_chunk",
+    "fingerprint",
+    "finish_run",
+    "frame_estimator",
+    "is_complete",
+    "make_client",
+    "method_name",
+    "motion_overrides",
+    "parse_methods",
+    "plan_chunks",
+    "read_campaign",
+    "read_manifest",
+    "require_dask",
+    "run_campaign",
+    "run_from_directory",
+    "run_odometry",
+    "with_motion_defaults",
+    "write_axes_table",
+]

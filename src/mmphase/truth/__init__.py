@@ -1,0 +1,1 @@
+"""Ground truth: motion capture, trajectories and poses to per-frame radar velocity."""
