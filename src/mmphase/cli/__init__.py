@@ -8,7 +8,7 @@ does the work and returns the exit status. Heavy imports happen inside ``run`` s
 User errors (:class:`mmphase.errors.MmphaseError`) become one line on stderr and exit
 status 2; argparse errors are one line too (``mmphase CMD: error: argument --X: ...``) and
 exit 2. SIGTERM is turned into an exception (exit 143) so that every ``finally`` block runs
-and no temporary output file is left behind (:func:`mmphase.files.outputs.cleanup_temp_files`).
+and no temporary output file is left behind (:func:`mmphase.files.cleanup_temp_files`).
 Python warnings (numpy, matplotlib) are printed as one ``warning:`` line each.
 """
 
@@ -111,7 +111,7 @@ def _process_guards():
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status (0 ok, 2 user error, 130 interrupt,
     143 SIGTERM)."""
-    from mmphase.files.outputs import cleanup_temp_files
+    from mmphase.files import cleanup_temp_files
 
     parser = build_parser()
     args = parser.parse_args(argv)  # a usage error: one line, SystemExit(2)

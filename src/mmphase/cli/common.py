@@ -375,9 +375,9 @@ def require(condition: bool, message: str) -> None:
 
 
 def check_outputs(args: argparse.Namespace, outputs, inputs=(), directories=(), stdout=()) -> None:
-    """:func:`mmphase.files.outputs.check_outputs` (imported lazily): outputs checked before any
+    """:func:`mmphase.files.check_outputs` (imported lazily): outputs checked before any
     work; ``stdout`` names the options that may be ``-``."""
-    from mmphase.files.outputs import check_outputs as check
+    from mmphase.files import check_outputs as check
 
     check(outputs, inputs, directories=directories, stdout=stdout)
 

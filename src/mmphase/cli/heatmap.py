@@ -178,7 +178,7 @@ def run(args: argparse.Namespace) -> int:
 
             it = tqdm(frames, desc="heatmap", unit="frame", file=sys.stderr, disable=None)
         maps = np.stack([range_azimuth_heatmap(capture.frame(i), config, grid) for i in it])
-    from mmphase.files.outputs import temp_path
+    from mmphase.files import temp_path
 
     made_dir = not args.out.exists()
     args.out.mkdir(exist_ok=True)

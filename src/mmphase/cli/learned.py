@@ -381,7 +381,7 @@ def run(args: argparse.Namespace) -> int:
     card_json = json.dumps(card, indent=2, default=float).replace("NaN", "null")
     # all four outputs are written to temporary names first and renamed at the end: a
     # failure leaves any earlier model and card as they were, and no temporary file
-    from mmphase.files.outputs import temp_path
+    from mmphase.files import temp_path
 
     temps = {
         k: temp_path(p, ".part.npz" if k == "model" else ".part" + p.suffix)

@@ -210,9 +210,9 @@ def run(args: argparse.Namespace) -> int:
     for w in warnings + odo.warnings:
         print(f"warning: {w}", file=sys.stderr)
     # with --table, --out is staged as OUT.part (removed on any failure, see
-    # mmphase.files.outputs) and moved into place only once the table is written too:
+    # mmphase.files) and moved into place only once the table is written too:
     # both outputs or neither (a rosbag2 directory is written in place)
-    from mmphase.files.outputs import temp_path
+    from mmphase.files import temp_path
 
     staged = args.out if args.table is None or fmt == "rosbag2" else temp_path(args.out, ".part")
     shown = args.out

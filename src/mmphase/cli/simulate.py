@@ -141,7 +141,7 @@ def run(args: argparse.Namespace) -> int:
     # the synthesiser holds a few complex128 frame cubes and per-frame truth tables
     check_memory(8 * config.frame_values * 8, "one simulated frame")
     if args.write_scenario is not None:
-        from mmphase.files.outputs import atomic_path
+        from mmphase.files import atomic_path
 
         if in_dir:
             args.directory.mkdir(parents=True, exist_ok=True)

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from mmphase.files.outputs import temp_path
+from mmphase.files import temp_path
 
 COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2")
 """Colour of the n-th method."""

@@ -7,7 +7,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from mmphase.files.outputs import temp_path
+from mmphase.files import temp_path
 
 FIGURES = (
     ("trajectory", "Trajectory against the truth, seen from above"),

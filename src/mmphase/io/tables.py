@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from mmphase.errors import DataError
-from mmphase.files.outputs import temp_path
+from mmphase.files import temp_path
 
 __all__ = [
     "ESTIMATE_COLUMNS",

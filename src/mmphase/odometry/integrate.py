@@ -665,7 +665,7 @@ def tum_lines(time_s: np.ndarray, position: np.ndarray, yaw: np.ndarray) -> str:
 
 def write_tum(odo: Odometry, path: str | os.PathLike[str]) -> Path:
     """Write the trajectory as TUM, atomically (``PATH.tmp`` then rename)."""
-    from mmphase.files.outputs import atomic_path
+    from mmphase.files import atomic_path
 
     out = Path(path)
     try:

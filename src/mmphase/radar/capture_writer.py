@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mmphase.files.outputs import temp_path
+from mmphase.files import temp_path
 from mmphase.radar.config import LaneLayout, RadarConfig
 
 _RAW_SERIES = re.compile(r"^(?P<prefix>.*)_Raw_\d+(?P<suffix>\.bin)$", re.IGNORECASE)

@@ -22,7 +22,7 @@ import numpy as np
 
 from mmphase import __version__
 from mmphase.errors import MmphaseError
-from mmphase.files.outputs import temp_path
+from mmphase.files import temp_path
 from mmphase.radar.capture_writer import write_capture
 from mmphase.radar.config_writers import to_mmwave_json, to_sdk_cfg
 from mmphase.sim.scenario import Scenario, scenario_to_toml

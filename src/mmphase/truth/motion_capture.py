@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from mmphase.errors import DataError
-from mmphase.files.outputs import temp_path
+from mmphase.files import temp_path
 
 DEFAULT_MAX_GAP_S = 0.1
 """Gaps up to this long (missing samples x sample period, s) are interpolated."""

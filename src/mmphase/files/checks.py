@@ -1,4 +1,4 @@
-"""Output files that never destroy data: checks before any work, atomic writes, clean-up.
+"""Output checks before any work: nothing a command writes may destroy data.
 
 Every command names its inputs and outputs to :func:`check_outputs` before it reads or
 computes anything. An output is refused (:class:`~mmphase.errors.MmphaseError`, one line)
@@ -10,10 +10,7 @@ when it
 - is the same file as one of the command's inputs or as another of its outputs
   (compared with :func:`os.path.samefile`, so symbolic and hard links count).
 
-Files are written to a temporary name beside the final one (:func:`temp_path`, registered
-here) and moved into place with :func:`os.replace` when complete. The command line calls
-:func:`cleanup_temp_files` on every exit path (success, error, Ctrl-C, SIGTERM), so no
-``*.tmp`` is left behind.
+Writing them is :mod:`mmphase.files.atomic`'s job.
 
 Examples
 --------
@@ -30,66 +27,13 @@ from __future__ import annotations
 
 import contextlib
 import os
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable
 from pathlib import Path
 
 from mmphase.errors import MmphaseError
+from mmphase.files.atomic import is_stdout
 
-__all__ = [
-    "STDOUT",
-    "atomic_path",
-    "check_outputs",
-    "cleanup_temp_files",
-    "is_stdout",
-    "temp_path",
-]
-
-STDOUT = "-"
-"""The output name that means standard output."""
-
-_PENDING: set[Path] = set()
-
-
-def is_stdout(path: str | os.PathLike[str] | None) -> bool:
-    """True when an output names standard output (``-``)."""
-    return path is not None and os.fspath(path) == STDOUT
-
-
-def temp_path(path: str | os.PathLike[str], suffix: str = ".tmp") -> Path:
-    """The temporary name of an output (``PATH.tmp``), registered for clean-up."""
-    out = Path(path)
-    tmp = out.with_name(out.name + suffix)
-    _PENDING.add(tmp)
-    return tmp
-
-
-def cleanup_temp_files() -> list[Path]:
-    """Remove every registered temporary file that still exists; returns those removed."""
-    removed = []
-    for tmp in list(_PENDING):
-        with contextlib.suppress(OSError):
-            if tmp.is_file() or tmp.is_symlink():
-                tmp.unlink()
-                removed.append(tmp)
-        _PENDING.discard(tmp)
-    return removed
-
-
-@contextlib.contextmanager
-def atomic_path(path: str | os.PathLike[str], suffix: str = ".tmp") -> Iterator[Path]:
-    """Yield a temporary path; on success move it to ``path``, on any exception remove it."""
-    out = Path(path)
-    tmp = temp_path(out, suffix)
-    try:
-        yield tmp
-        os.replace(tmp, out)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            tmp.unlink()
-        raise
-    finally:
-        _PENDING.discard(tmp)
-
+__all__ = ["check_outputs"]
 
 def _writable(path: Path) -> bool:
     """Writable by us and not write-protected (no write bit at all, even for root)."""
