@@ -51,7 +51,7 @@ def rename_package(source: str, new: str = REF) -> str:
     Examples
     --------
     >>> rename_package("from mmphase.radar.config import x\\nimport mmphase\\n'mmphase estimate'")
-    "from mmphase_ref.config import x\\nimport mmphase_ref\\n'mmphase estimate'"
+    "from mmphase_ref.radar.config import x\\nimport mmphase_ref\\n'mmphase estimate'"
     """
     out = []
     for line in source.splitlines(keepends=True):
