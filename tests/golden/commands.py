@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 GOLDEN = Path(__file__).with_name("outputs.json")
+REPO = Path(__file__).resolve().parents[2]  # the checkout: the shipped model's path names it
 
 # values that name the machine or the moment, not the result
 VOLATILE_KEYS = (
@@ -202,7 +203,7 @@ def _clean(value: Any, root: str) -> Any:
 
 
 def _mask(text: str, root: str) -> str:
-    text = text.replace(root, "<W>")
+    text = text.replace(root, "<W>").replace(str(REPO), "<REPO>")
     for pattern, replacement in MASKS:
         text = pattern.sub(replacement, text)
     return text
