@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from mmphase.live.emulator import StreamSender
-from mmphase.live.loop import LiveStream
+from mmphase.live.loop import LiveStream, StreamOptions
 from mmphase.live.recorder import Recorder
 from mmphase.radar.config import load_config
 from mmphase.radar.mismatch import check_values
@@ -43,7 +43,7 @@ def _paper_recording(root: Path) -> Path:
 def _run(config, frames, n_frames: int, mbps: float, out: Path | None, cfg: Path) -> dict:
     recorder = Recorder(out, config, cfg, max_frames=n_frames) if out is not None else None
     with LiveStream(
-        config, "127.0.0.1", 0, timeout_s=0.5, recorder=recorder, warn=lambda m: None
+        config, "127.0.0.1", 0, StreamOptions(timeout_s=0.5), recorder=recorder, warn=lambda m: None
     ) as stream:
         stream.start()
         sender = StreamSender(

@@ -16,7 +16,7 @@ import time
 import numpy as np
 
 from mmphase.live.assembler import FrameAssembler
-from mmphase.live.loop import INCOMPLETE, LiveStream, estimate_live
+from mmphase.live.loop import INCOMPLETE, LiveStream, StreamOptions, estimate_live
 from mmphase.radar.capture import open_capture
 from mmphase.radar.config import load_config
 from mmphase.radar.packets import HEADER_BYTES, PAYLOAD_BYTES, build_datagram, packetize
@@ -110,7 +110,11 @@ def test_live_path_with_garbage_before_inside_and_after(real_capture_dir):
     sent, holes = _impaired(packets, fb)
     # the rows are read after everything is sent: the queue holds every frame
     with LiveStream(
-        config, "127.0.0.1", 0, warn=lambda m: None, timeout_s=0.3, queue_size=N_FRAMES + 2
+        config,
+        "127.0.0.1",
+        0,
+        StreamOptions(timeout_s=0.3, queue_size=N_FRAMES + 2),
+        warn=lambda m: None,
     ) as stream:
         stream.start()
         tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)

@@ -11,7 +11,13 @@ import pytest
 
 from mmphase.live.control import DCA1000Client, FpgaConfig, PacketConfig
 from mmphase.live.emulator import DCA1000Emulator, Impairments, StreamSender
-from mmphase.live.loop import INCOMPLETE, LiveStream, estimate_live, frame_estimator
+from mmphase.live.loop import (
+    INCOMPLETE,
+    LiveStream,
+    StreamOptions,
+    estimate_live,
+    frame_estimator,
+)
 from mmphase.live.receiver import FrameQueue, UdpReceiver
 from mmphase.radar.config import RadarConfig, example_config
 
@@ -55,7 +61,8 @@ class _Est:
 
 def _run(config, frames, impairments, *, rate=2.0, estimate=None, max_loss=0.05, **stream_kw):
     stream_kw.setdefault("queue_size", len(frames))  # every frame waits, however loaded the host
-    with LiveStream(config, "127.0.0.1", 0, warn=lambda m: None, **stream_kw) as stream:
+    options = StreamOptions(**stream_kw)
+    with LiveStream(config, "127.0.0.1", 0, options, warn=lambda m: None) as stream:
         stream.start()
         sender = StreamSender.for_config(
             lambda i: frames[i],
@@ -149,7 +156,9 @@ def test_slow_consumer_drops_old_frames_and_says_so(config, frames):
         time.sleep(0.06)
         return echo(frame)
 
-    with LiveStream(config, "127.0.0.1", 0, queue_size=2, warn=warnings.append) as stream:
+    with LiveStream(
+        config, "127.0.0.1", 0, StreamOptions(queue_size=2), warn=warnings.append
+    ) as stream:
         stream.start()
         sender = StreamSender.for_config(
             lambda i: frames[i], N_FRAMES, config, stream.address, rate=0, mbps=600
@@ -258,7 +267,9 @@ def test_memory_stays_bounded_under_a_long_stream_with_a_slow_consumer(config, f
     n = 120  # 49 MB through the receiver (at 200 Mb/s: the test is about memory, not rate)
     tracemalloc.start()
     try:
-        with LiveStream(config, "127.0.0.1", 0, queue_size=3, warn=lambda m: None) as stream:
+        with LiveStream(
+            config, "127.0.0.1", 0, StreamOptions(queue_size=3), warn=lambda m: None
+        ) as stream:
             stream.start()
             sender = StreamSender.for_config(
                 lambda i: frames[i % N_FRAMES], n, config, stream.address, rate=0, mbps=200

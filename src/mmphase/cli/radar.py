@@ -75,24 +75,6 @@ def add_radar_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def open_radar_session(args: argparse.Namespace, warn=None):
-    """A configured :class:`~mmphase.live.uart.RadarSession` for ``--radar-port``, or None."""
-    if getattr(args, "radar_port", None) is None:
-        return None
-    from mmphase.live.uart import RadarSession
-
-    session = RadarSession.from_args(
-        args.radar_port,
-        args.config,
-        baud=args.radar_baud,
-        timeout_s=args.radar_timeout,
-        warn=warn,
-    )
-    n = session.configure()
-    print(f"radar on {args.radar_port}: {n} commands accepted", file=sys.stderr, flush=True)
-    return session
-
-
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "radar",

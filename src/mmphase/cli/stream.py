@@ -3,18 +3,13 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
-import signal
+import json
 import sys
-import threading
 
 from mmphase.cli.common import (
     add_config_argument,
-    byte_size,
     check_memory,
     check_outputs,
-    finite_float,
-    host,
     host_port,
     load_config_from_args,
     output_path,
@@ -26,9 +21,18 @@ from mmphase.cli.common import (
     udp_url,
 )
 from mmphase.cli.estimate import add_method_arguments, method_options
+from mmphase.cli.live_args import (
+    add_control_arguments,
+    add_data_port_argument,
+    add_host_argument,
+    add_rcvbuf_argument,
+    add_record_argument,
+    add_timeout_arguments,
+    control_options,
+    radar_options,
+)
 from mmphase.cli.motion_args import add_motion_arguments, motion_options
 from mmphase.cli.radar import add_radar_arguments
-from mmphase.cli.record import BenchSession, add_record_argument
 
 
 def _view_address(text: str) -> str:
@@ -51,19 +55,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "Says `listening on H:P` on stderr when ready; Ctrl-C stops it cleanly.",
     )
     add_config_argument(parser)
-    parser.add_argument(
-        "--host",
-        type=host,
-        default="0.0.0.0",
-        help="local address to listen on (default 0.0.0.0; the DCA1000 sends to 192.168.33.30)",
-    )
-    parser.add_argument(
-        "--data-port",
-        type=port,
-        default=4098,
-        metavar="P",
-        help="UDP data port (default 4098; 0 = any free port)",
-    )
+    add_host_argument(parser)
+    add_data_port_argument(parser)
+    _add_output_arguments(parser)
+    add_timeout_arguments(parser)
+    _add_queue_arguments(parser)
+    add_record_argument(parser)
+    add_method_arguments(parser)  # the same options and defaults as `mmphase estimate`
+    add_motion_arguments(parser, calibration=False)
+    add_control_arguments(parser, "DCA1000 control (--control)")
+    add_radar_arguments(parser)
+    parser.set_defaults(run=run)
+
+
+def _add_output_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--frames``, ``--out``, ``--method``, ``--max-loss``, ``--publish``, ``--no-json``,
+    ``--foxglove``."""
     parser.add_argument(
         "--frames",
         type=positive_int,
@@ -115,20 +122,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "Foxglove WebSocket (default 127.0.0.1:8765; port 0 = any free one; needs "
         "mmphase[ros], see docs/ros.md)",
     )
-    parser.add_argument(
-        "--timeout",
-        type=finite_float(min=0, max=3600, min_exclusive=True),
-        default=None,
-        metavar="S",
-        help="finish open frames after S s without packets (default 2 frame periods, >= 0.1 s)",
-    )
-    parser.add_argument(
-        "--idle-exit",
-        type=finite_float(min=0, min_exclusive=True),
-        default=None,
-        metavar="S",
-        help="stop when no packet came for S s (after the first)",
-    )
+
+
+def _add_queue_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--queue`` and ``--rcvbuf``."""
     parser.add_argument(
         "--queue",
         type=positive_int,
@@ -137,92 +134,38 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="frames waiting for the estimator at most; beyond, the oldest "
         "is dropped with a warning (default 4)",
     )
-    parser.add_argument(
-        "--rcvbuf",
-        type=byte_size(min=4096),
-        default=None,
-        metavar="BYTES",
-        help="UDP receive buffer to ask for (default 2 frames, >= 4 MiB)",
-    )
-    add_record_argument(parser)
-    add_method_arguments(parser)  # the same options and defaults as `mmphase estimate`
-    add_motion_arguments(parser, calibration=False)
-    control = parser.add_argument_group("DCA1000 control (--control)")
-    control.add_argument(
-        "--control",
-        action="store_true",
-        help="configure the DCA1000 and start/stop its recording over the "
-        "config port (the radar itself is started separately)",
-    )
-    control.add_argument(
-        "--board",
-        type=host_port(),
-        default="192.168.33.180:4096",
-        metavar="H:P",
-        help="the DCA1000's config address (default 192.168.33.180:4096)",
-    )
-    control.add_argument(
-        "--config-port",
-        type=port,
-        default=4096,
-        metavar="P",
-        help="local config port the board answers to (default 4096)",
-    )
-    control.add_argument(
-        "--packet-delay-us",
-        type=finite_float(min=0, max=524),
-        default=25.0,
-        metavar="US",
-        help="inter-packet delay to configure (default 25 us)",
-    )
-    control.add_argument(
-        "--control-timeout",
-        type=finite_float(min=0, max=3600, min_exclusive=True),
-        default=1.0,
-        metavar="S",
-        help="how long to wait for each answer of the board (default 1 s)",
-    )
-    add_radar_arguments(parser)
-    parser.set_defaults(run=run)
+    add_rcvbuf_argument(parser)
 
 
-@contextlib.contextmanager
-def _signals_held():
-    """Hold SIGINT and SIGTERM (delivered on exit of the block) where the OS allows it, so
-    an interrupt never lands between the outputs of one row (the CSV one row ahead of the
-    JSON lines)."""
-    mask = getattr(signal, "pthread_sigmask", None)
-    held = {signal.SIGINT, signal.SIGTERM}
-    if mask is None or threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    mask(signal.SIG_BLOCK, held)
-    try:
-        yield
-    finally:
-        mask(signal.SIG_UNBLOCK, held)
+def live_options(args: argparse.Namespace):
+    """The :class:`~mmphase.live.session.LiveOptions` of the command line."""
+    from mmphase.live.loop import StreamOptions
+    from mmphase.live.session import LiveOptions
+
+    return LiveOptions(
+        host=args.host,
+        data_port=args.data_port,
+        frames=args.frames,
+        out=args.out,
+        method=args.method,
+        motion=args.motion,
+        max_loss=args.max_loss,
+        publish=args.publish or None,
+        json_lines=not args.no_json,
+        foxglove=args.foxglove,
+        stream=StreamOptions(
+            queue_size=args.queue, timeout_s=args.timeout, rcvbuf_bytes=args.rcvbuf
+        ),
+        idle_exit_s=args.idle_exit,
+        record=args.record,
+        control=control_options(args),
+        radar=radar_options(args),
+    )
 
 
 def run(args: argparse.Namespace) -> int:
     single_threaded_blas()
-    import json
-
-    from mmphase.errors import StreamError
-    from mmphase.live.control import (
-        DCA1000Client,
-        FpgaConfig,
-        PacketConfig,
-        parse_address,
-    )
-    from mmphase.live.loop import (
-        CsvRowWriter,
-        LiveStream,
-        UdpPublisher,
-        estimate_live,
-        frame_estimator,
-        vector_columns,
-        warm_up,
-    )
+    from mmphase.live.session import LiveSession
     from mmphase.velocity import make_estimator
 
     check_outputs(
@@ -239,132 +182,21 @@ def run(args: argparse.Namespace) -> int:
     check_memory((args.queue + 8) * 2 * config.frame_bytes, f"--queue {args.queue}")
     for warning in config.warnings():
         print(f"warning: {warning}", file=sys.stderr)
-    publish = None
-    if args.publish:
-        publish = UdpPublisher(parse_address(args.publish, 0))
-    view_address = None
-    if args.foxglove is not None:
-        from mmphase.io.foxglove import parse_view_address
-
-        view_address = parse_view_address(args.foxglove)
+    live = live_options(args)
     options = method_options(args)
     options.update(motion_options(args))
     estimator = make_estimator(config, method=args.method, **options)
-    # a radar configured for N frames sends N frames: stop there unless told otherwise
-    max_frames = args.frames if args.frames is not None else (config.num_frames or None)
-    warm_up(estimator)
-    estimate = frame_estimator(estimator)
-
-    writer = None
-    # --out is opened only once the port is bound (and the board answered): a failure
-    # to listen or to reach the board leaves an existing file untouched
-    view = bench = None
-    try:
-        if view_address is not None:
-            from mmphase.io.foxglove import FoxgloveView
-
-            view = FoxgloveView(*view_address)
-            estimate = view.attach(estimator, estimate)
-            print(f"foxglove view on ws://{view.host}:{view.port}", file=sys.stderr, flush=True)
-        bench = BenchSession.open(args, config, max_frames=max_frames)  # --record, --radar-port
-        stream = LiveStream(
-            config,
-            args.host,
-            args.data_port,
-            queue_size=args.queue,
-            timeout_s=args.timeout,
-            rcvbuf_bytes=args.rcvbuf,
-            recorder=bench.recorder,
-        )
-    except BaseException:
-        if view is not None:
-            view.close()
-        if bench is not None:
-            bench.close(status="failed")
-        raise
-    client = None
-    started = False
-    rows = 0
-    incomplete = 0
-    latencies: list[float] = []
-    interrupted = False
-    try:
-        host, port = stream.address
-        print(f"listening on {host}:{port}", file=sys.stderr, flush=True)
-        stream.start()
-        if args.control:
-            bind_host = args.host
-            client = DCA1000Client(
-                parse_address(args.board, 4096),
-                bind=(bind_host, args.config_port),
-                timeout_s=args.control_timeout,
-            )
-            version = client.start(
-                FpgaConfig.for_radar(config), PacketConfig(delay_us=args.packet_delay_us)
-            )
-            started = True
-            print(f"DCA1000 FPGA {version}: recording started", file=sys.stderr, flush=True)
-        if args.out is not None:
-            try:
-                writer = CsvRowWriter(args.out, vector_columns(args.motion))
-            except OSError as exc:
-                raise StreamError(f"{args.out}: cannot write: {exc.strerror or exc}") from None
-        bench.started(stream)
-        frames = bench.watch(stream.frames(idle_exit_s=args.idle_exit))
-        try:
-            for row in estimate_live(
-                frames,
-                estimate,
-                config,
-                max_frames=max_frames,
-                max_loss=args.max_loss,
-                wall=None if bench.recorder is None else bench.recorder.clock,  # one clock
-            ):
-                rows += 1
-                incomplete += not row.complete
-                if row.latency_ms == row.latency_ms:
-                    latencies.append(row.latency_ms)
-                with _signals_held():  # a row goes to every output or to none
-                    if writer is not None:
-                        writer.write(row)
-                    if not args.no_json:
-                        sys.stdout.write(row.json() + "\n")
-                        sys.stdout.flush()
-                    if publish is not None:
-                        publish.send(row)
-                    if view is not None:
-                        view.publish(row)
-        except KeyboardInterrupt:
-            interrupted = True
-    finally:
-        bench.stop_radar()
-        stream.stop()
-        if client is not None:
-            if started:
-                try:
-                    client.record_stop()
-                except StreamError as exc:
-                    print(f"warning: {exc}", file=sys.stderr)
-            client.close()
-        if writer is not None:
-            writer.close()
-        if publish is not None:
-            publish.close()
-        if view is not None:
-            view.close()
-        stream.close()
-        failed = sys.exc_info()[0] is not None
-        bench.close(stream, "failed" if failed else "interrupted" if interrupted else "complete")
-    stats = stream.stats()
-    latencies.sort()
-    median = latencies[len(latencies) // 2] if latencies else float("nan")
+    session = LiveSession(config, args.config, live, estimator=estimator)
+    summary = session.run()
+    stats = summary.stats
     print(
-        f"{plural(rows, 'frame')} ({incomplete} incomplete), "
+        f"{plural(summary.rows, 'frame')} ({summary.incomplete} incomplete), "
         f"{plural(stats['packets'], 'packet')}, "
         f"{stats['lost_packets_estimate']} lost, {stats.get('discarded', 0)} discarded "
         f"({stats['duplicates']} duplicate, {stats['late']} late, {stats['garbage']} garbage), "
         f"{stats['dropped_by_consumer']} dropped by a slow estimator; "
-        f"median latency {median:.1f} ms" + (" (interrupted)" if interrupted else ""),
+        f"median latency {summary.median_latency_ms:.1f} ms"
+        + (" (interrupted)" if summary.interrupted else ""),
         file=sys.stderr,
     )
     print("stream stats: " + json.dumps(stats), file=sys.stderr)

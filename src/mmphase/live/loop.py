@@ -199,6 +199,43 @@ class UdpPublisher:
         self.sock.close()
 
 
+@dataclass(frozen=True)
+class StreamOptions:
+    """How a :class:`LiveStream` queues and assembles frames.
+
+    Parameters
+    ----------
+    queue_size : int
+        Finished frames kept waiting for the estimator at most; beyond, the oldest is
+        dropped (counted, warned).
+    timeout_s : float, optional
+        Finish open frames when no packet came for this long, s (default: 2 frame
+        periods, at least 0.1 s).
+    reorder_packets : int
+        How many payloads past a frame's end the stream must move before its missing
+        bytes are given up.
+    rcvbuf_bytes : int, optional
+        Socket receive buffer to ask for, bytes (default: 2 frames, at least 4 MiB).
+    """
+
+    queue_size: int = 4
+    timeout_s: float | None = None
+    reorder_packets: int = 64
+    rcvbuf_bytes: int | None = None
+
+    def __post_init__(self) -> None:
+        from mmphase.errors import ConfigError
+
+        if self.queue_size < 1:
+            raise ConfigError(f"queue_size must be >= 1, got {self.queue_size}")
+        if self.timeout_s is not None and not self.timeout_s > 0:
+            raise ConfigError(f"timeout_s must be > 0, got {self.timeout_s}")
+        if self.reorder_packets < 0:
+            raise ConfigError(f"reorder_packets must be >= 0, got {self.reorder_packets}")
+        if self.rcvbuf_bytes is not None and self.rcvbuf_bytes < 1:
+            raise ConfigError(f"rcvbuf_bytes must be >= 1, got {self.rcvbuf_bytes}")
+
+
 class LiveStream:
     """Receive a DCA1000 stream in a background thread and hand out finished frames.
 
@@ -208,17 +245,8 @@ class LiveStream:
         The radar's configuration (frame size, frame period, number of frames).
     host, port : str, int
         Address to listen on (port 0: ephemeral, see :attr:`address`).
-    queue_size : int
-        Finished frames kept waiting for the estimator at most; beyond, the oldest is
-        dropped (counted, warned).
-    timeout_s : float, optional
-        Finish open frames when no packet came for this long (default: 2 frame periods,
-        at least 0.1 s).
-    reorder_packets : int
-        How many payloads past a frame's end the stream must move before its missing
-        bytes are given up.
-    rcvbuf_bytes : int, optional
-        Socket receive buffer to ask for (default: 2 frames, at least 4 MiB).
+    options : StreamOptions
+        Queue size, timeout, reordering window, socket buffer.
     warn : callable, optional
         Where warnings go (default: stderr).
     recorder : Recorder, optional
@@ -231,26 +259,24 @@ class LiveStream:
         config,
         host: str = "0.0.0.0",
         port: int = DEFAULT_DATA_PORT,
+        options: StreamOptions | None = None,
         *,
-        queue_size: int = 4,
-        timeout_s: float | None = None,
-        reorder_packets: int = 64,
-        rcvbuf_bytes: int | None = None,
         warn: Callable[[str], None] | None = None,
         recorder=None,
     ) -> None:
+        o = options or StreamOptions()
         kwargs = {} if warn is None else {"warn": warn}
         self.config = config
-        rcvbuf = rcvbuf_bytes or max(2 * config.frame_bytes, 4 << 20)
+        rcvbuf = o.rcvbuf_bytes or max(2 * config.frame_bytes, 4 << 20)
         self.receiver = UdpReceiver(host, port, rcvbuf_bytes=rcvbuf, **kwargs)
-        self.queue = FrameQueue(queue_size, **kwargs)
-        timeout = timeout_s if timeout_s is not None else max(0.1, 2 * config.frame_period_s)
+        self.queue = FrameQueue(o.queue_size, **kwargs)
+        timeout = o.timeout_s if o.timeout_s is not None else max(0.1, 2 * config.frame_period_s)
         self.assembler = FrameAssembler(
             config.frame_bytes,
             emit=self.queue.put if recorder is None else recorder.chain(self.queue.put),
             expected_frames=config.num_frames,
             timeout_s=timeout,
-            reorder_bytes=reorder_packets * PAYLOAD_BYTES,
+            reorder_bytes=o.reorder_packets * PAYLOAD_BYTES,
         )
         gap_s = max(1e-3, 0.2 * (config.frame_period_s - config.active_frame_time_s))
         self._sink = self.assembler if recorder is None else recorder.wrap(self.assembler, gap_s)
