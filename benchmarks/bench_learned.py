@@ -57,7 +57,7 @@ def main(argv: list[str] | None = None) -> int:
     from mmphase.learned.features import imu_features, radar_features
     from mmphase.learned.heatmap import range_azimuth_heatmap
     from mmphase.learned.model import load_model
-    from mmphase.learned.train import _predict
+    from mmphase.learned.train import predict_jax
     from mmphase.radar.capture import open_capture
     from mmphase.sim import get_scenario, get_waveform, simulate
     from mmphase.velocity import make_estimator
@@ -82,9 +82,11 @@ def main(argv: list[str] | None = None) -> int:
         radar = jnp.asarray(radar_features(db, spec.dynamic_range_db, spec.reference_from))
         aux = jnp.asarray(imu_features(None, config.frame_period_s, a.frames, spec.imu_samples))
         t0 = time.perf_counter()
-        _predict(model, radar, aux).block_until_ready()
+        predict_jax(model, radar, aux).block_until_ready()
         compile_s = time.perf_counter() - t0
-        t_net = _best(lambda: _predict(model, radar, aux).block_until_ready(), a.repeat) / a.frames
+        t_net = (
+            _best(lambda: predict_jax(model, radar, aux).block_until_ready(), a.repeat) / a.frames
+        )
 
         def phase():
             est = make_estimator(config, "phase")

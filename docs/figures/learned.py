@@ -24,7 +24,7 @@ import tempfile
 from pathlib import Path
 
 from mmphase.cli import main as mmphase
-from mmphase.cli.learned import loss_figure
+from mmphase.learned.card import loss_figure
 
 REPO = Path(__file__).resolve().parents[2]
 MODEL_DIR = REPO / "src" / "mmphase" / "learned" / "model"

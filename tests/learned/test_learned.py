@@ -151,7 +151,8 @@ def test_a_few_training_steps_reduce_the_loss():
     import optax
 
     from mmphase.learned.model import MilliEgo
-    from mmphase.learned.train import TrainOptions, _batch, _make_step
+    from mmphase.learned.options import TrainOptions
+    from mmphase.learned.train import _batch, _make_step
 
     spec, runs = _tiny_runs(2, 12, seed=0)
     opts = TrainOptions(seq_len=8, batch=4, imu_dropout=0.0, mirror=False)
@@ -171,7 +172,8 @@ def test_a_few_training_steps_reduce_the_loss():
 @pytest.mark.slow
 def test_training_selects_by_validation_and_is_deterministic():
     from mmphase.learned.model import MilliEgo
-    from mmphase.learned.train import TrainOptions, train_model, validation_mae
+    from mmphase.learned.options import TrainOptions
+    from mmphase.learned.train import train_model, validation_mae
 
     spec, runs = _tiny_runs(3, 24, seed=0)
     opts = TrainOptions(epochs=3, steps_per_epoch=8, seq_len=8, batch=4, learning_rate=3e-3)
@@ -187,7 +189,8 @@ def test_training_selects_by_validation_and_is_deterministic():
 
 def test_lateral_truth_is_masked_where_a_run_has_none():
     from mmphase.learned.data import RunData
-    from mmphase.learned.train import TrainOptions, _batch, predict, validation_errors
+    from mmphase.learned.options import TrainOptions
+    from mmphase.learned.train import _batch, predict, validation_errors
 
     spec, runs = _tiny_runs(2, 10, seed=4)
     lateral = runs[1]

@@ -408,7 +408,14 @@ def run(args: argparse.Namespace) -> int:
             from mmphase.learned.rows import learned_rows
 
             rows, learned_motion = learned_rows(
-                capture, config, args, paths[0], start=args.start, stop=stop
+                capture,
+                config,
+                paths[0],
+                model=args.model,
+                imu=args.imu,
+                start=args.start,
+                stop=stop,
+                quiet=args.quiet,
             )
             # a model trained with lateral truth writes the planar columns (vy; no std)
             columns = estimate_columns(learned_motion)

@@ -68,7 +68,7 @@ def estimate_learned(
 
     from mmphase.learned.data import run_inputs
     from mmphase.learned.model import load_model
-    from mmphase.learned.train import _predict
+    from mmphase.learned.train import predict_jax
 
     path = Path(model_path) if model_path is not None else DEFAULT_MODEL
     model, card = load_model(path)
@@ -79,9 +79,9 @@ def estimate_learned(
     t1 = time.perf_counter()
     n = radar.shape[0]
     r, a = jnp.asarray(radar), jnp.asarray(aux)
-    pred = np.asarray(_predict(model, r, a))  # first call compiles
+    pred = np.asarray(predict_jax(model, r, a))  # first call compiles
     t2 = time.perf_counter()
-    pred = np.asarray(_predict(model, r, a).block_until_ready())
+    pred = np.asarray(predict_jax(model, r, a).block_until_ready())
     t3 = time.perf_counter()
     status = "ok" if imu is not None else "ok-radar-only"
     rows = [

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 from typing import Any
@@ -13,12 +12,21 @@ __all__ = ["learned_rows"]
 
 
 def learned_rows(
-    capture, config, args: argparse.Namespace, recording: Path, *, start: int, stop: int | None
+    capture,
+    config,
+    recording: Path,
+    *,
+    model: Path | None = None,
+    imu: Path | None = None,
+    start: int = 0,
+    stop: int | None = None,
+    quiet: bool = False,
 ) -> tuple[list[Any], str]:
-    """Rows of the learned method for ``mmphase estimate`` (``args.imu``, ``args.model``).
+    """Rows of the learned method for ``mmphase estimate``.
 
-    The IMU log is ``--imu``, else ``imu.csv`` beside the recording, else none (the model
-    then runs radar-only and says so on stderr). Returns the rows and their motion model:
+    ``model`` is the model file (default: the shipped one). The IMU log is ``imu``, else
+    ``imu.csv`` beside the recording, else none (the model then runs radar-only and says
+    so on stderr unless ``quiet``). Returns the rows and their motion model:
     ``"planar"`` when the model has a trained lateral output (the rows then carry
     ``velocity_y_mps``), else ``"forward"``. The rows are
     :class:`~mmphase.velocity.FrameEstimate` s (``method`` ``"learned"``, no reflectors),
@@ -30,26 +38,26 @@ def learned_rows(
     from mmphase.learned.infer import estimate_learned
     from mmphase.velocity.imu import read_imu_csv
 
-    if args.model is not None and not args.model.is_file():
-        raise MmphaseError(f"{args.model}: model file not found")
-    imu_path = args.imu
+    if model is not None and not model.is_file():
+        raise MmphaseError(f"{model}: model file not found")
+    imu_path = imu
     if imu_path is None and (recording.parent / "imu.csv").is_file():
         imu_path = recording.parent / "imu.csv"
     if imu_path is not None and not imu_path.is_file():
         raise MmphaseError(f"{imu_path}: IMU log not found")
-    imu = read_imu_csv(imu_path) if imu_path is not None else None
-    if imu is None and not args.quiet:
-        print("note: no IMU log (--imu); the learned model runs radar-only", file=sys.stderr)
+    log = read_imu_csv(imu_path) if imu_path is not None else None
+    if log is None and not quiet:
+        print("note: no IMU log; the learned model runs radar-only", file=sys.stderr)
     rows, info = estimate_learned(
         capture,
         config,
-        imu=imu,
-        model_path=args.model,
+        imu=log,
+        model_path=model,
         start=start,
         stop=stop,
-        progress=not args.quiet,
+        progress=not quiet,
     )
-    if not args.quiet:
+    if not quiet:
         print(
             f"learned: model {info['model']}; "
             f"heatmaps {info['heatmap_ms_per_frame']:.1f} ms/frame, "

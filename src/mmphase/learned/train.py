@@ -18,7 +18,9 @@ from __future__ import annotations
 import math
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import equinox as eqx
 import jax
@@ -28,32 +30,18 @@ import optax
 
 from mmphase.learned.data import RunData
 from mmphase.learned.model import MilliEgo, ModelSpec
+from mmphase.learned.options import TrainOptions
 
 __all__ = [
-    "TrainOptions",
     "TrainResult",
     "predict",
+    "predict_jax",
     "selection_score",
+    "steps_per_epoch",
     "train_model",
     "validation_errors",
     "validation_mae",
 ]
-
-
-@dataclass(frozen=True)
-class TrainOptions:
-    """Training settings (see the module docstring)."""
-
-    epochs: int = 30
-    seq_len: int = 16
-    batch: int = 8
-    learning_rate: float = 1e-3
-    weight_decay: float = 1e-4
-    huber_delta_mps: float = 0.1
-    imu_dropout: float = 0.2
-    mirror: bool = True
-    seed: int = 0
-    steps_per_epoch: int | None = None
 
 
 @dataclass
@@ -69,7 +57,8 @@ class TrainResult:
 
 
 @eqx.filter_jit
-def _predict(model: MilliEgo, radar: jax.Array, aux: jax.Array) -> jax.Array:
+def predict_jax(model: MilliEgo, radar: jax.Array, aux: jax.Array) -> jax.Array:
+    """The model over one recording's inputs, compiled (JAX arrays in and out)."""
     return model(radar, aux)
 
 
@@ -80,7 +69,7 @@ def _predict_batch(model: MilliEgo, radar: jax.Array, aux: jax.Array) -> jax.Arr
 
 def predict(model: MilliEgo, radar: np.ndarray, aux: np.ndarray) -> np.ndarray:
     """The model over one recording's inputs: ``(frame, outputs)`` velocities, m/s."""
-    return np.asarray(_predict(model, jnp.asarray(radar), jnp.asarray(aux)))
+    return np.asarray(predict_jax(model, jnp.asarray(radar), jnp.asarray(aux)))
 
 
 def _loss(model, radar, aux, target, mask, delta):
@@ -167,6 +156,88 @@ def selection_score(val_mae_mps: float, val_vy_mae_mps: float) -> float:
     return val_mae_mps + (val_vy_mae_mps if math.isfinite(val_vy_mae_mps) else 0.0)
 
 
+def steps_per_epoch(runs: list[RunData], opts: TrainOptions) -> int:
+    """Batches per epoch: ``opts.steps_per_epoch``, else the frames of the runs long enough
+    for a window / (``seq_len`` x ``batch``), at least 1."""
+    usable = [r for r in runs if r.n_frames >= opts.seq_len]
+    return opts.steps_per_epoch or max(
+        1, int(sum(r.n_frames for r in usable) // (opts.seq_len * opts.batch))
+    )
+
+
+@dataclass
+class _Training:
+    """The state of a training run between its stages."""
+
+    usable: list[RunData]
+    weights: np.ndarray
+    steps: int
+    model: MilliEgo
+    opt_state: Any
+    step: Callable
+    rng: np.random.Generator
+
+
+def _prepare(
+    train_runs: list[RunData], spec: ModelSpec, opts: TrainOptions, init: MilliEgo | None
+) -> _Training:
+    """Stage 1: the usable runs and their weights, the model, the optimiser, the step."""
+    usable = [r for r in train_runs if r.n_frames >= opts.seq_len]
+    if not usable:
+        raise ValueError(f"no training run has {opts.seq_len} frames")
+    rng = np.random.default_rng(opts.seed)
+    key = jax.random.PRNGKey(opts.seed)
+    model = init if init is not None else MilliEgo(spec, key=key)
+    frames = np.array([r.n_frames - opts.seq_len + 1 for r in usable], dtype=np.float64)
+    steps = steps_per_epoch(usable, opts)
+    # cosine decay to 5 % of the learning rate over the whole run
+    schedule = optax.cosine_decay_schedule(opts.learning_rate, opts.epochs * steps, alpha=0.05)
+    optimizer = optax.chain(
+        optax.clip_by_global_norm(1.0),
+        optax.adamw(schedule, weight_decay=opts.weight_decay),
+    )
+    opt_state = optimizer.init(eqx.filter(model, eqx.is_array))
+    step = _make_step(optimizer, opts.huber_delta_mps)
+    return _Training(usable, frames / frames.sum(), steps, model, opt_state, step, rng)
+
+
+def _epoch(state: _Training, opts: TrainOptions, imu_samples: int, bar) -> tuple[float, float]:
+    """Stage 2: one epoch of steps; the mean loss and the MAE of ``v_x`` on a fresh batch."""
+    losses = []
+    for _ in range(state.steps):
+        radar, aux, target, mask = _batch(state.usable, state.weights, opts, state.rng, imu_samples)
+        state.model, state.opt_state, loss = state.step(
+            state.model, state.opt_state, radar, aux, target, mask
+        )
+        losses.append(float(loss))
+        if bar is not None:
+            bar.update(1)
+    # training MAE on one fresh batch (cheap, no augmentation noise in the number)
+    radar, aux, target, mask = _batch(state.usable, state.weights, opts, state.rng, imu_samples)
+    pred = np.asarray(_predict_batch(state.model, radar, aux))
+    mae = float(np.abs(pred[..., 0] - target[..., 0])[mask[..., 0] > 0].mean())
+    return float(np.mean(losses)), float(np.mean([mae]))
+
+
+def _progress_bar(opts: TrainOptions, steps: int):
+    from tqdm import tqdm
+
+    return tqdm(total=opts.epochs * steps, desc="train", unit="step", file=sys.stderr, disable=None)
+
+
+def _report(bar, epoch: int, opts: TrainOptions, loss: float, val: float, val_vy: float, t0):
+    """Stage 4: the epoch on the progress bar (one line per epoch when not a terminal)."""
+    bar.set_postfix(loss=f"{loss:.4f}", val_mae=f"{val:.3f}", val_vy=f"{val_vy:.3f}")
+    if bar.disable:  # not a terminal (a log file): one line per epoch
+        print(
+            f"epoch {epoch}/{opts.epochs}: loss {loss:.5f}, "
+            f"val MAE vx {val:.4f} vy {val_vy:.4f} m/s, "
+            f"{time.perf_counter() - t0:.0f} s",
+            file=sys.stderr,
+            flush=True,
+        )
+
+
 def train_model(
     train_runs: list[RunData],
     val_runs: list[RunData],
@@ -197,74 +268,31 @@ def train_model(
         without validation runs or lateral truth).
     """
     t0 = time.perf_counter()
-    usable = [r for r in train_runs if r.n_frames >= opts.seq_len]
-    if not usable:
-        raise ValueError(f"no training run has {opts.seq_len} frames")
-    rng = np.random.default_rng(opts.seed)
-    key = jax.random.PRNGKey(opts.seed)
-    model = init if init is not None else MilliEgo(spec, key=key)
-    frames = np.array([r.n_frames - opts.seq_len + 1 for r in usable], dtype=np.float64)
-    weights = frames / frames.sum()
-    steps = opts.steps_per_epoch or max(
-        1, int(sum(r.n_frames for r in usable) // (opts.seq_len * opts.batch))
-    )
-    # cosine decay to 5 % of the learning rate over the whole run
-    schedule = optax.cosine_decay_schedule(opts.learning_rate, opts.epochs * steps, alpha=0.05)
-    optimizer = optax.chain(
-        optax.clip_by_global_norm(1.0),
-        optax.adamw(schedule, weight_decay=opts.weight_decay),
-    )
-    opt_state = optimizer.init(eqx.filter(model, eqx.is_array))
-    step = _make_step(optimizer, opts.huber_delta_mps)
-    result = TrainResult(model=model)
+    state = _prepare(train_runs, spec, opts, init)
+    result = TrainResult(model=state.model)
     best = math.inf
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(
-            total=opts.epochs * steps, desc="train", unit="step", file=sys.stderr, disable=None
-        )
+    bar = _progress_bar(opts, state.steps) if progress else None
     try:
         for epoch in range(1, opts.epochs + 1):
-            losses, maes = [], []
-            for _ in range(steps):
-                radar, aux, target, mask = _batch(usable, weights, opts, rng, spec.imu_samples)
-                model, opt_state, loss = step(model, opt_state, radar, aux, target, mask)
-                losses.append(float(loss))
-                if bar is not None:
-                    bar.update(1)
-            # training MAE on one fresh batch (cheap, no augmentation noise in the number)
-            radar, aux, target, mask = _batch(usable, weights, opts, rng, spec.imu_samples)
-            pred = np.asarray(_predict_batch(model, radar, aux))
-            maes.append(float(np.abs(pred[..., 0] - target[..., 0])[mask[..., 0] > 0].mean()))
-            val, val_vy = validation_errors(model, val_runs) if val_runs else (math.nan,) * 2
+            loss, mae = _epoch(state, opts, spec.imu_samples, bar)
+            # stage 3: validation, history, selection
+            val, val_vy = validation_errors(state.model, val_runs) if val_runs else (math.nan,) * 2
             result.history.append(
                 {
                     "epoch": epoch,
-                    "train_loss": float(np.mean(losses)),
-                    "train_mae_mps": float(np.mean(maes)),
+                    "train_loss": loss,
+                    "train_mae_mps": mae,
                     "val_mae_mps": val,
                     "val_vy_mae_mps": val_vy,
                 }
             )
-            score = selection_score(val, val_vy) if val_runs else float(np.mean(losses))
+            score = selection_score(val, val_vy) if val_runs else loss
             if score < best:
                 best = score
-                result.model, result.best_epoch = model, epoch
+                result.model, result.best_epoch = state.model, epoch
                 result.best_val_mae_mps, result.best_val_vy_mae_mps = val, val_vy
             if bar is not None:
-                bar.set_postfix(
-                    loss=f"{np.mean(losses):.4f}", val_mae=f"{val:.3f}", val_vy=f"{val_vy:.3f}"
-                )
-                if bar.disable:  # not a terminal (a log file): one line per epoch
-                    print(
-                        f"epoch {epoch}/{opts.epochs}: loss {np.mean(losses):.5f}, "
-                        f"val MAE vx {val:.4f} vy {val_vy:.4f} m/s, "
-                        f"{time.perf_counter() - t0:.0f} s",
-                        file=sys.stderr,
-                        flush=True,
-                    )
+                _report(bar, epoch, opts, loss, val, val_vy, t0)
     finally:
         if bar is not None:
             bar.close()

@@ -204,7 +204,7 @@ class BenchSession:
                     self.warn(
                         f"no packet on {stream.address[0]}:{stream.address[1]} within "
                         f"{silence_s:g} s: is the radar running (lvdsStreamCfg), the DCA1000 "
-                        "recording (--control), UDP 4098 open in the firewall?"
+                        "recording (RECORD_START sent), UDP 4098 open in the firewall?"
                     )
 
             self._watchdog = threading.Timer(silence_s, check)

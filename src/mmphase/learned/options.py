@@ -1,0 +1,73 @@
+"""The settings of a training run (no JAX needed to build them)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from mmphase.errors import ConfigError
+
+__all__ = ["TrainOptions", "TrainSetup"]
+
+
+@dataclass(frozen=True)
+class TrainOptions:
+    """Training settings (see the module docstring)."""
+
+    epochs: int = 30
+    seq_len: int = 16
+    batch: int = 8
+    learning_rate: float = 1e-3
+    weight_decay: float = 1e-4
+    huber_delta_mps: float = 0.1
+    imu_dropout: float = 0.2
+    mirror: bool = True
+    seed: int = 0
+    steps_per_epoch: int | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("epochs", "batch"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.seq_len < 2:
+            raise ConfigError(f"seq_len must be >= 2, got {self.seq_len}")
+        if not 0 < self.learning_rate < 1:
+            raise ConfigError(f"learning_rate must be in (0, 1), got {self.learning_rate}")
+        if not 0 <= self.imu_dropout <= 1:
+            raise ConfigError(f"imu_dropout must be in [0, 1], got {self.imu_dropout}")
+        if self.steps_per_epoch is not None and self.steps_per_epoch < 1:
+            raise ConfigError(f"steps_per_epoch must be >= 1, got {self.steps_per_epoch}")
+
+
+@dataclass(frozen=True)
+class TrainSetup:
+    """What a training run is asked to do (the model card's ``command`` and ``training``).
+
+    Parameters
+    ----------
+    campaign : Path
+        Directory of run directories.
+    out : Path
+        Model file to write (``.npz``).
+    init : Path, optional
+        Model to start from (fine-tuning).
+    options : TrainOptions
+        The training settings.
+    val_fraction : float
+        Fraction of runs held out for validation, in [0, 1).
+    use_imu : bool
+        Use the runs' ``imu.csv`` (False: radar only).
+    """
+
+    campaign: Path
+    out: Path
+    init: Path | None = None
+    options: TrainOptions = field(default_factory=lambda: TrainOptions())
+    val_fraction: float = 0.2
+    use_imu: bool = True
+
+    def __post_init__(self) -> None:
+        if Path(self.out).suffix.lower() != ".npz":
+            raise ConfigError(f"{self.out}: the model file must end in .npz")
+        if not 0 <= self.val_fraction < 1:
+            raise ConfigError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
