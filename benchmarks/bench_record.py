@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mmphase.live.emulator import StreamSender
+from mmphase.live.emulator import SendOptions, StreamSender
 from mmphase.live.loop import LiveStream, StreamOptions
 from mmphase.live.recorder import Recorder
 from mmphase.radar.config import load_config
@@ -51,9 +51,7 @@ def _run(config, frames, n_frames: int, mbps: float, out: Path | None, cfg: Path
             n_frames,
             config.frame_bytes,
             stream.address,
-            frame_period_s=config.frame_period_s,
-            rate=0,
-            mbps=mbps,
+            SendOptions(frame_period_s=config.frame_period_s, rate=0, mbps=mbps),
         )
         t0 = time.perf_counter()
         thread = threading.Thread(target=sender.run)

@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Iterable
+from typing import Any
 
 from mmphase.cli.common import (
+    PACKET_HEADERS,
     add_recording_arguments,
     check_memory,
     check_outputs,
@@ -333,18 +336,10 @@ def _with_arrival(row: dict, arrivals: dict) -> dict:
 
 def run(args: argparse.Namespace) -> int:
     single_threaded_blas()
-    import numpy as np
 
     from mmphase.io.tables import (
-        REFLECTOR_COLUMNS,
-        ROS_FORMATS,
-        TableWriter,
-        csv_line,
         estimate_columns,
-        open_estimate_writer,
-        reflector_rows,
     )
-    from mmphase.live.clock import ARRIVAL_COLUMNS
     from mmphase.radar.capture import open_capture
     from mmphase.radar.config import load_config
     from mmphase.velocity import estimate_capture
@@ -358,18 +353,7 @@ def run(args: argparse.Namespace) -> int:
         + [("--model", args.model), ("--imu", args.imu), ("--calibration", args.calibration)],
         stdout=["--out"],
     )
-    # cross-option checks before any work
-    if args.method != "learned":
-        require(args.model is None, "--model needs --method learned")
-        require(args.imu is None, "--imu needs --method learned (the IMU baseline: mmphase imu)")
-    if args.method != "phase":
-        require(args.calibration is None, "--calibration needs --method phase")
-    for option, path in (("--model", args.model), ("--imu", args.imu)):
-        require(path is None or path.is_file(), f"{option} {path}: not found (or not a file)")
-    require(
-        args.calibration is None or args.calibration.is_file(),
-        f"--calibration {args.calibration}: not found (or not a file)",
-    )
+    _check_method_inputs(args)  # cross-option checks before any work
     motion = motion_options(args)
     if args.out is None or str(args.out) == "-":
         require(args.format in (None, "csv"), "--format jsonl/parquet needs --out FILE")
@@ -390,7 +374,7 @@ def run(args: argparse.Namespace) -> int:
     if args.method == "phase":  # --calibration, else the config's compensation
         options.update(calibration_options(args.calibration, config, args.motion))
     columns = estimate_columns(args.motion if args.method == "phase" else "forward")
-    headers = {"auto": "auto", "yes": True, "no": False}[args.packet_headers]
+    headers = PACKET_HEADERS[args.packet_headers]
     ros_options = _ros_options(args, out_format, paths, config)  # the frame-time log, read first
 
     with open_capture(
@@ -404,6 +388,7 @@ def run(args: argparse.Namespace) -> int:
         stop = None if args.frames is None else args.start + args.frames
         if args.start >= len(capture):
             raise CaptureError(f"--start {args.start}: the recording has {len(capture)} frames")
+        rows: Iterable[Any]
         if args.method == "learned":
             from mmphase.learned.rows import learned_rows
 
@@ -429,59 +414,101 @@ def run(args: argparse.Namespace) -> int:
                 stop=stop,
                 **options,
             )
-        out_writer = refl_writer = None
         to_stdout = args.out is None or str(args.out) == "-"
-        n_frames, n_good, v_sum = 0, 0, 0.0
-        statuses: dict[str, int] = {}
-        refl_columns = REFLECTOR_COLUMNS
-        if arrivals is not None:
-            columns, refl_columns = columns + ARRIVAL_COLUMNS, refl_columns + ARRIVAL_COLUMNS
-        try:
-            if not to_stdout:
-                out_writer = open_estimate_writer(
-                    args.out,
-                    out_format,
-                    columns,
-                    **ros_options,
-                )
+        tally = _write_rows(args, rows, columns, out_format, arrivals, ros_options)
+    if not args.quiet:
+        _print_summary(args, tally, to_stdout, out_format)
+    return 0
+
+
+def _check_method_inputs(args: argparse.Namespace) -> None:
+    """The options of one method only, and the input files they name."""
+    if args.method != "learned":
+        require(args.model is None, "--model needs --method learned")
+        require(args.imu is None, "--imu needs --method learned (the IMU baseline: mmphase imu)")
+    if args.method != "phase":
+        require(args.calibration is None, "--calibration needs --method phase")
+    for option, path in (("--model", args.model), ("--imu", args.imu)):
+        require(path is None or path.is_file(), f"{option} {path}: not found (or not a file)")
+    require(
+        args.calibration is None or args.calibration.is_file(),
+        f"--calibration {args.calibration}: not found (or not a file)",
+    )
+
+
+def _write_rows(
+    args, rows, columns, out_format, arrivals, ros_options
+) -> tuple[int, int, float, dict]:
+    """Write the rows to ``--out`` (or stdout) and ``--reflectors``; the frames, the frames
+    with an estimate, the sum of their velocities and the count of each status."""
+    import numpy as np
+
+    from mmphase.io.tables import (
+        REFLECTOR_COLUMNS,
+        ROS_FORMATS,
+        TableWriter,
+        csv_line,
+        open_estimate_writer,
+        reflector_rows,
+    )
+    from mmphase.live.clock import ARRIVAL_COLUMNS
+
+    out_writer = refl_writer = None
+    to_stdout = args.out is None or str(args.out) == "-"
+    n_frames, n_good, v_sum = 0, 0, 0.0
+    statuses: dict[str, int] = {}
+    refl_columns: tuple[str, ...] = REFLECTOR_COLUMNS
+    if arrivals is not None:
+        columns, refl_columns = columns + ARRIVAL_COLUMNS, refl_columns + ARRIVAL_COLUMNS
+    try:
+        if not to_stdout:
+            out_writer = open_estimate_writer(
+                args.out,
+                out_format,
+                columns,
+                **ros_options,
+            )
+        else:
+            if args.format not in (None, "csv"):
+                raise ConfigError("--format jsonl/parquet needs --out")
+            sys.stdout.write(",".join(columns) + "\n")
+        if args.reflectors is not None:
+            refl_writer = TableWriter(args.reflectors, refl_columns)
+        for est in rows:
+            row = est.row() if arrivals is None else _with_arrival(est.row(), arrivals)
+            if out_writer is not None:  # a ROS 2 writer takes the reflectors too
+                out_writer.write(est if out_format in ROS_FORMATS else row)
             else:
-                if args.format not in (None, "csv"):
-                    raise ConfigError("--format jsonl/parquet needs --out")
-                sys.stdout.write(",".join(columns) + "\n")
-            if args.reflectors is not None:
-                refl_writer = TableWriter(args.reflectors, refl_columns)
-            for est in rows:
-                row = est.row() if arrivals is None else _with_arrival(est.row(), arrivals)
-                if out_writer is not None:  # a ROS 2 writer takes the reflectors too
-                    out_writer.write(est if out_format in ROS_FORMATS else row)
-                else:
-                    sys.stdout.write(csv_line(row, columns))
-                if refl_writer is not None:
-                    for r in reflector_rows(est):
-                        refl_writer.write(r if arrivals is None else _with_arrival(r, arrivals))
-                n_frames += 1
-                if np.isfinite(est.velocity_mps):
-                    n_good += 1
-                    v_sum += est.velocity_mps
-                statuses[est.status] = statuses.get(est.status, 0) + 1
-        except BaseException:
-            for w in (out_writer, refl_writer):
-                if w is not None:
-                    w.abort()
-            raise
+                sys.stdout.write(csv_line(row, columns))
+            if refl_writer is not None:
+                for r in reflector_rows(est):
+                    refl_writer.write(r if arrivals is None else _with_arrival(r, arrivals))
+            n_frames += 1
+            if np.isfinite(est.velocity_mps):
+                n_good += 1
+                v_sum += est.velocity_mps
+            statuses[est.status] = statuses.get(est.status, 0) + 1
+    except BaseException:
         for w in (out_writer, refl_writer):
             if w is not None:
-                w.close()
-    if not args.quiet:
-        summary = ", ".join(f"{k} {n}" for k, n in sorted(statuses.items()))
-        mean = f"{v_sum / n_good:+.4f} m/s" if n_good else "n/a"
-        print(
-            f"estimate ({args.method}): {plural(n_frames, 'frame')} ({summary}); "
-            f"mean velocity {mean}"
-            + ("" if to_stdout else f"; wrote {_written_path(args.out, out_format)}"),
-            file=sys.stderr,
-        )
-        if n_frames and n_good < n_frames:
-            pct = 100.0 * (n_frames - n_good) / n_frames
-            print(f"note: {pct:.0f}% of frames have no estimate", file=sys.stderr)
-    return 0
+                w.abort()
+        raise
+    for w in (out_writer, refl_writer):
+        if w is not None:
+            w.close()
+    return n_frames, n_good, v_sum, statuses
+
+
+def _print_summary(args: argparse.Namespace, tally, to_stdout: bool, out_format) -> None:
+    n_frames, n_good, v_sum, statuses = tally
+    summary = ", ".join(f"{k} {n}" for k, n in sorted(statuses.items()))
+    mean = f"{v_sum / n_good:+.4f} m/s" if n_good else "n/a"
+    print(
+        f"estimate ({args.method}): {plural(n_frames, 'frame')} ({summary}); "
+        f"mean velocity {mean}"
+        + ("" if to_stdout else f"; wrote {_written_path(args.out, out_format)}"),
+        file=sys.stderr,
+    )
+    if n_frames and n_good < n_frames:
+        pct = 100.0 * (n_frames - n_good) / n_frames
+        print(f"note: {pct:.0f}% of frames have no estimate", file=sys.stderr)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import argparse
-import os
+import contextlib
 import sys
 from pathlib import Path
 
@@ -40,9 +40,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "estimate's std columns are propagated into a per-pose covariance (written by "
         "--table or a CSV/JSON Lines/Parquet --out).",
     )
-    parser.add_argument(
-        "estimate", type=input_path, metavar="EST.csv", help="per-frame estimate"
-    )
+    parser.add_argument("estimate", type=input_path, metavar="EST.csv", help="per-frame estimate")
     parser.add_argument(
         "--out",
         type=output_path,
@@ -130,8 +128,6 @@ def _out_format(path: Path, given: str | None) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    import math
-
     from mmphase.errors import MmphaseError
 
     if args.imu_still is not None and args.imu is None:
@@ -163,12 +159,9 @@ def run(args: argparse.Namespace) -> int:
 
     from mmphase.odometry.integrate import (
         Mount,
-        gyro_heading,
         integrate,
         platform_trajectory,
         read_frame_velocities,
-        write_table,
-        write_tum,
     )
 
     mount = Mount.parse(args.mount) if args.mount is not None else None
@@ -183,20 +176,7 @@ def run(args: argparse.Namespace) -> int:
         frame_period = config.frame_period_s
     # read the log before the work: the stamps of `estimate` for the same frames
     stamps = stamp_function(stamp_log, frame_period)
-    gyro = None
-    if args.imu is not None:
-        from mmphase.velocity.imu import read_imu_csv
-
-        log = read_imu_csv(args.imu)
-        still = args.imu_still
-        if still is not None and not isinstance(still, tuple):
-            still = (float(log.time_s[0]), float(still))
-        if still is not None and still[1] > float(log.time_s[-1]):
-            t0, t1 = float(log.time_s[0]), float(log.time_s[-1])
-            raise MmphaseError(
-                f"--imu-still ends at {still[1]:g} s, after the IMU log ({t0:g}-{t1:g} s)"
-            )
-        gyro = gyro_heading(log, still_s=still, time_offset_s=args.imu_time_offset)
+    gyro = _gyro(args)
     odo = integrate(
         velocities,
         gyro=gyro,
@@ -206,42 +186,78 @@ def run(args: argparse.Namespace) -> int:
         substeps=args.substeps,
     )
     if args.output_frame == "platform":
+        assert mount is not None  # checked above: --frame platform needs --mount
         odo = platform_trajectory(odo, mount)
     for w in warnings + odo.warnings:
         print(f"warning: {w}", file=sys.stderr)
+    written = _write_outputs(args, fmt, odo, velocities, stamps)
+    _print_summary(args, odo, written)
+    return 0
+
+
+def _gyro(args: argparse.Namespace):
+    """The gyro heading of ``--imu`` (with ``--imu-still``), or None."""
+    if args.imu is None:
+        return None
+    from mmphase.errors import MmphaseError
+    from mmphase.odometry.integrate import gyro_heading
+    from mmphase.velocity.imu import read_imu_csv
+
+    log = read_imu_csv(args.imu)
+    still = args.imu_still
+    if still is not None and not isinstance(still, tuple):
+        still = (float(log.time_s[0]), float(still))
+    if still is not None and still[1] > float(log.time_s[-1]):
+        t0, t1 = float(log.time_s[0]), float(log.time_s[-1])
+        raise MmphaseError(
+            f"--imu-still ends at {still[1]:g} s, after the IMU log ({t0:g}-{t1:g} s)"
+        )
+    return gyro_heading(log, still_s=still, time_offset_s=args.imu_time_offset)
+
+
+def _write_outputs(args: argparse.Namespace, fmt: str, odo, velocities, stamps) -> list:
+    """Write ``--out`` (and ``--table``): both or neither; the paths written."""
+    from mmphase.files import atomic_path
+    from mmphase.odometry.integrate import write_table, write_tum
+
     # with --table, --out is staged as OUT.part (removed on any failure, see
     # mmphase.files) and moved into place only once the table is written too:
     # both outputs or neither (a rosbag2 directory is written in place)
-    from mmphase.files import temp_path
+    with contextlib.ExitStack() as stack:
+        staged = args.out
+        if args.table is not None and fmt != "rosbag2":
+            staged = stack.enter_context(atomic_path(args.out, ".part"))
+        shown = args.out
+        if fmt == "tum":
+            write_tum(odo, staged)
+        elif fmt in ("mcap", "rosbag2"):
+            from mmphase.io.bag import bag_path, write_odometry_result
 
-    staged = args.out if args.table is None or fmt == "rosbag2" else temp_path(args.out, ".part")
-    shown = args.out
-    if fmt == "tum":
-        write_tum(odo, staged)
-    elif fmt in ("mcap", "rosbag2"):
-        from mmphase.io.bag import bag_path, write_odometry_result
+            # the twist is the radar's: only when the poses are the radar frame's
+            radar_frame = args.output_frame != "platform"
+            twist_source = velocities if radar_frame else None
+            write_odometry_result(odo, staged, fmt, twist_source, stamps=stamps)
+            if fmt == "rosbag2":  # NAME.db3 is the bag directory NAME
+                shown = bag_path(args.out, fmt)
+        else:
+            write_table(odo, staged, fmt)
+        written = [shown]
+        if args.table is not None:
+            try:
+                write_table(odo, args.table)
+            except BaseException:
+                if fmt == "rosbag2":  # written in place: remove it, both outputs or neither
+                    import shutil
 
-        # the twist is the radar's: only when the poses are the radar frame's
-        radar_frame = args.output_frame != "platform"
-        twist_source = velocities if radar_frame else None
-        write_odometry_result(odo, staged, fmt, twist_source, stamps=stamps)
-        if fmt == "rosbag2":  # NAME.db3 is the bag directory NAME
-            shown = bag_path(args.out, fmt)
-    else:
-        write_table(odo, staged, fmt)
-    written = [shown]
-    if args.table is not None:
-        try:
-            write_table(odo, args.table)
-        except BaseException:
-            if fmt == "rosbag2":  # written in place: remove it, both outputs or neither
-                import shutil
+                    shutil.rmtree(shown, ignore_errors=True)
+                raise
+            written.append(args.table)
+    return written
 
-                shutil.rmtree(shown, ignore_errors=True)
-            raise
-        written.append(args.table)
-    if staged != args.out:
-        os.replace(staged, args.out)
+
+def _print_summary(args: argparse.Namespace, odo, written: list) -> None:
+    import math
+
     end = odo.position[-1]
     drift = float(odo.position_std_m[-1])
     drift_text = f"{drift:.4f} m (1 sigma)" if math.isfinite(drift) else "unknown (no std columns)"
@@ -258,4 +274,3 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     print(f"wrote {', '.join(str(p) for p in written)}", file=sys.stderr)
-    return 0

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from mmphase.cli.common import (
+    PACKET_HEADERS,
     add_config_argument,
     finite_float,
     host,
@@ -102,6 +103,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--loop", action="store_true", help="repeat the recording to make up --frames"
     )
+    _add_impairment_arguments(parser)
+    _add_control_arguments(parser)
+    parser.set_defaults(run=run)
+
+
+def _add_impairment_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--loss``, ``--reorder``, ``--duplicate``, ``--garbage``, ``--drop``, ``--seed``."""
     imp = parser.add_argument_group("impairments")
     imp.add_argument(
         "--loss",
@@ -139,6 +147,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="never send these sequence numbers",
     )
     imp.add_argument("--seed", type=seed_int, default=0, help="seed of the impairments (default 0)")
+
+
+def _add_control_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--control-port``, ``--ignore-packet-delay``, ``--control-host``."""
     ctl = parser.add_argument_group("control protocol")
     ctl.add_argument(
         "--control-port",
@@ -161,7 +173,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="H",
         help="address of the control port (default 127.0.0.1)",
     )
-    parser.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -178,7 +189,7 @@ def run(args: argparse.Namespace) -> int:
     recording = args.recording
     if recording.is_dir():
         recording = recording / "adc_data.bin"
-    headers = {"auto": "auto", "yes": True, "no": False}[args.packet_headers]
+    headers = PACKET_HEADERS[args.packet_headers]
     capture = open_capture(recording, config, packet_headers=headers)
     for warning in capture.warnings:
         print(f"warning: {warning}", file=sys.stderr)

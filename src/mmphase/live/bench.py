@@ -166,20 +166,17 @@ class BenchSession:
         radar: RadarPortOptions | None = None,
         max_frames: int | None = None,
         check: bool = True,
-        other_inputs: tuple[Path, ...] = (),
         warn: Message = print_warning,
         note: Message = print_note,
     ) -> BenchSession:
-        """Create the recording ``record`` (None: none) and configure the radar (None: not).
-
-        ``other_inputs`` are files the recording must not overwrite besides the config.
+        """Create the recording ``record`` (None: none; checked by the caller with
+        :func:`~mmphase.live.recorder.check_output_dir`) and configure the radar (None: not).
         """
-        from mmphase.live.recorder import Recorder, check_output_dir
+        from mmphase.live.recorder import Recorder
         from mmphase.radar.mismatch import MismatchMonitor
 
         recorder = None
         if record is not None:
-            check_output_dir(record, (config_path, *other_inputs))
             recorder = Recorder(record, config, config_path, max_frames=max_frames, warn=warn)
         try:
             session = (

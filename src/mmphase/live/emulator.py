@@ -25,6 +25,10 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import numpy as np
 
 from mmphase.live.control import (
     Command,
@@ -37,7 +41,7 @@ from mmphase.live.control import (
 )
 from mmphase.radar.packets import HEADER_BYTES, PAYLOAD_BYTES, pack_header
 
-FrameSource = Callable[[int], "bytes | bytearray | memoryview"]
+FrameSource = Callable[[int], "bytes | bytearray | memoryview | np.ndarray"]
 """``frame(i)`` -> the raw bytes of frame i (``frame_bytes`` long; an int16 array works)."""
 
 
@@ -122,6 +126,47 @@ class SendStats:
         }
 
 
+@dataclass(frozen=True)
+class SendOptions:
+    """How a :class:`StreamSender` paces and sends.
+
+    Parameters
+    ----------
+    frame_period_s : float
+        Frame period of the radar, s.
+    active_time_s : float, optional
+        Active chirp time of a frame, s (default: the whole period).
+    rate : float
+        Speed factor of the pacing; ``inf`` or 0 = as fast as possible.
+    mbps : float, optional
+        Cap of the ADC data rate, Mb/s (10^6 bit/s).
+    impairments : Impairments
+        Loss, reordering, duplicates, garbage.
+    payload_bytes : int
+        Payload of a full packet (1456).
+    sndbuf_bytes : int
+        Socket send buffer to ask for.
+    """
+
+    frame_period_s: float = 0.1
+    active_time_s: float | None = None
+    rate: float = 1.0
+    mbps: float | None = None
+    impairments: Impairments | None = None
+    payload_bytes: int = PAYLOAD_BYTES
+    sndbuf_bytes: int = 4 << 20
+
+    def __post_init__(self) -> None:
+        from mmphase.errors import ConfigError
+
+        if not self.frame_period_s > 0:
+            raise ConfigError(f"frame_period_s must be > 0, got {self.frame_period_s}")
+        if self.mbps is not None and not self.mbps > 0:
+            raise ConfigError(f"mbps must be > 0, got {self.mbps}")
+        if self.payload_bytes < 1:
+            raise ConfigError(f"payload_bytes must be >= 1, got {self.payload_bytes}")
+
+
 class StreamSender:
     """Send frames as DCA1000 raw-data datagrams.
 
@@ -135,18 +180,8 @@ class StreamSender:
         Bytes per frame.
     dest : (str, int)
         Where to send (the host's data port).
-    frame_period_s, active_time_s : float
-        Frame period and active chirp time of the radar, s (the pacing).
-    rate : float
-        Speed factor of the pacing; ``inf`` or 0 = as fast as possible.
-    mbps : float, optional
-        Cap of the ADC data rate, Mb/s (10^6 bit/s).
-    impairments : Impairments
-        Loss, reordering, duplicates, garbage.
-    payload_bytes : int
-        Payload of a full packet (1456).
-    sndbuf_bytes : int
-        Socket send buffer to ask for.
+    options : SendOptions
+        Pacing, rate cap, impairments, packet size, socket buffer.
     """
 
     def __init__(
@@ -155,41 +190,33 @@ class StreamSender:
         n_frames: int,
         frame_bytes: int,
         dest: tuple[str, int],
-        *,
-        frame_period_s: float = 0.1,
-        active_time_s: float | None = None,
-        rate: float = 1.0,
-        mbps: float | None = None,
-        impairments: Impairments | None = None,
-        payload_bytes: int = PAYLOAD_BYTES,
-        sndbuf_bytes: int = 4 << 20,
+        options: SendOptions | None = None,
     ) -> None:
+        o = options or SendOptions()
         self.frame = frame
         self.n_frames = int(n_frames)
         self.frame_bytes = int(frame_bytes)
         self.dest = (str(dest[0]), int(dest[1]))
-        self.frame_period_s = float(frame_period_s)
-        active = self.frame_period_s if active_time_s is None else float(active_time_s)
+        self.frame_period_s = float(o.frame_period_s)
+        active = self.frame_period_s if o.active_time_s is None else float(o.active_time_s)
         self.active_time_s = min(max(active, 0.0), self.frame_period_s)
-        self.rate = math.inf if not rate or rate <= 0 else float(rate)
-        self.mbps = mbps
-        self.impairments = impairments or Impairments()
-        self.payload_bytes = int(payload_bytes)
-        self.sndbuf_bytes = sndbuf_bytes
+        self.rate = math.inf if not o.rate or o.rate <= 0 else float(o.rate)
+        self.mbps = o.mbps
+        self.impairments = o.impairments or Impairments()
+        self.payload_bytes = int(o.payload_bytes)
+        self.sndbuf_bytes = o.sndbuf_bytes
         self.stats = SendStats()
 
     @classmethod
     def for_config(cls, frame: FrameSource, n_frames: int, config, dest, **options) -> StreamSender:
-        """A sender paced by a :class:`~mmphase.radar.config.RadarConfig`."""
-        return cls(
-            frame,
-            n_frames,
-            config.frame_bytes,
-            dest,
+        """A sender paced by a :class:`~mmphase.radar.config.RadarConfig`; ``options`` are
+        the other fields of :class:`SendOptions`."""
+        send = SendOptions(
             frame_period_s=config.frame_period_s,
             active_time_s=config.active_frame_time_s,
             **options,
         )
+        return cls(frame, n_frames, config.frame_bytes, dest, send)
 
     # ------------------------------------------------------------------ pacing
     def _byte_time(self, byte: int) -> float:
@@ -283,7 +310,8 @@ class StreamSender:
         for index in range(self.n_frames):
             if stop is not None and stop.is_set():
                 break
-            data = memoryview(self.frame(index)).cast("B")
+            # an ndarray is a buffer (numpy's stubs do not say so before Python 3.12)
+            data = memoryview(self.frame(index)).cast("B")  # type: ignore[arg-type]
             if len(data) != self.frame_bytes:
                 raise ValueError(
                     f"frame {index} has {len(data)} bytes, the config says {self.frame_bytes}"
@@ -487,4 +515,4 @@ class DCA1000Emulator:
         self.close()
 
 
-__all__ = ["DCA1000Emulator", "Impairments", "SendStats", "StreamSender"]
+__all__ = ["DCA1000Emulator", "Impairments", "SendOptions", "SendStats", "StreamSender"]

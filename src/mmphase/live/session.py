@@ -230,13 +230,16 @@ class LiveSession:
             self.view = FoxgloveView(*view_address)
             self._estimate = self.view.attach(self.estimator, self._estimate)
             self.note(f"foxglove view on ws://{self.view.host}:{self.view.port}")
+        if o.record is not None:
+            from mmphase.live.recorder import check_output_dir
+
+            check_output_dir(o.record, (self.config_path,) + (() if o.out is None else (o.out,)))
         self.bench = BenchSession.open(
             self.config,
             self.config_path,
             record=o.record,
             radar=o.radar,
             max_frames=self.max_frames,
-            other_inputs=() if o.out is None else (o.out,),
             warn=self.warn,
             note=self.note,
         )
