@@ -19,6 +19,7 @@ from mmphase.cli.common import (
     single_threaded_blas,
 )
 from mmphase.errors import MmphaseError
+from mmphase.files import atomic_path
 
 DESCRIPTION = """\
 Range-azimuth heatmaps of every frame on a fixed grid (the learned baseline's input):
@@ -128,13 +129,11 @@ def _save_png(path: Path, db, grid, title: str) -> None:
     ax.set_title(title, fontsize=9)
     fig.colorbar(im, ax=ax, label="dB re peak")
     fig.tight_layout()
-    tmp = path.with_name(path.name + ".tmp.png")
     try:
-        fig.savefig(tmp, dpi=90)
-        tmp.replace(path)
+        with atomic_path(path, ".tmp.png") as tmp:
+            fig.savefig(tmp, dpi=90)
     finally:
         plt.close(fig)
-        tmp.unlink(missing_ok=True)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -178,23 +177,20 @@ def run(args: argparse.Namespace) -> int:
 
             it = tqdm(frames, desc="heatmap", unit="frame", file=sys.stderr, disable=None)
         maps = np.stack([range_azimuth_heatmap(capture.frame(i), config, grid) for i in it])
-    from mmphase.files import temp_path
-
     made_dir = not args.out.exists()
     args.out.mkdir(exist_ok=True)
     npz = args.out / "heatmaps.npz"
-    tmp = temp_path(args.out / "heatmaps", ".tmp.npz")  # removed on every exit path
     written: list[Path] = []
     try:
-        np.savez_compressed(
-            tmp,
-            heatmaps_db=maps,
-            range_m=grid.range_m,
-            azimuth_deg=grid.azimuth_deg,
-            frame=np.asarray(frames),
-            time_s=np.asarray(frames) * config.frame_period_s,
-        )
-        tmp.replace(npz)
+        with atomic_path(npz, ".tmp.npz") as tmp:  # removed on every exit path
+            np.savez_compressed(
+                tmp,
+                heatmaps_db=maps,
+                range_m=grid.range_m,
+                azimuth_deg=grid.azimuth_deg,
+                frame=np.asarray(frames),
+                time_s=np.asarray(frames) * config.frame_period_s,
+            )
         n_png = min(args.png, len(frames))
         if n_png:
             picks = np.unique(np.linspace(0, len(frames) - 1, n_png).round().astype(int))
@@ -204,7 +200,6 @@ def run(args: argparse.Namespace) -> int:
                 _save_png(png, maps[k], grid, f"frame {f}, t = {f * config.frame_period_s:.2f} s")
                 written.append(png)
     except BaseException:
-        tmp.unlink(missing_ok=True)
         if made_dir and not any(args.out.iterdir()):
             args.out.rmdir()  # no half-made output directory
         raise

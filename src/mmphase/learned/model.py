@@ -31,6 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mmphase.errors import MmphaseError
+from mmphase.files import atomic_path
 from mmphase.learned.features import aux_size
 
 __all__ = ["MilliEgo", "ModelSpec", "load_model", "save_model"]
@@ -184,9 +185,8 @@ def save_model(path: str | os.PathLike[str], model: MilliEgo, card: dict[str, An
     """
     p = Path(path)
     leaves = jax.tree_util.tree_leaves(eqx.filter(model, eqx.is_array))
-    arrays = {f"p{i:03d}": np.asarray(x) for i, x in enumerate(leaves)}
-    tmp = p.with_name(p.name + ".tmp.npz")
-    try:
+    arrays: dict[str, Any] = {f"p{i:03d}": np.asarray(x) for i, x in enumerate(leaves)}
+    with atomic_path(p, ".tmp.npz") as tmp:
         np.savez(
             tmp,
             __format__=np.array(FORMAT),
@@ -194,9 +194,6 @@ def save_model(path: str | os.PathLike[str], model: MilliEgo, card: dict[str, An
             __card__=np.array(json.dumps(card)),
             **arrays,
         )
-        os.replace(tmp, p)
-    finally:
-        tmp.unlink(missing_ok=True)
     return p
 
 

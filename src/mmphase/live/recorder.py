@@ -43,6 +43,7 @@ from pathlib import Path
 from typing import Any
 
 from mmphase.errors import CaptureError, DataError, StreamError
+from mmphase.files import atomic_path
 from mmphase.live.assembler import AssembledFrame, FrameAssembler
 from mmphase.live.clock import WallClock, utc_iso
 from mmphase.radar.packets import PAYLOAD_BYTES
@@ -306,7 +307,7 @@ class Recorder:
             self._data.write(bytes(fb))
             received, packets, arrival = 0, 0, math.nan
         else:
-            self._data.write(memoryview(frame.data))
+            self._data.write(frame.data.data)
             received, packets = frame.received_bytes, frame.n_packets
             arrival = self.clock.unix(frame.last_packet_time)
         dup, reo = self.tally.take(stream_frame) if self.tally is not None else (0, 0)
@@ -354,13 +355,11 @@ class Recorder:
             "frames_incomplete": self.frames_incomplete,
             "bytes_missing": self.bytes_missing,
         }
-        tmp = self.out / (META_NAME + ".tmp")
-        with open(tmp, "w", encoding="utf-8") as fh:
+        with atomic_path(self.out / META_NAME) as tmp, open(tmp, "w", encoding="utf-8") as fh:
             json.dump(meta, fh, indent=2)
             fh.write("\n")
             fh.flush()
             os.fsync(fh.fileno())
-        os.replace(tmp, self.out / META_NAME)
 
     # ------------------------------------------------------------------ end
     def close(self, status: str = "complete") -> dict[str, Any]:
