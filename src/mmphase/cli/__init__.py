@@ -58,7 +58,7 @@ class OneLineParser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # type: ignore[override]
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
-    def _get_values(self, action, arg_strings):  # type: ignore[override]
+    def _get_values(self, action, arg_strings):
         # Python < 3.12 drops the value of ``--opt=--`` and stores []: give "--" to the
         # option's type instead, which refuses it in one line like any other bad value
         if action.option_strings and action.nargs is None and arg_strings == ["--"]:

@@ -6,6 +6,7 @@ import argparse
 import os
 import sys
 from pathlib import Path
+from typing import Literal
 
 
 def add_config_argument(parser: argparse.ArgumentParser, required: bool = True) -> None:
@@ -273,7 +274,8 @@ def host_port(allow_zero: bool = False, need_port: bool = False):
 
     def convert(text: str) -> str:
         value = text.strip()
-        h, sep, p = value.rpartition(":")
+        h, sep, port_text = value.rpartition(":")
+        p: str | None = port_text
         if not sep:
             if need_port:
                 raise argparse.ArgumentTypeError(f"must be HOST:PORT, got {text!r}")
@@ -438,3 +440,7 @@ def plural(n: int, word: str, many: str | None = None) -> str:
     ('1 whole frame', '3 whole frames')
     """
     return f"{n} {word if n == 1 else (many or word + 's')}"
+
+
+PACKET_HEADERS: dict[str, bool | Literal["auto"]] = {"auto": "auto", "yes": True, "no": False}
+"""``--packet-headers`` (auto, yes, no) -> the ``packet_headers`` of ``open_capture``."""

@@ -123,7 +123,11 @@ def run(args: argparse.Namespace) -> int:
         truth = per_frame_truth(
             result.signal, config, frames=args.frames, time_offset_s=args.time_offset
         )
-        columns = (truth.time_s, truth.velocity_mps, truth.frame)
+        columns: tuple[np.ndarray, np.ndarray, np.ndarray | None] = (
+            truth.time_s,
+            truth.velocity_mps,
+            truth.frame,
+        )
         what = plural(truth.frame.size, "frame")
     else:
         columns = (result.time_s, result.velocity_mps, None)

@@ -6,7 +6,12 @@ import argparse
 import json
 import sys
 
-from mmphase.cli.common import add_config_argument, input_path, load_config_from_args
+from mmphase.cli.common import (
+    PACKET_HEADERS,
+    add_config_argument,
+    input_path,
+    load_config_from_args,
+)
 
 # (key of RadarConfig.summary(), label, scale, unit, format)
 _ROWS = (
@@ -55,7 +60,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _capture_summary(args: argparse.Namespace, config) -> dict:
     from mmphase.radar.capture import open_capture
 
-    mode = {"no": False, "yes": True, "auto": "auto"}[args.packet_headers]
+    mode = PACKET_HEADERS[args.packet_headers]
     source = args.capture[0] if len(args.capture) == 1 else args.capture
     with open_capture(source, config, packet_headers=mode) as capture:
         mismatch = [] if capture.packet_headers else _mismatch(capture, config)

@@ -114,6 +114,7 @@ def run(args: argparse.Namespace) -> int:
         source = str(args.config)
     with RadarCli(args.port, args.baud, timeout_s=args.timeout) as cli:
         if args.radar_action == "configure":
+            assert text is not None and source is not None
             replies = cli.configure(text, source)
             print(f"{args.port}: {len(replies)} commands accepted", file=sys.stderr)
             if args.start:

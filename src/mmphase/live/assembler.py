@@ -39,6 +39,7 @@ from __future__ import annotations
 import struct
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -171,7 +172,7 @@ class _Open:
 
     def __init__(self, frame_bytes: int, now: float) -> None:
         self.array = np.zeros(frame_bytes, dtype=np.uint8)
-        self.view = memoryview(self.array)
+        self.view = self.array.data
         self.received = 0
         self.packets = 0
         self.first = now
@@ -253,7 +254,7 @@ class FrameAssembler:
         self._min_len = HEADER_BYTES + 2
         self._max_len = HEADER_BYTES + self.payload_bytes
         # before the anchor: held datagrams [bytes, seq, offset, time, agreeing count]
-        self._held: list[list] = []
+        self._held: list[list[Any]] = []
 
     # ------------------------------------------------------------------ per packet
     def add(self, datagram: bytes | bytearray | memoryview, n: int, now: float) -> None:
@@ -356,7 +357,7 @@ class FrameAssembler:
             if h[1] == seq and h[2] == offset:
                 self.stats.duplicates += 1
                 return
-        entry = [data, seq, offset, now, 0]
+        entry: list[Any] = [data, seq, offset, now, 0]
         best = None
         for h in held:
             if _agree(h, entry):
@@ -460,6 +461,7 @@ class FrameAssembler:
         fb = self.frame_bytes
         stats = self.stats
         emit = self.emit
+        assert emit is not None  # set in __post_init__
         nan = float("nan")
         for f in range(self._next, last + 1):
             frame = self._open.pop(f, None)

@@ -265,7 +265,7 @@ class LiveStream:
         recorder=None,
     ) -> None:
         o = options or StreamOptions()
-        kwargs = {} if warn is None else {"warn": warn}
+        kwargs: dict[str, Any] = {} if warn is None else {"warn": warn}
         self.config = config
         rcvbuf = o.rcvbuf_bytes or max(2 * config.frame_bytes, 4 << 20)
         self.receiver = UdpReceiver(host, port, rcvbuf_bytes=rcvbuf, **kwargs)
