@@ -8,7 +8,13 @@
 - :mod:`~mmphase.learned.model`, :mod:`~mmphase.learned.train`,
   :mod:`~mmphase.learned.infer`: the network, its training and inference (need the
   ``learned`` extra: JAX, Equinox, Optax; import them lazily, after
-  :func:`require_extra`).
+  :func:`require_extra`);
+- :mod:`~mmphase.learned.options`: the training settings (no JAX);
+- :mod:`~mmphase.learned.card`: the model card (JSON, Markdown, loss figure) and the
+  all-or-none writing of a model;
+- :mod:`~mmphase.learned.campaign`: :func:`~mmphase.learned.campaign.train_campaign`,
+  ``mmphase learned train`` as one call;
+- :mod:`~mmphase.learned.rows`: the ``estimate --method learned`` rows.
 
 :data:`DEFAULT_MODEL` is the pre-trained model shipped in the package.
 """
