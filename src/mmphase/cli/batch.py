@@ -8,13 +8,14 @@ import sys
 from pathlib import Path
 
 from mmphase.cli.common import (
-    _check_host,
+    check_host,
     check_outputs,
     int_range,
     non_negative_int,
     output_path,
     positive_int,
     require,
+    speed_bands,
 )
 from mmphase.cli.motion_args import add_motion_arguments, motion_options
 
@@ -73,14 +74,8 @@ def _address(text: str) -> str:
     if not p.isdigit() or not 1 <= int(p) <= 65535:
         raise argparse.ArgumentTypeError(f"port must be 1..65535, got {text!r}")
     if host.replace(".", "").isdigit():  # a dotted address must be IPv4; a name is
-        _check_host(host, text)  # resolved by Dask when it connects (it may be a cluster's)
+        check_host(host, text)  # resolved by Dask when it connects (it may be a cluster's)
     return f"{scheme}://{host}:{int(p)}"
-
-
-def _edges(text: str) -> tuple[float, float]:
-    from mmphase.cli.evaluate import _edges as edges
-
-    return edges(text)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -140,7 +135,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument(
         "--bands",
-        type=_edges,
+        type=speed_bands,
         default=(0.1, 0.3),
         metavar="LO,HI",
         help="speed-band edges, m/s (default 0.1,0.3)",

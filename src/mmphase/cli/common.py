@@ -227,7 +227,7 @@ def byte_size(min: int = 1, max: int = MAX_BYTES):
     return convert
 
 
-def _check_host(host: str, text: str) -> None:
+def check_host(host: str, text: str) -> None:
     import ipaddress
     import socket
 
@@ -253,7 +253,7 @@ def _check_host(host: str, text: str) -> None:
 
 def host(text: str) -> str:
     """A ``type=`` for a host name or address that resolves (the text is kept)."""
-    _check_host(text.strip(), text)
+    check_host(text.strip(), text)
     return text.strip()
 
 
@@ -284,7 +284,7 @@ def host_port(allow_zero: bool = False, need_port: bool = False):
             h = h[1:-1]
         if p is not None and (not p.isdigit() or not low <= int(p) <= 65535):
             raise argparse.ArgumentTypeError(f"port must be {low}..65535, got {text!r}")
-        _check_host(h, text)
+        check_host(h, text)
         return value
 
     convert.__name__ = "address"
@@ -444,3 +444,21 @@ def plural(n: int, word: str, many: str | None = None) -> str:
 
 PACKET_HEADERS: dict[str, bool | Literal["auto"]] = {"auto": "auto", "yes": True, "no": False}
 """``--packet-headers`` (auto, yes, no) -> the ``packet_headers`` of ``open_capture``."""
+
+
+def speed_bands(text: str) -> tuple[float, float]:
+    """``--bands``: two increasing speeds in m/s, ``LOW,HIGH``."""
+    import math
+
+    try:
+        parts = [float(x) for x in text.split(",")]
+    except ValueError:
+        parts = []
+    if len(parts) != 2 or not all(map(math.isfinite, parts)) or not 0 < parts[0] < parts[1]:
+        raise argparse.ArgumentTypeError(
+            f"expected two increasing speeds in m/s like 0.1,0.3, got {text!r}"
+        )
+    return parts[0], parts[1]
+
+
+speed_bands.__name__ = "speed bands"

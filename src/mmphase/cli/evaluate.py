@@ -14,25 +14,9 @@ from mmphase.cli.common import (
     load_config_from_args,
     output_path,
     require,
+    speed_bands,
 )
 from mmphase.cli.truth import add_align_options, add_truth_options, alignment_line
-
-
-def _edges(text: str) -> tuple[float, float]:
-    import math
-
-    try:
-        parts = [float(x) for x in text.split(",")]
-    except ValueError:
-        parts = []
-    if len(parts) != 2 or not all(map(math.isfinite, parts)) or not 0 < parts[0] < parts[1]:
-        raise argparse.ArgumentTypeError(
-            f"expected two increasing speeds in m/s like 0.1,0.3, got {text!r}"
-        )
-    return parts[0], parts[1]
-
-
-_edges.__name__ = "speed bands"
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -78,7 +62,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument(
         "--bands",
-        type=_edges,
+        type=speed_bands,
         default=(0.1, 0.3),
         metavar="LO,HI",
         help="speed-band edges in m/s (default 0.1,0.3: low < 0.1 <= mid < 0.3 <= high)",
