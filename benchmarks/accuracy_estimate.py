@@ -237,7 +237,7 @@ def run_scene(scene: Scene, methods=METHODS, **options) -> dict[str, dict[str, f
 def run_real_static(method: str = "phase", **options) -> np.ndarray | None:
     """Velocities of the 4 frames of the real static capture (None when absent)."""
     from mmphase.radar.capture import open_capture
-    from mmphase.radar.config import load_config
+    from mmphase.radar.load import load_config
     from mmphase.velocity import estimate_capture
 
     if not (REAL_STATIC / "adc_data.bin").exists():

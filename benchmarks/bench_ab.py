@@ -101,7 +101,7 @@ def main(argv=None) -> int:
     if "forward" not in motions:
         motions.insert(0, "forward")
     from mmphase.radar.capture import open_capture
-    from mmphase.radar.config import load_config
+    from mmphase.radar.load import load_config
     from mmphase.velocity import make_estimator
 
     with tempfile.TemporaryDirectory() as tmp:

@@ -152,7 +152,7 @@ def _batch(camp: Path, root: Path, workers: int, methods: tuple[str, ...]) -> di
 def _estimate_in_process(camp: Path) -> dict:
     """``mmphase estimate --method phase``'s loop over every run, in this process."""
     from mmphase.radar.capture import open_capture
-    from mmphase.radar.config import load_config
+    from mmphase.radar.load import load_config
     from mmphase.velocity import estimate_capture
 
     frames, wall, cpu = 0, 0.0, 0.0

@@ -56,7 +56,7 @@ import numpy as np  # noqa: E402
 
 from mmphase.errors import ConfigError  # noqa: E402
 from mmphase.radar.capture import decode_frame, open_capture  # noqa: E402
-from mmphase.radar.config import load_config  # noqa: E402
+from mmphase.radar.load import load_config  # noqa: E402
 from mmphase.velocity import METHODS, make_estimator  # noqa: E402
 
 WAVEFORMS = ("paper", "demo", "2tx-128", "3tx-64loops")

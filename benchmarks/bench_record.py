@@ -28,7 +28,7 @@ import numpy as np
 from mmphase.live.emulator import StreamSender
 from mmphase.live.loop import LiveStream
 from mmphase.live.recorder import Recorder
-from mmphase.radar.config import load_config
+from mmphase.radar.load import load_config
 from mmphase.radar.mismatch import check_values
 
 

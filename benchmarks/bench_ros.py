@@ -32,7 +32,7 @@ import numpy as np  # noqa: E402
 def _estimate(rec: Path):
     from mmphase.io.foxglove import tap_detection_map
     from mmphase.radar.capture import open_capture
-    from mmphase.radar.config import load_config
+    from mmphase.radar.load import load_config
     from mmphase.velocity import make_estimator
 
     config = load_config(rec / "radar.cfg")

@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from mmphase.live.loop import LiveStream, estimate_live, frame_estimator, warm_up
-from mmphase.radar.config import load_config
+from mmphase.radar.load import load_config
 from mmphase.velocity import make_estimator
 
 

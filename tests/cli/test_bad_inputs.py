@@ -57,7 +57,7 @@ from hypothesis import strategies as st
 
 from mmphase.cli import main
 from mmphase.errors import MmphaseError
-from mmphase.radar.config import load_config
+from mmphase.radar.load import load_config
 
 MAX_SECONDS = 10.0
 MAX_MB = 300.0

@@ -12,9 +12,10 @@ import pytest
 
 from mmphase.cli import main
 from mmphase.radar.capture_writer import write_capture
-from mmphase.radar.config import SPEED_OF_LIGHT_MPS as C
-from mmphase.radar.config import example_config, parse_sdk_cfg
+from mmphase.radar.config import example_config
 from mmphase.radar.config_writers import to_mmwave_json, to_sdk_cfg
+from mmphase.radar.devices import SPEED_OF_LIGHT_MPS as C
+from mmphase.radar.sdk_cfg import parse_sdk_cfg
 
 CFG = to_sdk_cfg(example_config(num_frames=4))
 """The waveform of the real capture (255 loops, 4 frames) as an SDK .cfg text."""

@@ -14,7 +14,7 @@ from mmphase.io.datasets import coloradar
 from mmphase.io.datasets.writers import write_coloradar_run
 from mmphase.io.tables import read_estimates
 from mmphase.radar.capture import open_capture
-from mmphase.radar.config import load_config
+from mmphase.radar.load import load_config
 
 T0 = 1_614_550_000.0  # absolute stamps, like the dataset's ROS times
 

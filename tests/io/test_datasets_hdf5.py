@@ -14,7 +14,7 @@ from mmphase.errors import DataError
 from mmphase.io.datasets.hdf5 import PacketFrames, read_packets
 from mmphase.io.datasets.writers import write_dart_packets
 from mmphase.io.tables import read_estimates
-from mmphase.radar.config import load_config
+from mmphase.radar.load import load_config
 
 T0 = 1_680_000_000.0
 

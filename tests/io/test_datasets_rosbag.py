@@ -14,7 +14,7 @@ from mmphase.io.datasets.rosbag_adc import read_bag
 from mmphase.io.datasets.writers import write_data_cube_bag
 from mmphase.io.tables import read_estimates
 from mmphase.radar.capture import open_capture
-from mmphase.radar.config import load_config
+from mmphase.radar.load import load_config
 
 T0 = 1_700_000_000.5
 

@@ -298,7 +298,7 @@ def test_estimate_wallclock_stamps_from_the_frame_time_log(recording, tmp_path):
     expect = [round((t0 + 0.1 * i + 0.003 * i * i) * 1e9) for i in range(4)]
     assert stamps[:4] == pytest.approx(expect, abs=500)  # float64 seconds: sub-us
     # frames 4, 5 beyond the log: the last logged time plus the config's frame period
-    from mmphase.radar.config import load_config
+    from mmphase.radar.load import load_config
 
     period = load_config(recording / "radar.cfg").frame_period_s
     assert stamps[4] - stamps[3] == pytest.approx(period * 1e9, abs=500)

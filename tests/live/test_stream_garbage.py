@@ -18,7 +18,7 @@ import numpy as np
 from mmphase.live.assembler import FrameAssembler
 from mmphase.live.loop import INCOMPLETE, LiveStream, estimate_live
 from mmphase.radar.capture import open_capture
-from mmphase.radar.config import load_config
+from mmphase.radar.load import load_config
 from mmphase.radar.packets import HEADER_BYTES, PAYLOAD_BYTES, build_datagram, packetize
 
 N_FRAMES = 6

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from child_process import ChildProcess, default_sigint
-from mmphase.radar.config import load_config
+from mmphase.radar.load import load_config
 from mmphase.radar.packets import PAYLOAD_BYTES
 
 N_FRAMES = 8

@@ -21,7 +21,8 @@ from mmphase.radar.capture import (
     open_capture,
 )
 from mmphase.radar.capture_writer import encode_frame, packet_records, write_capture
-from mmphase.radar.config import LaneLayout, RadarConfig, example_config, load_config
+from mmphase.radar.config import LaneLayout, RadarConfig, example_config
+from mmphase.radar.load import load_config
 
 
 def make_config(**changes) -> RadarConfig:

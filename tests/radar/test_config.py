@@ -10,16 +10,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mmphase.errors import ConfigError
-from mmphase.radar.config import (
-    SPEED_OF_LIGHT_MPS,
-    LaneLayout,
-    RadarConfig,
-    load_config,
-    parse_mmwave_json,
-    parse_sdk_cfg,
-    parse_setup_json,
-)
+from mmphase.radar.config import LaneLayout, RadarConfig
 from mmphase.radar.config_writers import to_mmwave_json, to_sdk_cfg
+from mmphase.radar.devices import SPEED_OF_LIGHT_MPS
+from mmphase.radar.load import load_config
+from mmphase.radar.sdk_cfg import parse_sdk_cfg
+from mmphase.radar.studio_json import parse_mmwave_json, parse_setup_json
 
 C = SPEED_OF_LIGHT_MPS
 

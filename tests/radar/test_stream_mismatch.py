@@ -8,7 +8,8 @@ import sys
 import numpy as np
 import pytest
 
-from mmphase.radar.config import LaneLayout, load_config
+from mmphase.radar.config import LaneLayout
+from mmphase.radar.load import load_config
 from mmphase.radar.mismatch import (
     MismatchMonitor,
     check_file_size,

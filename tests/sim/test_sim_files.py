@@ -13,7 +13,7 @@ import pytest
 from mmphase.cli import main
 from mmphase.radar.capture import open_capture
 from mmphase.radar.capture_writer import encode_frame
-from mmphase.radar.config import load_config
+from mmphase.radar.load import load_config
 from mmphase.sim import (
     FILE_NAMES,
     Synthesizer,

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from mmphase.radar.config import SPEED_OF_LIGHT_MPS
+from mmphase.radar.devices import SPEED_OF_LIGHT_MPS
 from mmphase.sim import (
     Ghost,
     Noise,

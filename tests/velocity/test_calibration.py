@@ -9,7 +9,8 @@ import pytest
 
 from memory_capture import MemoryCapture
 from mmphase.errors import ConfigError
-from mmphase.radar.config import example_config, parse_sdk_cfg
+from mmphase.radar.config import example_config
+from mmphase.radar.sdk_cfg import parse_sdk_cfg
 from mmphase.velocity.calibration import (
     CalibrationObservations,
     calibrate_capture,

@@ -14,7 +14,9 @@ import numpy as np
 import pytest
 
 from mmphase.errors import CaptureError, ConfigError
-from mmphase.radar.config import SPEED_OF_LIGHT_MPS, example_config, parse_sdk_cfg
+from mmphase.radar.config import example_config
+from mmphase.radar.devices import SPEED_OF_LIGHT_MPS
+from mmphase.radar.sdk_cfg import parse_sdk_cfg
 from mmphase.velocity import (
     FrameEstimate,
     estimate_capture,

@@ -82,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
     single_threaded_blas()
     from mmphase.errors import CaptureError
     from mmphase.radar.capture import open_capture
-    from mmphase.radar.config import load_config
+    from mmphase.radar.load import load_config
     from mmphase.velocity.calibration import (
         calibrate_capture,
         read_truth_velocity,

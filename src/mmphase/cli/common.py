@@ -80,7 +80,7 @@ def resolve_recording(args: argparse.Namespace) -> tuple[list[Path], Path]:
 
 def load_config_from_args(args: argparse.Namespace):  # -> RadarConfig
     """The RadarConfig that ``--config`` and ``--layout`` name."""
-    from mmphase.radar.config import load_config
+    from mmphase.radar.load import load_config
 
     return load_config(args.config, layout=args.layout)
 

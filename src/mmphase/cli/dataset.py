@@ -104,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
         out = convert_bag(args.bag, args.out, args.topic)
     elif args.dataset == "hdf5":
         from mmphase.io.datasets.hdf5 import convert_packets
-        from mmphase.radar.config import load_config
+        from mmphase.radar.load import load_config
 
         out = convert_packets(args.packets, args.out, load_config(args.config))
     else:  # pragma: no cover - argparse restricts the choices

@@ -346,7 +346,7 @@ def run(args: argparse.Namespace) -> int:
     )
     from mmphase.live.clock import ARRIVAL_COLUMNS
     from mmphase.radar.capture import open_capture
-    from mmphase.radar.config import load_config
+    from mmphase.radar.load import load_config
     from mmphase.velocity import estimate_capture
 
     paths, config_path = resolve_recording(args)

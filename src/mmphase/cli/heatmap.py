@@ -154,7 +154,7 @@ def run(args: argparse.Namespace) -> int:
     from mmphase.errors import CaptureError
     from mmphase.learned.heatmap import HeatmapGrid, range_azimuth_heatmap
     from mmphase.radar.capture import open_capture
-    from mmphase.radar.config import load_config
+    from mmphase.radar.load import load_config
 
     grid = HeatmapGrid(
         n_range=args.n_range,

@@ -146,7 +146,7 @@ def run_inputs(
 def load_run(run_dir: Path, spec, *, use_imu: bool = True) -> RunData:
     """A run directory as :class:`RunData` for a model of ``spec`` (a ModelSpec)."""
     from mmphase.radar.capture import open_capture
-    from mmphase.radar.config import load_config
+    from mmphase.radar.load import load_config
     from mmphase.velocity.imu import read_imu_csv
 
     config = load_config(run_dir / "radar.cfg")

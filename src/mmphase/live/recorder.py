@@ -165,12 +165,12 @@ def check_output_dir(out: Path, inputs: tuple[Path, ...] = ()) -> None:
 
 def _config_copies(config_path: Path) -> list[tuple[Path, str]]:
     """(source, name in the recording) of the configuration files to copy."""
-    from mmphase.radar.config import _read_json, parse_setup_json
+    from mmphase.radar.studio_json import parse_setup_json, read_json
 
     text = config_path.read_bytes().decode("utf-8-sig", errors="replace").lstrip()
     if not text.startswith("{"):
         return [(config_path, "radar.cfg")]
-    obj = _read_json(config_path)
+    obj = read_json(config_path)
     if isinstance(obj, dict) and "configUsed" in obj:
         return [(parse_setup_json(obj, config_path).config_path, "radar.mmwave.json")]
     return [(config_path, "radar.mmwave.json")]

@@ -306,7 +306,7 @@ def read_sdk_cfg(path: str | Path, layout: str | None = None) -> tuple[str, Any]
         The file is missing, malformed, or not an SDK ``.cfg`` (a Studio JSON cannot be
         sent to the demo firmware).
     """
-    from mmphase.radar.config import load_config
+    from mmphase.radar.load import load_config
 
     p = Path(path)
     config = load_config(p, layout=layout)  # every check before anything is sent

@@ -619,7 +619,7 @@ def _open(spec: RunSpec, config: Any):
 
 
 def _load_config(spec: RunSpec):
-    from mmphase.radar.config import load_config
+    from mmphase.radar.load import load_config
 
     return load_config(spec.config, layout=spec.settings.get("layout"))
 

@@ -1,26 +1,14 @@
-"""Radar configuration: one frozen dataclass, its derived quantities, and the parsers.
+"""Radar configuration: one frozen dataclass and its derived quantities.
 
 A :class:`RadarConfig` holds what is needed to decode a raw capture and to turn phase
 into velocity: the chirp profile, the chirp-to-TX mapping of one loop, the frame, and the
-LVDS layout. Everything is in SI units (Hz, s, Hz/s); the parsers convert from the units
-of the files (GHz, us, MHz/us, ksps, ms).
-
-Three file kinds are read, told apart by their content (not only their name):
-
-- a mmWave SDK CLI ``.cfg`` (``channelCfg``, ``adcCfg``, ``profileCfg``, ...);
-- a mmWave Studio ``*.mmwave.json`` (``mmWaveDevices[0].rfConfig``);
-- a mmWave Studio ``*.setup.json`` (``configUsed`` points at the mmwave.json).
+LVDS layout. Everything is in SI units (Hz, s, Hz/s); the parsers of the file formats
+(:mod:`mmphase.radar.sdk_cfg`, :mod:`mmphase.radar.studio_json`, read through
+:func:`mmphase.radar.load.load_config`) convert from the units of the files.
 
 Examples
 --------
->>> cfg = parse_sdk_cfg('''
-... channelCfg 15 5 0
-... adcCfg 2 1
-... profileCfg 0 77 10 6 50 0 0 21.002 1 128 4000 0 0 30
-... chirpCfg 0 0 0 0 0 0 0 1
-... chirpCfg 1 1 0 0 0 0 0 4
-... frameCfg 0 1 255 4 100 1 0
-... ''')
+>>> cfg = example_config()
 >>> cfg.tx_order, cfg.n_rx, cfg.frame_bytes
 ((0, 2), 4, 1044480)
 >>> round(cfg.chirp_repeat_s * 1e6, 3)
@@ -31,48 +19,25 @@ from __future__ import annotations
 
 import dataclasses
 import enum
-import json
 import math
-import os
-import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from pathlib import Path, PurePosixPath, PureWindowsPath
 from typing import Any
 
 import numpy as np
 
 from mmphase.errors import ConfigError
-
-SPEED_OF_LIGHT_MPS = 299_792_458.0
-"""Speed of light in vacuum, m/s."""
+from mmphase.radar.devices import (
+    AWR1843_LIMITS,
+    AWR1843BOOST_RX_POSITIONS,
+    AWR1843BOOST_TX_POSITIONS,
+    MAX_RX,
+    MAX_TX,
+    SPEED_OF_LIGHT_MPS,
+)
 
 WALKING_SPEED_MPS = 1.4
 """Typical walking speed, m/s; below it a max unambiguous velocity is worth a warning."""
-
-# Positions of the AWR1843BOOST antennas in units of half a wavelength:
-# (azimuth x, elevation z). TX1 is raised by lambda/2 and shifted by lambda.
-AWR1843BOOST_TX_POSITIONS = ((0.0, 0.0), (2.0, 1.0), (4.0, 0.0))
-AWR1843BOOST_RX_POSITIONS = ((0.0, 0.0), (1.0, 0.0), (2.0, 0.0), (3.0, 0.0))
-
-MAX_TX = 3
-MAX_RX = 4
-
-AWR1843_LIMITS: dict[str, Any] = {
-    "start_freq_hz": (76e9, 81e9),  # the RF band
-    "slope_hz_per_s": 100e12,  # 100 MHz/us
-    "num_samples": 1024,  # ADC samples per chirp (the ADC buffer)
-    "sample_rate_hz_complex": 12.5e6,  # complex 1x sampling, 12.5 Msps
-    "sample_rate_hz_real": 25e6,  # real sampling, 25 Msps
-    "chirp_index": 511,  # chirpCfg indices 0..511
-    "loops_per_frame": 255,  # frameCfg numLoops 1..255
-    "num_frames": 65535,  # frameCfg numFrames 0..65535 (0 = endless)
-    "frame_period_s": (1 << 28) * 5e-9,  # 28-bit count of 5 ns: 1342.177 ms
-    "ramp_end_time_s": 500e-6,
-    "idle_time_s": 5.24e-3,
-}
-"""What the AWR1843 accepts (mmwavelink ranges); see :meth:`RadarConfig.check_device_limits`."""
-ADC_BITS_BY_CODE = {0: 12, 1: 14, 2: 16}
 
 
 class LaneLayout(enum.Enum):
@@ -408,10 +373,10 @@ class RadarConfig:
 
     # ------------------------------------------------------------------ checks
     def check_device_limits(self) -> None:
-        """Refuse settings the AWR1843 cannot run (:data:`AWR1843_LIMITS`).
+        """Refuse settings the AWR1843 cannot run (:data:`~mmphase.radar.devices.AWR1843_LIMITS`).
 
-        Called by the file parsers (:func:`load_config`), so that a config asking for
-        1e12 samples or 1e9 loops is refused before anything is allocated.
+        Called by the file parsers (:func:`~mmphase.radar.load.load_config`), so that a config
+        asking for 1e12 samples or 1e9 loops is refused before anything is allocated.
 
         Raises
         ------
@@ -573,255 +538,28 @@ def example_config(**changes: Any) -> RadarConfig:
     return RadarConfig(**fields)
 
 
-# ====================================================================== SDK .cfg
-_TOKEN = re.compile(r""""([^"]*)"|'([^']*)'|(\S+)""")
-
-
-def _sdk_number(token: str, line_no: int, command: str, source: str) -> float:
-    try:
-        value = float(int(token, 0)) if token.lower().startswith(("0x", "0b")) else float(token)
-    except (ValueError, OverflowError):
-        value = math.nan
-    if not math.isfinite(value):
-        raise ConfigError(f"{source}:{line_no}: {command}: {token!r} is not a number")
-    return value
-
-
-def parse_sdk_cfg(
-    text: str, source: str = "<string>", layout: str | LaneLayout = LaneLayout.TWO_LANE
+def build_config(
+    source: str, line_no: int | None, lines: Mapping[str, int] | None = None, **fields: Any
 ) -> RadarConfig:
-    """Parse the text of a mmWave SDK CLI configuration (``.cfg``).
+    """A RadarConfig within the AWR1843's limits, for the file parsers.
 
     Parameters
     ----------
-    text : str
-        File content; one command a line, ``%`` starts a comment.
     source : str
-        Name for messages (the path).
-    layout : str or LaneLayout
-        LVDS layout; the SDK file does not say, the default is the xWR18xx 2-lane one.
-
-    Returns
-    -------
-    RadarConfig
+        The file, for messages.
+    line_no : int or None
+        Line cited by an error when ``lines`` does not name the failing field.
+    lines : mapping of str to int, optional
+        Line of the setting of each field name.
+    **fields
+        The :class:`RadarConfig` fields.
 
     Raises
     ------
     ConfigError
-        On a malformed number (with its line), a missing command, or a frame that refers to
-        undefined chirps.
+        As :class:`RadarConfig` and :meth:`RadarConfig.check_device_limits`, citing the
+        line (``source:line: ...``).
     """
-    # command -> list of (line number, numbers)
-    want = {
-        "channelCfg": 3,
-        "adcCfg": 2,
-        "adcbufCfg": 5,
-        "profileCfg": 14,
-        "chirpCfg": 8,
-        "frameCfg": 7,
-        "lvdsStreamCfg": 4,
-        "compRangeBiasAndRxChanPhase": 1 + 2 * MAX_RX,
-    }
-    found: dict[str, list[tuple[int, list[float]]]] = {k: [] for k in want}
-    for line_no, raw_line in enumerate(text.splitlines(), start=1):
-        line = raw_line.split("%", 1)[0].strip()
-        if not line:
-            continue
-        tokens = line.split()
-        command = tokens[0]
-        if command not in want:
-            continue
-        if '"' in line or "'" in line:
-            tokens = [a or b or c for a, b, c in _TOKEN.findall(line)]  # linear, not shlex
-        args = tokens[1:]
-        if len(args) < want[command]:
-            raise ConfigError(
-                f"{source}:{line_no}: {command} needs {want[command]} values, got {len(args)}"
-            )
-        numbers = [_sdk_number(tok, line_no, command, source) for tok in args]
-        found[command].append((line_no, numbers))
-
-    for required in ("channelCfg", "profileCfg", "chirpCfg", "frameCfg"):
-        if not found[required]:
-            raise ConfigError(f"{source}: no {required} command")
-    notes = [
-        f"{source}: no {command}; assuming {default}"
-        for command, default in (
-            ("adcCfg", "16-bit complex samples (adcCfg 2 1)"),
-            ("adcbufCfg", "complex, I first (adcbufCfg -1 0 0 1 1)"),
-            ("lvdsStreamCfg", "headerless raw ADC data (lvdsStreamCfg -1 0 1 0)"),
-        )
-        if not found[command]
-    ]
-    profile_lines: dict[int, int] = {}
-    for line_no, vals in found["profileCfg"]:
-        pid = int(vals[0])
-        if pid in profile_lines:
-            raise ConfigError(
-                f"{source}:{line_no}: profileCfg {pid} is defined again (first on line "
-                f"{profile_lines[pid]}); remove one"
-            )
-        profile_lines[pid] = line_no
-    chirp_max = AWR1843_LIMITS["chirp_index"]
-    chirp_ranges: list[tuple[int, int, int]] = []
-    for line_no, vals in found["chirpCfg"]:
-        c0, c1 = int(vals[0]), int(vals[1])
-        if not 0 <= c0 <= c1 <= chirp_max:
-            raise ConfigError(
-                f"{source}:{line_no}: chirpCfg chirps {c0}..{c1}: need 0 <= start <= end "
-                f"<= {chirp_max} (AWR1843 limit)"
-            )
-        for other_line, o0, o1 in chirp_ranges:
-            if c0 <= o1 and o0 <= c1:
-                raise ConfigError(
-                    f"{source}:{line_no}: chirpCfg {c0}..{c1} overlaps chirpCfg {o0}..{o1} "
-                    f"on line {other_line}; define each chirp once"
-                )
-        chirp_ranges.append((line_no, c0, c1))
-
-    def last(command: str) -> tuple[int, list[float]] | None:
-        return found[command][-1] if found[command] else None
-
-    _, chan = last("channelCfg")  # type: ignore[misc]
-    rx_mask = int(chan[0])
-    comp_fields = _channel_comp(last("compRangeBiasAndRxChanPhase"), source)
-    channel_tx_mask = int(chan[1])
-
-    adc_bits, is_complex = 16, True
-    if (adc := last("adcCfg")) is not None:
-        line_no, vals = adc
-        code, fmt = int(vals[0]), int(vals[1])
-        if code not in ADC_BITS_BY_CODE:
-            raise ConfigError(f"{source}:{line_no}: adcCfg bits code {code} is not 0, 1 or 2")
-        if fmt not in (0, 1, 2):
-            raise ConfigError(f"{source}:{line_no}: adcCfg output format {fmt} is not 0, 1 or 2")
-        adc_bits, is_complex = ADC_BITS_BY_CODE[code], fmt != 0
-
-    iq_swap = False
-    if (buf := last("adcbufCfg")) is not None:
-        line_no, vals = buf
-        buf_complex = int(vals[1]) == 0
-        if adc is not None and buf_complex != is_complex:
-            raise ConfigError(
-                f"{source}:{line_no}: adcbufCfg says {'complex' if buf_complex else 'real'} "
-                f"but adcCfg says {'complex' if is_complex else 'real'}"
-            )
-        is_complex = buf_complex
-        iq_swap = int(vals[2]) == 1
-
-    if (lvds := last("lvdsStreamCfg")) is not None:
-        line_no, vals = lvds
-        if int(vals[1]) != 0:
-            raise ConfigError(
-                f"{source}:{line_no}: lvdsStreamCfg enables the HSI header; only headerless "
-                "raw ADC captures (lvdsStreamCfg -1 0 1 0) are supported"
-            )
-
-    frame_line, frame = last("frameCfg")  # type: ignore[misc]
-    chirp_start, chirp_end = int(frame[0]), int(frame[1])
-    if chirp_end < chirp_start:
-        raise ConfigError(
-            f"{source}:{frame_line}: frameCfg chirp end {chirp_end} < chirp start {chirp_start}"
-        )
-    if not 0 <= chirp_start <= chirp_end <= chirp_max:
-        raise ConfigError(
-            f"{source}:{frame_line}: frameCfg chirps {chirp_start}..{chirp_end}: at most "
-            f"{chirp_max} (AWR1843 limit)"
-        )
-    chirp_masks: list[int] = []
-    profile_ids: set[int] = set()
-    for index in range(chirp_start, chirp_end + 1):
-        match = None
-        for line_no, vals in found["chirpCfg"]:
-            if int(vals[0]) <= index <= int(vals[1]):
-                match = (line_no, vals)
-        if match is None:
-            raise ConfigError(
-                f"{source}:{frame_line}: frameCfg uses chirp {index} but no chirpCfg defines it"
-            )
-        line_no, vals = match
-        profile_ids.add(int(vals[2]))
-        if any(vals[3:7]):
-            raise ConfigError(
-                f"{source}:{line_no}: chirpCfg with frequency/slope/time variations is not "
-                "supported"
-            )
-        mask = int(vals[7])
-        if mask & ~channel_tx_mask:
-            raise ConfigError(
-                f"{source}:{line_no}: chirp {index} TX mask {mask:#x} uses a TX not enabled "
-                f"by channelCfg ({channel_tx_mask:#x})"
-            )
-        chirp_masks.append(mask)
-    if len(profile_ids) != 1:
-        raise ConfigError(f"{source}: the frame mixes chirp profiles {sorted(profile_ids)}")
-    profile_id = profile_ids.pop()
-    profiles = [(ln, v) for ln, v in found["profileCfg"] if int(v[0]) == profile_id]
-    if not profiles:
-        raise ConfigError(f"{source}: no profileCfg with id {profile_id}")
-    prof_line, prof = profiles[-1]
-    chan_line = found["channelCfg"][-1][0]
-    frame_fields = ("loops_per_frame", "num_frames", "frame_period_s", "chirp_tx_masks")
-    lines = {name: frame_line for name in frame_fields}
-    lines["rx_mask"] = chan_line
-    if adc is not None:
-        lines["adc_bits"] = adc[0]
-    return _build(
-        source,
-        prof_line,
-        lines=lines,
-        notes=tuple(notes),
-        start_freq_hz=prof[1] * 1e9,
-        idle_time_s=prof[2] * 1e-6,
-        adc_start_time_s=prof[3] * 1e-6,
-        ramp_end_time_s=prof[4] * 1e-6,
-        slope_hz_per_s=prof[7] * 1e12,
-        num_samples=_as_int(prof[9], source, prof_line, "numAdcSamples"),
-        sample_rate_hz=prof[10] * 1e3,
-        rx_gain_db=prof[13],
-        rx_mask=rx_mask,
-        chirp_tx_masks=tuple(chirp_masks),
-        loops_per_frame=_as_int(frame[2], source, frame_line, "numLoops"),
-        num_frames=_as_int(frame[3], source, frame_line, "numFrames"),
-        frame_period_s=frame[4] * 1e-3,
-        adc_bits=adc_bits,
-        is_complex=is_complex,
-        iq_swap=iq_swap,
-        layout=LaneLayout.parse(layout),
-        **comp_fields,
-    )
-
-
-def _channel_comp(entry: tuple[int, list[float]] | None, source: str) -> dict[str, Any]:
-    """``rx_channel_comp`` and ``range_bias_m`` of a ``compRangeBiasAndRxChanPhase`` line
-    (``rangeBias`` then real, imaginary pairs for ``x[tx][rx]``), {} when absent."""
-    if entry is None:
-        return {}
-    line_no, values = entry
-    pairs = values[1:]
-    if len(pairs) % (2 * MAX_RX) or not all(math.isfinite(v) for v in values):
-        raise ConfigError(
-            f"{source}:{line_no}: compRangeBiasAndRxChanPhase needs the range bias and "
-            f"finite real/imaginary pairs for {MAX_RX} RX per TX, got {len(values)} values"
-        )
-    comp = tuple(complex(re, im) for re, im in zip(pairs[0::2], pairs[1::2], strict=True))
-    if any(c == 0 for c in comp):
-        raise ConfigError(f"{source}:{line_no}: compRangeBiasAndRxChanPhase has a zero factor")
-    return {"rx_channel_comp": comp, "range_bias_m": float(values[0])}
-
-
-def _as_int(value: float, source: str, line_no: int | None, name: str) -> int:
-    if value != int(value):
-        where = f"{source}:{line_no}" if line_no is not None else source
-        raise ConfigError(f"{where}: {name} must be an integer, got {value}")
-    return int(value)
-
-
-def _build(
-    source: str, line_no: int | None, lines: Mapping[str, int] | None = None, **fields: Any
-) -> RadarConfig:
-    """A RadarConfig within the AWR1843's limits; errors cite the line of the setting
-    (``lines`` maps field names to line numbers, ``line_no`` is the default)."""
     try:
         config = RadarConfig(source=source, **fields)
         config.check_device_limits()
@@ -832,344 +570,3 @@ def _build(
         if line is not None and message.startswith(f"{source}: "):
             message = f"{source}:{line}: " + message[len(source) + 2 :]
         raise ConfigError(message) from None
-
-
-# ====================================================================== Studio JSON
-def _json_int(value: Any, where: str) -> int:
-    if isinstance(value, bool):
-        return int(value)
-    if isinstance(value, int):
-        return value
-    if isinstance(value, float) and value.is_integer():
-        return int(value)
-    if isinstance(value, str):
-        try:
-            return int(value.strip(), 0)
-        except ValueError:
-            pass
-    raise ConfigError(f"{where}: {value!r} is not an integer or hex string")
-
-
-def _json_float(value: Any, where: str) -> float:
-    if isinstance(value, bool):
-        raise ConfigError(f"{where}: {value!r} is not a number")
-    if isinstance(value, int | float):
-        return float(value)
-    if isinstance(value, str):
-        try:
-            return float(int(value, 0)) if value.strip().lower().startswith("0x") else float(value)
-        except ValueError:
-            pass
-    raise ConfigError(f"{where}: {value!r} is not a number")
-
-
-def _get(obj: Any, path: str, source: str) -> Any:
-    node = obj
-    walked = []
-    for key in path.split("."):
-        walked.append(key)
-        if isinstance(node, list):
-            try:
-                node = node[int(key)]
-            except (ValueError, IndexError):
-                raise ConfigError(f"{source}: missing {'.'.join(walked)}") from None
-        elif isinstance(node, Mapping) and key in node:
-            node = node[key]
-        else:
-            raise ConfigError(f"{source}: missing {'.'.join(walked)}")
-    return node
-
-
-def parse_mmwave_json(obj: Mapping[str, Any], source: str = "<json>") -> RadarConfig:
-    """Parse a mmWave Studio ``*.mmwave.json`` document (already loaded).
-
-    Masks and codes may be hex strings (``"0x7"``) or integers. The LVDS layout comes
-    from the number of enabled lanes (2 -> 2-lane, 4 -> 4-lane) and ``chInterleave``.
-    """
-    device = _get(obj, "mmWaveDevices.0", source)
-    rf = _get(device, "rfConfig", source)
-    g = lambda path: _get(rf, path, source)  # noqa: E731
-    rx_mask = _json_int(g("rlChanCfg_t.rxChannelEn"), f"{source}: rxChannelEn")
-    tx_mask = _json_int(g("rlChanCfg_t.txChannelEn"), f"{source}: txChannelEn")
-    bits_code = _json_int(g("rlAdcOutCfg_t.fmt.b2AdcBits"), f"{source}: b2AdcBits")
-    out_fmt = _json_int(g("rlAdcOutCfg_t.fmt.b2AdcOutFmt"), f"{source}: b2AdcOutFmt")
-    if bits_code not in ADC_BITS_BY_CODE:
-        raise ConfigError(f"{source}: b2AdcBits {bits_code} is not 0, 1 or 2")
-    if out_fmt not in (0, 1, 2):
-        raise ConfigError(f"{source}: b2AdcOutFmt {out_fmt} is not 0, 1 or 2")
-
-    frame = g("rlFrameCfg_t")
-    fi = lambda key: _json_int(_get(frame, key, source), f"{source}: rlFrameCfg_t.{key}")  # noqa: E731
-    chirp_start, chirp_end = fi("chirpStartIdx"), fi("chirpEndIdx")
-    if chirp_end < chirp_start:
-        raise ConfigError(f"{source}: rlFrameCfg_t chirpEndIdx < chirpStartIdx")
-    if not 0 <= chirp_start <= chirp_end <= AWR1843_LIMITS["chirp_index"]:
-        raise ConfigError(
-            f"{source}: rlFrameCfg_t chirps {chirp_start}..{chirp_end}: at most "
-            f"{AWR1843_LIMITS['chirp_index']} (AWR1843 limit)"
-        )
-    chirps = []
-    for k, entry in enumerate(g("rlChirps")):
-        c = _get(entry, "rlChirpCfg_t", source)
-        ci = lambda key, c=c, k=k: _json_int(  # noqa: E731
-            _get(c, key, source), f"{source}: rlChirps[{k}].{key}"
-        )
-        chirps.append((ci("chirpStartIdx"), ci("chirpEndIdx"), ci("profileId"), ci("txEnable")))
-    masks, profile_ids = [], set()
-    for index in range(chirp_start, chirp_end + 1):
-        match = [c for c in chirps if c[0] <= index <= c[1]]
-        if not match:
-            raise ConfigError(
-                f"{source}: the frame uses chirp {index} but no rlChirps entry has it"
-            )
-        _, _, pid, mask = match[-1]
-        if mask & ~tx_mask:
-            raise ConfigError(
-                f"{source}: chirp {index} TX mask {mask:#x} uses a TX not in txChannelEn "
-                f"({tx_mask:#x})"
-            )
-        masks.append(mask)
-        profile_ids.add(pid)
-    if len(profile_ids) != 1:
-        raise ConfigError(f"{source}: the frame mixes chirp profiles {sorted(profile_ids)}")
-    pid = profile_ids.pop()
-    profile = None
-    for entry in g("rlProfiles"):
-        p = _get(entry, "rlProfileCfg_t", source)
-        if _json_int(_get(p, "profileId", source), f"{source}: profileId") == pid:
-            profile = p
-    if profile is None:
-        raise ConfigError(f"{source}: no rlProfiles entry with profileId {pid}")
-    pf = lambda key: _json_float(  # noqa: E731
-        _get(profile, key, source), f"{source}: rlProfileCfg_t.{key}"
-    )
-
-    iq_swap, layout = False, LaneLayout.TWO_LANE
-    capture = device.get("rawDataCaptureConfig") if isinstance(device, Mapping) else None
-    if isinstance(capture, Mapping):
-        fmt = capture.get("rlDevDataFmtCfg_t", {})
-        if "iqSwapSel" in fmt:
-            iq_swap = _json_int(fmt["iqSwapSel"], f"{source}: iqSwapSel") == 1
-        lanes = capture.get("rlDevLaneEnable_t", {})
-        if "laneEn" in lanes:
-            n_lanes = bin(_json_int(lanes["laneEn"], f"{source}: laneEn")).count("1")
-            if n_lanes == 4:
-                layout = LaneLayout.FOUR_LANE
-            elif n_lanes not in (1, 2):
-                raise ConfigError(f"{source}: laneEn enables {n_lanes} lanes; expected 2 or 4")
-    return _build(
-        source,
-        None,
-        start_freq_hz=pf("startFreqConst_GHz") * 1e9,
-        idle_time_s=pf("idleTimeConst_usec") * 1e-6,
-        adc_start_time_s=pf("adcStartTimeConst_usec") * 1e-6,
-        ramp_end_time_s=pf("rampEndTime_usec") * 1e-6,
-        slope_hz_per_s=pf("freqSlopeConst_MHz_usec") * 1e12,
-        num_samples=_json_int(_get(profile, "numAdcSamples", source), f"{source}: numAdcSamples"),
-        sample_rate_hz=pf("digOutSampleRate") * 1e3,
-        rx_gain_db=pf("rxGain_dB") if "rxGain_dB" in profile else 30.0,
-        rx_mask=rx_mask,
-        chirp_tx_masks=tuple(masks),
-        loops_per_frame=fi("numLoops"),
-        num_frames=fi("numFrames"),
-        frame_period_s=_json_float(
-            _get(frame, "framePeriodicity_msec", source), f"{source}: framePeriodicity_msec"
-        )
-        * 1e-3,
-        adc_bits=ADC_BITS_BY_CODE[bits_code],
-        is_complex=out_fmt != 0,
-        iq_swap=iq_swap,
-        layout=layout,
-    )
-
-
-@dataclass(frozen=True)
-class StudioSetup:
-    """What a mmWave Studio ``*.setup.json`` says: the config and the captured files."""
-
-    config: RadarConfig
-    config_path: Path
-    raw_files: tuple[Path, ...]
-    processed_files: tuple[Path, ...]
-    device: str
-
-
-def _resolve_beside(recorded: str, anchor: Path) -> Path:
-    """A path from a (possibly Windows) file, or its name beside ``anchor`` if absent."""
-    direct = Path(recorded)
-    if not direct.is_absolute():
-        direct = anchor / direct
-    if direct.exists():
-        return direct
-    name = (PureWindowsPath(recorded) if "\\" in recorded else PurePosixPath(recorded)).name
-    return anchor / name
-
-
-def parse_setup_json(obj: Mapping[str, Any], path: str | os.PathLike[str]) -> StudioSetup:
-    """Parse a mmWave Studio ``*.setup.json``: follow ``configUsed`` and list captures.
-
-    The absolute ``configUsed`` path is tried first; when it does not exist (the file
-    came from another machine) the file of the same name beside the setup file is used.
-    """
-    setup_path = Path(path)
-    source = str(setup_path)
-    used = obj.get("configUsed")
-    if not isinstance(used, str) or not used:
-        raise ConfigError(f"{source}: no configUsed path")
-    config_path = _resolve_beside(used, setup_path.parent)
-    if not config_path.exists():
-        raise ConfigError(
-            f"{source}: configUsed {used!r} not found, nor {config_path.name} beside the setup file"
-        )
-    mmwave = _read_json(config_path)
-    config = parse_mmwave_json(mmwave, source=str(config_path))
-    device = str(obj.get("mmWaveDevice", ""))
-    if device:
-        try:
-            layout = LaneLayout.parse(device)
-        except ConfigError:
-            layout = config.layout
-        if layout is not config.layout and layout is LaneLayout.FOUR_LANE:
-            config = config.replace(layout=layout)
-    raw, processed = [], []
-    captured = obj.get("capturedFiles") or {}
-    base = str(captured.get("fileBasePath", "") or "")
-    base_dir = _resolve_beside(base, setup_path.parent) if base else setup_path.parent
-    if not base_dir.is_dir():
-        base_dir = setup_path.parent
-    for entry in captured.get("files", []) or []:
-        for key, bucket in (("rawFileName", raw), ("processedFileName", processed)):
-            name = entry.get(key)
-            if name:
-                bucket.append(_resolve_beside(str(name), base_dir))
-    return StudioSetup(config, config_path, tuple(raw), tuple(processed), device)
-
-
-def _read_json(path: Path) -> Any:
-    try:
-        return _loads(path.read_text(encoding="utf-8-sig"), path)
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read: {exc.strerror}") from None
-    except UnicodeDecodeError:
-        raise ConfigError(f"{path}: not UTF-8 text") from None
-
-
-MAX_JSON_DEPTH = 64
-"""Deepest nesting of a configuration JSON accepted (Studio files nest about 8 deep)."""
-
-
-def _loads(text: str, path: Path | str) -> Any:
-    """``json.loads`` that refuses absurd nesting up front (no RecursionError)."""
-    depth = deepest = 0
-    in_string = escape = False
-    if text.count("[") + text.count("{") > MAX_JSON_DEPTH:
-        for ch in text:  # linear scan, brackets inside strings do not count
-            if in_string:
-                if escape:
-                    escape = False
-                elif ch == "\\":
-                    escape = True
-                elif ch == '"':
-                    in_string = False
-            elif ch == '"':
-                in_string = True
-            elif ch in "[{":
-                depth += 1
-                if depth > deepest:
-                    deepest = depth
-                    if deepest > MAX_JSON_DEPTH:
-                        raise ConfigError(
-                            f"{path}: JSON nested more than {MAX_JSON_DEPTH} levels deep"
-                        )
-            elif ch in "]}":
-                depth -= 1
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ConfigError(f"{path}:{exc.lineno}: malformed JSON: {exc.msg}") from None
-    except RecursionError:
-        raise ConfigError(f"{path}: JSON nested too deeply") from None
-
-
-def _looks_like_json(stripped: str, path: Path) -> bool:
-    """JSON when it opens with ``{``/``[``, is named ``*.mmwave.json``/``*.setup.json``,
-    or is a ``*.json`` that parses as JSON (a ``.cfg`` renamed ``.json`` does not)."""
-    if stripped.startswith(("{", "[")):
-        return True
-    name = path.name.lower()
-    if name.endswith((".mmwave.json", ".setup.json")):
-        return True
-    if name.endswith(".json"):
-        try:
-            json.loads(stripped)
-        except (ValueError, RecursionError):
-            return False
-        return True
-    return False
-
-
-def _decode_cfg(data: bytes, path: Path) -> str:
-    """UTF-8 text; a byte that is not UTF-8 is accepted in a ``%`` comment (replaced),
-    refused elsewhere with its line."""
-    try:
-        return data.decode("utf-8-sig")
-    except UnicodeDecodeError:
-        pass
-    head = data[:4096]
-    if b"\0" in head or sum(b >= 0x80 for b in head) > len(head) // 10:
-        raise ConfigError(f"{path}: not a text file (is it a capture rather than a config?)")
-    lines = []
-    for line_no, raw in enumerate(data.removeprefix(b"\xef\xbb\xbf").split(b"\n"), start=1):
-        code, pct, comment = raw.partition(b"%")
-        try:
-            text = code.decode("utf-8")
-        except UnicodeDecodeError:
-            raise ConfigError(
-                f"{path}:{line_no}: a byte that is not UTF-8 outside a % comment"
-            ) from None
-        lines.append(text + pct.decode() + comment.decode("utf-8", errors="replace"))
-    return "\n".join(lines)
-
-
-def load_config(
-    path: str | os.PathLike[str], layout: str | LaneLayout | None = None
-) -> RadarConfig:
-    """Read an SDK ``.cfg``, a Studio ``*.mmwave.json`` or ``*.setup.json``.
-
-    The kind is told by content: JSON with ``configUsed`` is a setup file, JSON with
-    ``mmWaveDevices`` an mmwave.json, text with CLI commands an SDK cfg.
-
-    Parameters
-    ----------
-    path : path-like
-        The configuration file.
-    layout : str or LaneLayout, optional
-        Override of the LVDS layout (``2lane``/``4lane`` or a device name).
-    """
-    p = Path(path)
-    try:
-        data = p.read_bytes()
-    except FileNotFoundError:
-        raise ConfigError(f"{p}: config file not found") from None
-    except OSError as exc:
-        raise ConfigError(f"{p}: cannot read config: {exc.strerror}") from None
-    text = _decode_cfg(data, p)
-    stripped = text.lstrip()
-    if _looks_like_json(stripped, p):
-        obj = _loads(text, p)
-        if not isinstance(obj, Mapping):
-            raise ConfigError(
-                f"{p}: JSON is not an object (a mmWave Studio *.mmwave.json or *.setup.json "
-                "is one {...})"
-            )
-        if "configUsed" in obj:
-            config = parse_setup_json(obj, p).config
-        elif "mmWaveDevices" in obj:
-            config = parse_mmwave_json(obj, source=str(p))
-        else:
-            raise ConfigError(f"{p}: JSON is neither a mmWave Studio mmwave.json nor a setup.json")
-    else:
-        config = parse_sdk_cfg(text, source=str(p))
-    if layout is not None:
-        config = config.replace(layout=LaneLayout.parse(layout))
-    return config

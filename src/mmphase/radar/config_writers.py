@@ -1,14 +1,15 @@
 """Write a :class:`~mmphase.radar.config.RadarConfig` as an SDK ``.cfg`` or a Studio mmwave.json.
 
-The inverse of the parsers in :mod:`mmphase.radar.config`: what these functions write, the
-parsers read back to an equal configuration.
+The inverse of the parsers in :mod:`mmphase.radar.sdk_cfg` and :mod:`mmphase.radar.studio_json`:
+what these functions write, the parsers read back to an equal configuration.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-from mmphase.radar.config import ADC_BITS_BY_CODE, LaneLayout, RadarConfig
+from mmphase.radar.config import LaneLayout, RadarConfig
+from mmphase.radar.devices import ADC_BITS_BY_CODE
 
 _CODE_BY_BITS = {bits: code for code, bits in ADC_BITS_BY_CODE.items()}
 

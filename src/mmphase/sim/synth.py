@@ -45,11 +45,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mmphase.radar.config import (
+from mmphase.radar.config import RadarConfig
+from mmphase.radar.devices import (
     AWR1843BOOST_RX_POSITIONS,
     AWR1843BOOST_TX_POSITIONS,
     SPEED_OF_LIGHT_MPS,
-    RadarConfig,
 )
 from mmphase.sim.scenario import Scenario
 from mmphase.sim.trajectory import PlatformPath, forward_axis, right_axis

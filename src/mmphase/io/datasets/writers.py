@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from mmphase.radar.config import AWR1843BOOST_RX_POSITIONS, AWR1843BOOST_TX_POSITIONS, RadarConfig
+from mmphase.radar.config import RadarConfig
+from mmphase.radar.devices import AWR1843BOOST_RX_POSITIONS, AWR1843BOOST_TX_POSITIONS
 
 __all__ = [
     "SIM_DATA_CUBE_TYPE",

@@ -1,0 +1,267 @@
+"""The mmWave SDK CLI configuration (``.cfg``): parse it into a :class:`RadarConfig`.
+
+Examples
+--------
+>>> cfg = parse_sdk_cfg('''
+... channelCfg 15 5 0
+... adcCfg 2 1
+... profileCfg 0 77 10 6 50 0 0 21.002 1 128 4000 0 0 30
+... chirpCfg 0 0 0 0 0 0 0 1
+... chirpCfg 1 1 0 0 0 0 0 4
+... frameCfg 0 1 255 4 100 1 0
+... ''')
+>>> cfg.tx_order, cfg.n_rx, cfg.frame_bytes
+((0, 2), 4, 1044480)
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from typing import Any
+
+from mmphase.errors import ConfigError
+from mmphase.radar.config import LaneLayout, RadarConfig, build_config
+from mmphase.radar.devices import ADC_BITS_BY_CODE, AWR1843_LIMITS, MAX_RX
+
+_TOKEN = re.compile(r""""([^"]*)"|'([^']*)'|(\S+)""")
+
+
+def _sdk_number(token: str, line_no: int, command: str, source: str) -> float:
+    try:
+        value = float(int(token, 0)) if token.lower().startswith(("0x", "0b")) else float(token)
+    except (ValueError, OverflowError):
+        value = math.nan
+    if not math.isfinite(value):
+        raise ConfigError(f"{source}:{line_no}: {command}: {token!r} is not a number")
+    return value
+
+
+def parse_sdk_cfg(
+    text: str, source: str = "<string>", layout: str | LaneLayout = LaneLayout.TWO_LANE
+) -> RadarConfig:
+    """Parse the text of a mmWave SDK CLI configuration (``.cfg``).
+
+    Parameters
+    ----------
+    text : str
+        File content; one command a line, ``%`` starts a comment.
+    source : str
+        Name for messages (the path).
+    layout : str or LaneLayout
+        LVDS layout; the SDK file does not say, the default is the xWR18xx 2-lane one.
+
+    Returns
+    -------
+    RadarConfig
+
+    Raises
+    ------
+    ConfigError
+        On a malformed number (with its line), a missing command, or a frame that refers to
+        undefined chirps.
+    """
+    # command -> list of (line number, numbers)
+    want = {
+        "channelCfg": 3,
+        "adcCfg": 2,
+        "adcbufCfg": 5,
+        "profileCfg": 14,
+        "chirpCfg": 8,
+        "frameCfg": 7,
+        "lvdsStreamCfg": 4,
+        "compRangeBiasAndRxChanPhase": 1 + 2 * MAX_RX,
+    }
+    found: dict[str, list[tuple[int, list[float]]]] = {k: [] for k in want}
+    for line_no, raw_line in enumerate(text.splitlines(), start=1):
+        line = raw_line.split("%", 1)[0].strip()
+        if not line:
+            continue
+        tokens = line.split()
+        command = tokens[0]
+        if command not in want:
+            continue
+        if '"' in line or "'" in line:
+            tokens = [a or b or c for a, b, c in _TOKEN.findall(line)]  # linear, not shlex
+        args = tokens[1:]
+        if len(args) < want[command]:
+            raise ConfigError(
+                f"{source}:{line_no}: {command} needs {want[command]} values, got {len(args)}"
+            )
+        numbers = [_sdk_number(tok, line_no, command, source) for tok in args]
+        found[command].append((line_no, numbers))
+
+    for required in ("channelCfg", "profileCfg", "chirpCfg", "frameCfg"):
+        if not found[required]:
+            raise ConfigError(f"{source}: no {required} command")
+    notes = [
+        f"{source}: no {command}; assuming {default}"
+        for command, default in (
+            ("adcCfg", "16-bit complex samples (adcCfg 2 1)"),
+            ("adcbufCfg", "complex, I first (adcbufCfg -1 0 0 1 1)"),
+            ("lvdsStreamCfg", "headerless raw ADC data (lvdsStreamCfg -1 0 1 0)"),
+        )
+        if not found[command]
+    ]
+    profile_lines: dict[int, int] = {}
+    for line_no, vals in found["profileCfg"]:
+        pid = int(vals[0])
+        if pid in profile_lines:
+            raise ConfigError(
+                f"{source}:{line_no}: profileCfg {pid} is defined again (first on line "
+                f"{profile_lines[pid]}); remove one"
+            )
+        profile_lines[pid] = line_no
+    chirp_max = AWR1843_LIMITS["chirp_index"]
+    chirp_ranges: list[tuple[int, int, int]] = []
+    for line_no, vals in found["chirpCfg"]:
+        c0, c1 = int(vals[0]), int(vals[1])
+        if not 0 <= c0 <= c1 <= chirp_max:
+            raise ConfigError(
+                f"{source}:{line_no}: chirpCfg chirps {c0}..{c1}: need 0 <= start <= end "
+                f"<= {chirp_max} (AWR1843 limit)"
+            )
+        for other_line, o0, o1 in chirp_ranges:
+            if c0 <= o1 and o0 <= c1:
+                raise ConfigError(
+                    f"{source}:{line_no}: chirpCfg {c0}..{c1} overlaps chirpCfg {o0}..{o1} "
+                    f"on line {other_line}; define each chirp once"
+                )
+        chirp_ranges.append((line_no, c0, c1))
+
+    def last(command: str) -> tuple[int, list[float]] | None:
+        return found[command][-1] if found[command] else None
+
+    _, chan = last("channelCfg")  # type: ignore[misc]
+    rx_mask = int(chan[0])
+    comp_fields = _channel_comp(last("compRangeBiasAndRxChanPhase"), source)
+    channel_tx_mask = int(chan[1])
+
+    adc_bits, is_complex = 16, True
+    if (adc := last("adcCfg")) is not None:
+        line_no, vals = adc
+        code, fmt = int(vals[0]), int(vals[1])
+        if code not in ADC_BITS_BY_CODE:
+            raise ConfigError(f"{source}:{line_no}: adcCfg bits code {code} is not 0, 1 or 2")
+        if fmt not in (0, 1, 2):
+            raise ConfigError(f"{source}:{line_no}: adcCfg output format {fmt} is not 0, 1 or 2")
+        adc_bits, is_complex = ADC_BITS_BY_CODE[code], fmt != 0
+
+    iq_swap = False
+    if (buf := last("adcbufCfg")) is not None:
+        line_no, vals = buf
+        buf_complex = int(vals[1]) == 0
+        if adc is not None and buf_complex != is_complex:
+            raise ConfigError(
+                f"{source}:{line_no}: adcbufCfg says {'complex' if buf_complex else 'real'} "
+                f"but adcCfg says {'complex' if is_complex else 'real'}"
+            )
+        is_complex = buf_complex
+        iq_swap = int(vals[2]) == 1
+
+    if (lvds := last("lvdsStreamCfg")) is not None:
+        line_no, vals = lvds
+        if int(vals[1]) != 0:
+            raise ConfigError(
+                f"{source}:{line_no}: lvdsStreamCfg enables the HSI header; only headerless "
+                "raw ADC captures (lvdsStreamCfg -1 0 1 0) are supported"
+            )
+
+    frame_line, frame = last("frameCfg")  # type: ignore[misc]
+    chirp_start, chirp_end = int(frame[0]), int(frame[1])
+    if chirp_end < chirp_start:
+        raise ConfigError(
+            f"{source}:{frame_line}: frameCfg chirp end {chirp_end} < chirp start {chirp_start}"
+        )
+    if not 0 <= chirp_start <= chirp_end <= chirp_max:
+        raise ConfigError(
+            f"{source}:{frame_line}: frameCfg chirps {chirp_start}..{chirp_end}: at most "
+            f"{chirp_max} (AWR1843 limit)"
+        )
+    chirp_masks: list[int] = []
+    profile_ids: set[int] = set()
+    for index in range(chirp_start, chirp_end + 1):
+        match = None
+        for line_no, vals in found["chirpCfg"]:
+            if int(vals[0]) <= index <= int(vals[1]):
+                match = (line_no, vals)
+        if match is None:
+            raise ConfigError(
+                f"{source}:{frame_line}: frameCfg uses chirp {index} but no chirpCfg defines it"
+            )
+        line_no, vals = match
+        profile_ids.add(int(vals[2]))
+        if any(vals[3:7]):
+            raise ConfigError(
+                f"{source}:{line_no}: chirpCfg with frequency/slope/time variations is not "
+                "supported"
+            )
+        mask = int(vals[7])
+        if mask & ~channel_tx_mask:
+            raise ConfigError(
+                f"{source}:{line_no}: chirp {index} TX mask {mask:#x} uses a TX not enabled "
+                f"by channelCfg ({channel_tx_mask:#x})"
+            )
+        chirp_masks.append(mask)
+    if len(profile_ids) != 1:
+        raise ConfigError(f"{source}: the frame mixes chirp profiles {sorted(profile_ids)}")
+    profile_id = profile_ids.pop()
+    profiles = [(ln, v) for ln, v in found["profileCfg"] if int(v[0]) == profile_id]
+    if not profiles:
+        raise ConfigError(f"{source}: no profileCfg with id {profile_id}")
+    prof_line, prof = profiles[-1]
+    chan_line = found["channelCfg"][-1][0]
+    frame_fields = ("loops_per_frame", "num_frames", "frame_period_s", "chirp_tx_masks")
+    lines = {name: frame_line for name in frame_fields}
+    lines["rx_mask"] = chan_line
+    if adc is not None:
+        lines["adc_bits"] = adc[0]
+    return build_config(
+        source,
+        prof_line,
+        lines=lines,
+        notes=tuple(notes),
+        start_freq_hz=prof[1] * 1e9,
+        idle_time_s=prof[2] * 1e-6,
+        adc_start_time_s=prof[3] * 1e-6,
+        ramp_end_time_s=prof[4] * 1e-6,
+        slope_hz_per_s=prof[7] * 1e12,
+        num_samples=_as_int(prof[9], source, prof_line, "numAdcSamples"),
+        sample_rate_hz=prof[10] * 1e3,
+        rx_gain_db=prof[13],
+        rx_mask=rx_mask,
+        chirp_tx_masks=tuple(chirp_masks),
+        loops_per_frame=_as_int(frame[2], source, frame_line, "numLoops"),
+        num_frames=_as_int(frame[3], source, frame_line, "numFrames"),
+        frame_period_s=frame[4] * 1e-3,
+        adc_bits=adc_bits,
+        is_complex=is_complex,
+        iq_swap=iq_swap,
+        layout=LaneLayout.parse(layout),
+        **comp_fields,
+    )
+
+
+def _channel_comp(entry: tuple[int, list[float]] | None, source: str) -> dict[str, Any]:
+    """``rx_channel_comp`` and ``range_bias_m`` of a ``compRangeBiasAndRxChanPhase`` line
+    (``rangeBias`` then real, imaginary pairs for ``x[tx][rx]``), {} when absent."""
+    if entry is None:
+        return {}
+    line_no, values = entry
+    pairs = values[1:]
+    if len(pairs) % (2 * MAX_RX) or not all(math.isfinite(v) for v in values):
+        raise ConfigError(
+            f"{source}:{line_no}: compRangeBiasAndRxChanPhase needs the range bias and "
+            f"finite real/imaginary pairs for {MAX_RX} RX per TX, got {len(values)} values"
+        )
+    comp = tuple(complex(re, im) for re, im in zip(pairs[0::2], pairs[1::2], strict=True))
+    if any(c == 0 for c in comp):
+        raise ConfigError(f"{source}:{line_no}: compRangeBiasAndRxChanPhase has a zero factor")
+    return {"rx_channel_comp": comp, "range_bias_m": float(values[0])}
+
+
+def _as_int(value: float, source: str, line_no: int | None, name: str) -> int:
+    if value != int(value):
+        where = f"{source}:{line_no}" if line_no is not None else source
+        raise ConfigError(f"{where}: {name} must be an integer, got {value}")
+    return int(value)

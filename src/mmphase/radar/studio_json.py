@@ -1,0 +1,274 @@
+"""mmWave Studio JSON: ``*.mmwave.json`` (the config) and ``*.setup.json`` (the session).
+
+Also the bounded JSON reading both use (:func:`loads_json`: nesting is limited to
+:data:`MAX_JSON_DEPTH` before :func:`json.loads` sees the text).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path, PurePosixPath, PureWindowsPath
+from typing import Any
+
+from mmphase.errors import ConfigError
+from mmphase.radar.config import LaneLayout, RadarConfig, build_config
+from mmphase.radar.devices import ADC_BITS_BY_CODE, AWR1843_LIMITS
+
+
+def _json_int(value: Any, where: str) -> int:
+    if isinstance(value, bool):
+        return int(value)
+    if isinstance(value, int):
+        return value
+    if isinstance(value, float) and value.is_integer():
+        return int(value)
+    if isinstance(value, str):
+        try:
+            return int(value.strip(), 0)
+        except ValueError:
+            pass
+    raise ConfigError(f"{where}: {value!r} is not an integer or hex string")
+
+
+def _json_float(value: Any, where: str) -> float:
+    if isinstance(value, bool):
+        raise ConfigError(f"{where}: {value!r} is not a number")
+    if isinstance(value, int | float):
+        return float(value)
+    if isinstance(value, str):
+        try:
+            return float(int(value, 0)) if value.strip().lower().startswith("0x") else float(value)
+        except ValueError:
+            pass
+    raise ConfigError(f"{where}: {value!r} is not a number")
+
+
+def _get(obj: Any, path: str, source: str) -> Any:
+    node = obj
+    walked = []
+    for key in path.split("."):
+        walked.append(key)
+        if isinstance(node, list):
+            try:
+                node = node[int(key)]
+            except (ValueError, IndexError):
+                raise ConfigError(f"{source}: missing {'.'.join(walked)}") from None
+        elif isinstance(node, Mapping) and key in node:
+            node = node[key]
+        else:
+            raise ConfigError(f"{source}: missing {'.'.join(walked)}")
+    return node
+
+
+def parse_mmwave_json(obj: Mapping[str, Any], source: str = "<json>") -> RadarConfig:
+    """Parse a mmWave Studio ``*.mmwave.json`` document (already loaded).
+
+    Masks and codes may be hex strings (``"0x7"``) or integers. The LVDS layout comes
+    from the number of enabled lanes (2 -> 2-lane, 4 -> 4-lane) and ``chInterleave``.
+    """
+    device = _get(obj, "mmWaveDevices.0", source)
+    rf = _get(device, "rfConfig", source)
+    g = lambda path: _get(rf, path, source)  # noqa: E731
+    rx_mask = _json_int(g("rlChanCfg_t.rxChannelEn"), f"{source}: rxChannelEn")
+    tx_mask = _json_int(g("rlChanCfg_t.txChannelEn"), f"{source}: txChannelEn")
+    bits_code = _json_int(g("rlAdcOutCfg_t.fmt.b2AdcBits"), f"{source}: b2AdcBits")
+    out_fmt = _json_int(g("rlAdcOutCfg_t.fmt.b2AdcOutFmt"), f"{source}: b2AdcOutFmt")
+    if bits_code not in ADC_BITS_BY_CODE:
+        raise ConfigError(f"{source}: b2AdcBits {bits_code} is not 0, 1 or 2")
+    if out_fmt not in (0, 1, 2):
+        raise ConfigError(f"{source}: b2AdcOutFmt {out_fmt} is not 0, 1 or 2")
+
+    frame = g("rlFrameCfg_t")
+    fi = lambda key: _json_int(_get(frame, key, source), f"{source}: rlFrameCfg_t.{key}")  # noqa: E731
+    chirp_start, chirp_end = fi("chirpStartIdx"), fi("chirpEndIdx")
+    if chirp_end < chirp_start:
+        raise ConfigError(f"{source}: rlFrameCfg_t chirpEndIdx < chirpStartIdx")
+    if not 0 <= chirp_start <= chirp_end <= AWR1843_LIMITS["chirp_index"]:
+        raise ConfigError(
+            f"{source}: rlFrameCfg_t chirps {chirp_start}..{chirp_end}: at most "
+            f"{AWR1843_LIMITS['chirp_index']} (AWR1843 limit)"
+        )
+    chirps = []
+    for k, entry in enumerate(g("rlChirps")):
+        c = _get(entry, "rlChirpCfg_t", source)
+        ci = lambda key, c=c, k=k: _json_int(  # noqa: E731
+            _get(c, key, source), f"{source}: rlChirps[{k}].{key}"
+        )
+        chirps.append((ci("chirpStartIdx"), ci("chirpEndIdx"), ci("profileId"), ci("txEnable")))
+    masks, profile_ids = [], set()
+    for index in range(chirp_start, chirp_end + 1):
+        match = [c for c in chirps if c[0] <= index <= c[1]]
+        if not match:
+            raise ConfigError(
+                f"{source}: the frame uses chirp {index} but no rlChirps entry has it"
+            )
+        _, _, pid, mask = match[-1]
+        if mask & ~tx_mask:
+            raise ConfigError(
+                f"{source}: chirp {index} TX mask {mask:#x} uses a TX not in txChannelEn "
+                f"({tx_mask:#x})"
+            )
+        masks.append(mask)
+        profile_ids.add(pid)
+    if len(profile_ids) != 1:
+        raise ConfigError(f"{source}: the frame mixes chirp profiles {sorted(profile_ids)}")
+    pid = profile_ids.pop()
+    profile = None
+    for entry in g("rlProfiles"):
+        p = _get(entry, "rlProfileCfg_t", source)
+        if _json_int(_get(p, "profileId", source), f"{source}: profileId") == pid:
+            profile = p
+    if profile is None:
+        raise ConfigError(f"{source}: no rlProfiles entry with profileId {pid}")
+    pf = lambda key: _json_float(  # noqa: E731
+        _get(profile, key, source), f"{source}: rlProfileCfg_t.{key}"
+    )
+
+    iq_swap, layout = False, LaneLayout.TWO_LANE
+    capture = device.get("rawDataCaptureConfig") if isinstance(device, Mapping) else None
+    if isinstance(capture, Mapping):
+        fmt = capture.get("rlDevDataFmtCfg_t", {})
+        if "iqSwapSel" in fmt:
+            iq_swap = _json_int(fmt["iqSwapSel"], f"{source}: iqSwapSel") == 1
+        lanes = capture.get("rlDevLaneEnable_t", {})
+        if "laneEn" in lanes:
+            n_lanes = bin(_json_int(lanes["laneEn"], f"{source}: laneEn")).count("1")
+            if n_lanes == 4:
+                layout = LaneLayout.FOUR_LANE
+            elif n_lanes not in (1, 2):
+                raise ConfigError(f"{source}: laneEn enables {n_lanes} lanes; expected 2 or 4")
+    return build_config(
+        source,
+        None,
+        start_freq_hz=pf("startFreqConst_GHz") * 1e9,
+        idle_time_s=pf("idleTimeConst_usec") * 1e-6,
+        adc_start_time_s=pf("adcStartTimeConst_usec") * 1e-6,
+        ramp_end_time_s=pf("rampEndTime_usec") * 1e-6,
+        slope_hz_per_s=pf("freqSlopeConst_MHz_usec") * 1e12,
+        num_samples=_json_int(_get(profile, "numAdcSamples", source), f"{source}: numAdcSamples"),
+        sample_rate_hz=pf("digOutSampleRate") * 1e3,
+        rx_gain_db=pf("rxGain_dB") if "rxGain_dB" in profile else 30.0,
+        rx_mask=rx_mask,
+        chirp_tx_masks=tuple(masks),
+        loops_per_frame=fi("numLoops"),
+        num_frames=fi("numFrames"),
+        frame_period_s=_json_float(
+            _get(frame, "framePeriodicity_msec", source), f"{source}: framePeriodicity_msec"
+        )
+        * 1e-3,
+        adc_bits=ADC_BITS_BY_CODE[bits_code],
+        is_complex=out_fmt != 0,
+        iq_swap=iq_swap,
+        layout=layout,
+    )
+
+
+@dataclass(frozen=True)
+class StudioSetup:
+    """What a mmWave Studio ``*.setup.json`` says: the config and the captured files."""
+
+    config: RadarConfig
+    config_path: Path
+    raw_files: tuple[Path, ...]
+    processed_files: tuple[Path, ...]
+    device: str
+
+
+def _resolve_beside(recorded: str, anchor: Path) -> Path:
+    """A path from a (possibly Windows) file, or its name beside ``anchor`` if absent."""
+    direct = Path(recorded)
+    if not direct.is_absolute():
+        direct = anchor / direct
+    if direct.exists():
+        return direct
+    name = (PureWindowsPath(recorded) if "\\" in recorded else PurePosixPath(recorded)).name
+    return anchor / name
+
+
+def parse_setup_json(obj: Mapping[str, Any], path: str | os.PathLike[str]) -> StudioSetup:
+    """Parse a mmWave Studio ``*.setup.json``: follow ``configUsed`` and list captures.
+
+    The absolute ``configUsed`` path is tried first; when it does not exist (the file
+    came from another machine) the file of the same name beside the setup file is used.
+    """
+    setup_path = Path(path)
+    source = str(setup_path)
+    used = obj.get("configUsed")
+    if not isinstance(used, str) or not used:
+        raise ConfigError(f"{source}: no configUsed path")
+    config_path = _resolve_beside(used, setup_path.parent)
+    if not config_path.exists():
+        raise ConfigError(
+            f"{source}: configUsed {used!r} not found, nor {config_path.name} beside the setup file"
+        )
+    mmwave = read_json(config_path)
+    config = parse_mmwave_json(mmwave, source=str(config_path))
+    device = str(obj.get("mmWaveDevice", ""))
+    if device:
+        try:
+            layout = LaneLayout.parse(device)
+        except ConfigError:
+            layout = config.layout
+        if layout is not config.layout and layout is LaneLayout.FOUR_LANE:
+            config = config.replace(layout=layout)
+    raw, processed = [], []
+    captured = obj.get("capturedFiles") or {}
+    base = str(captured.get("fileBasePath", "") or "")
+    base_dir = _resolve_beside(base, setup_path.parent) if base else setup_path.parent
+    if not base_dir.is_dir():
+        base_dir = setup_path.parent
+    for entry in captured.get("files", []) or []:
+        for key, bucket in (("rawFileName", raw), ("processedFileName", processed)):
+            name = entry.get(key)
+            if name:
+                bucket.append(_resolve_beside(str(name), base_dir))
+    return StudioSetup(config, config_path, tuple(raw), tuple(processed), device)
+
+
+def read_json(path: Path) -> Any:
+    try:
+        return loads_json(path.read_text(encoding="utf-8-sig"), path)
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{path}: not UTF-8 text") from None
+
+
+MAX_JSON_DEPTH = 64
+"""Deepest nesting of a configuration JSON accepted (Studio files nest about 8 deep)."""
+
+
+def loads_json(text: str, path: Path | str) -> Any:
+    """``json.loads`` that refuses absurd nesting up front (no RecursionError)."""
+    depth = deepest = 0
+    in_string = escape = False
+    if text.count("[") + text.count("{") > MAX_JSON_DEPTH:
+        for ch in text:  # linear scan, brackets inside strings do not count
+            if in_string:
+                if escape:
+                    escape = False
+                elif ch == "\\":
+                    escape = True
+                elif ch == '"':
+                    in_string = False
+            elif ch == '"':
+                in_string = True
+            elif ch in "[{":
+                depth += 1
+                if depth > deepest:
+                    deepest = depth
+                    if deepest > MAX_JSON_DEPTH:
+                        raise ConfigError(
+                            f"{path}: JSON nested more than {MAX_JSON_DEPTH} levels deep"
+                        )
+            elif ch in "]}":
+                depth -= 1
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"{path}:{exc.lineno}: malformed JSON: {exc.msg}") from None
+    except RecursionError:
+        raise ConfigError(f"{path}: JSON nested too deeply") from None
