@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 import re
+from dataclasses import dataclass
 from typing import Any
 
 from mmphase.errors import ConfigError
@@ -35,6 +36,55 @@ def _sdk_number(token: str, line_no: int, command: str, source: str) -> float:
     if not math.isfinite(value):
         raise ConfigError(f"{source}:{line_no}: {command}: {token!r} is not a number")
     return value
+
+
+SDK_COMMANDS: dict[str, int] = {
+    "channelCfg": 3,
+    "adcCfg": 2,
+    "adcbufCfg": 5,
+    "profileCfg": 14,
+    "chirpCfg": 8,
+    "frameCfg": 7,
+    "lvdsStreamCfg": 4,
+    "compRangeBiasAndRxChanPhase": 1 + 2 * MAX_RX,
+}
+"""The commands read, and the least number of values each needs; others are ignored."""
+
+REQUIRED_COMMANDS = ("channelCfg", "profileCfg", "chirpCfg", "frameCfg")
+"""Commands without which a file is refused."""
+
+DEFAULTED_COMMANDS = (
+    ("adcCfg", "16-bit complex samples (adcCfg 2 1)"),
+    ("adcbufCfg", "complex, I first (adcbufCfg -1 0 0 1 1)"),
+    ("lvdsStreamCfg", "headerless raw ADC data (lvdsStreamCfg -1 0 1 0)"),
+)
+"""Optional commands and what is assumed (with a note) when a file has none."""
+
+Entry = tuple[int, list[float]]
+"""One command line: its line number and its numbers."""
+
+Commands = dict[str, list[Entry]]
+"""The lines of each command of :data:`SDK_COMMANDS`, in file order."""
+
+
+@dataclass(frozen=True)
+class AdcFormat:
+    """Sample format of ``adcCfg`` / ``adcbufCfg``; ``line`` is that of ``adcCfg``."""
+
+    bits: int = 16
+    is_complex: bool = True
+    iq_swap: bool = False
+    line: int | None = None
+
+
+@dataclass(frozen=True)
+class FrameChirps:
+    """The chirps of one loop (``frameCfg`` over ``chirpCfg``) and their profile."""
+
+    tx_masks: tuple[int, ...]
+    profile_id: int
+    frame_line: int
+    frame: list[float]
 
 
 def parse_sdk_cfg(
@@ -61,46 +111,54 @@ def parse_sdk_cfg(
         On a malformed number (with its line), a missing command, or a frame that refers to
         undefined chirps.
     """
-    # command -> list of (line number, numbers)
-    want = {
-        "channelCfg": 3,
-        "adcCfg": 2,
-        "adcbufCfg": 5,
-        "profileCfg": 14,
-        "chirpCfg": 8,
-        "frameCfg": 7,
-        "lvdsStreamCfg": 4,
-        "compRangeBiasAndRxChanPhase": 1 + 2 * MAX_RX,
-    }
-    found: dict[str, list[tuple[int, list[float]]]] = {k: [] for k in want}
+    found = tokenize_sdk_cfg(text, source)
+    notes = check_commands(found, source)
+    chan = found["channelCfg"][-1][1]
+    comp_fields = _channel_comp(_last(found, "compRangeBiasAndRxChanPhase"), source)
+    adc = adc_format(found, source)
+    check_lvds(found, source)
+    chirps = frame_chirps(found, source, channel_tx_mask=int(chan[1]))
+    return build_sdk_config(found, source, chirps, adc, notes, layout, comp_fields)
+
+
+def tokenize_sdk_cfg(text: str, source: str) -> Commands:
+    """The numbers of each command of :data:`SDK_COMMANDS`, with their line numbers.
+
+    Raises
+    ------
+    ConfigError
+        On a command with too few values or a value that is not a finite number.
+    """
+    found: Commands = {k: [] for k in SDK_COMMANDS}
     for line_no, raw_line in enumerate(text.splitlines(), start=1):
         line = raw_line.split("%", 1)[0].strip()
         if not line:
             continue
         tokens = line.split()
         command = tokens[0]
-        if command not in want:
+        if command not in SDK_COMMANDS:
             continue
         if '"' in line or "'" in line:
             tokens = [a or b or c for a, b, c in _TOKEN.findall(line)]  # linear, not shlex
         args = tokens[1:]
-        if len(args) < want[command]:
+        if len(args) < SDK_COMMANDS[command]:
             raise ConfigError(
-                f"{source}:{line_no}: {command} needs {want[command]} values, got {len(args)}"
+                f"{source}:{line_no}: {command} needs {SDK_COMMANDS[command]} values, "
+                f"got {len(args)}"
             )
         numbers = [_sdk_number(tok, line_no, command, source) for tok in args]
         found[command].append((line_no, numbers))
+    return found
 
-    for required in ("channelCfg", "profileCfg", "chirpCfg", "frameCfg"):
+
+def check_commands(found: Commands, source: str) -> list[str]:
+    """Refuse missing, repeated or overlapping definitions; the notes of assumed defaults."""
+    for required in REQUIRED_COMMANDS:
         if not found[required]:
             raise ConfigError(f"{source}: no {required} command")
     notes = [
         f"{source}: no {command}; assuming {default}"
-        for command, default in (
-            ("adcCfg", "16-bit complex samples (adcCfg 2 1)"),
-            ("adcbufCfg", "complex, I first (adcbufCfg -1 0 0 1 1)"),
-            ("lvdsStreamCfg", "headerless raw ADC data (lvdsStreamCfg -1 0 1 0)"),
-        )
+        for command, default in DEFAULTED_COMMANDS
         if not found[command]
     ]
     profile_lines: dict[int, int] = {}
@@ -128,17 +186,17 @@ def parse_sdk_cfg(
                     f"on line {other_line}; define each chirp once"
                 )
         chirp_ranges.append((line_no, c0, c1))
+    return notes
 
-    def last(command: str) -> tuple[int, list[float]] | None:
-        return found[command][-1] if found[command] else None
 
-    _, chan = last("channelCfg")  # type: ignore[misc]
-    rx_mask = int(chan[0])
-    comp_fields = _channel_comp(last("compRangeBiasAndRxChanPhase"), source)
-    channel_tx_mask = int(chan[1])
+def _last(found: Commands, command: str) -> Entry | None:
+    return found[command][-1] if found[command] else None
 
+
+def adc_format(found: Commands, source: str) -> AdcFormat:
+    """Sample format from the last ``adcCfg`` and ``adcbufCfg`` (defaults without them)."""
     adc_bits, is_complex = 16, True
-    if (adc := last("adcCfg")) is not None:
+    if (adc := _last(found, "adcCfg")) is not None:
         line_no, vals = adc
         code, fmt = int(vals[0]), int(vals[1])
         if code not in ADC_BITS_BY_CODE:
@@ -148,7 +206,7 @@ def parse_sdk_cfg(
         adc_bits, is_complex = ADC_BITS_BY_CODE[code], fmt != 0
 
     iq_swap = False
-    if (buf := last("adcbufCfg")) is not None:
+    if (buf := _last(found, "adcbufCfg")) is not None:
         line_no, vals = buf
         buf_complex = int(vals[1]) == 0
         if adc is not None and buf_complex != is_complex:
@@ -158,8 +216,12 @@ def parse_sdk_cfg(
             )
         is_complex = buf_complex
         iq_swap = int(vals[2]) == 1
+    return AdcFormat(adc_bits, is_complex, iq_swap, adc[0] if adc is not None else None)
 
-    if (lvds := last("lvdsStreamCfg")) is not None:
+
+def check_lvds(found: Commands, source: str) -> None:
+    """Refuse an ``lvdsStreamCfg`` that enables the HSI header."""
+    if (lvds := _last(found, "lvdsStreamCfg")) is not None:
         line_no, vals = lvds
         if int(vals[1]) != 0:
             raise ConfigError(
@@ -167,7 +229,11 @@ def parse_sdk_cfg(
                 "raw ADC captures (lvdsStreamCfg -1 0 1 0) are supported"
             )
 
-    frame_line, frame = last("frameCfg")  # type: ignore[misc]
+
+def frame_chirps(found: Commands, source: str, channel_tx_mask: int) -> FrameChirps:
+    """The TX mask of each chirp of the frame's loop, and the one profile they use."""
+    chirp_max = AWR1843_LIMITS["chirp_index"]
+    frame_line, frame = found["frameCfg"][-1]
     chirp_start, chirp_end = int(frame[0]), int(frame[1])
     if chirp_end < chirp_start:
         raise ConfigError(
@@ -205,17 +271,30 @@ def parse_sdk_cfg(
         chirp_masks.append(mask)
     if len(profile_ids) != 1:
         raise ConfigError(f"{source}: the frame mixes chirp profiles {sorted(profile_ids)}")
-    profile_id = profile_ids.pop()
-    profiles = [(ln, v) for ln, v in found["profileCfg"] if int(v[0]) == profile_id]
+    return FrameChirps(tuple(chirp_masks), profile_ids.pop(), frame_line, frame)
+
+
+def build_sdk_config(
+    found: Commands,
+    source: str,
+    chirps: FrameChirps,
+    adc: AdcFormat,
+    notes: list[str],
+    layout: str | LaneLayout,
+    comp_fields: dict[str, Any],
+) -> RadarConfig:
+    """The :class:`RadarConfig` of the checked commands; errors cite the setting's line."""
+    profiles = [(ln, v) for ln, v in found["profileCfg"] if int(v[0]) == chirps.profile_id]
     if not profiles:
-        raise ConfigError(f"{source}: no profileCfg with id {profile_id}")
+        raise ConfigError(f"{source}: no profileCfg with id {chirps.profile_id}")
     prof_line, prof = profiles[-1]
-    chan_line = found["channelCfg"][-1][0]
+    chan_line, chan = found["channelCfg"][-1]
+    frame_line, frame = chirps.frame_line, chirps.frame
     frame_fields = ("loops_per_frame", "num_frames", "frame_period_s", "chirp_tx_masks")
     lines = {name: frame_line for name in frame_fields}
     lines["rx_mask"] = chan_line
-    if adc is not None:
-        lines["adc_bits"] = adc[0]
+    if adc.line is not None:
+        lines["adc_bits"] = adc.line
     return build_config(
         source,
         prof_line,
@@ -229,20 +308,20 @@ def parse_sdk_cfg(
         num_samples=_as_int(prof[9], source, prof_line, "numAdcSamples"),
         sample_rate_hz=prof[10] * 1e3,
         rx_gain_db=prof[13],
-        rx_mask=rx_mask,
-        chirp_tx_masks=tuple(chirp_masks),
+        rx_mask=int(chan[0]),
+        chirp_tx_masks=chirps.tx_masks,
         loops_per_frame=_as_int(frame[2], source, frame_line, "numLoops"),
         num_frames=_as_int(frame[3], source, frame_line, "numFrames"),
         frame_period_s=frame[4] * 1e-3,
-        adc_bits=adc_bits,
-        is_complex=is_complex,
-        iq_swap=iq_swap,
+        adc_bits=adc.bits,
+        is_complex=adc.is_complex,
+        iq_swap=adc.iq_swap,
         layout=LaneLayout.parse(layout),
         **comp_fields,
     )
 
 
-def _channel_comp(entry: tuple[int, list[float]] | None, source: str) -> dict[str, Any]:
+def _channel_comp(entry: Entry | None, source: str) -> dict[str, Any]:
     """``rx_channel_comp`` and ``range_bias_m`` of a ``compRangeBiasAndRxChanPhase`` line
     (``rangeBias`` then real, imaginary pairs for ``x[tx][rx]``), {} when absent."""
     if entry is None:

@@ -71,19 +71,62 @@ def parse_mmwave_json(obj: Mapping[str, Any], source: str = "<json>") -> RadarCo
     """
     device = _get(obj, "mmWaveDevices.0", source)
     rf = _get(device, "rfConfig", source)
-    g = lambda path: _get(rf, path, source)  # noqa: E731
-    rx_mask = _json_int(g("rlChanCfg_t.rxChannelEn"), f"{source}: rxChannelEn")
-    tx_mask = _json_int(g("rlChanCfg_t.txChannelEn"), f"{source}: txChannelEn")
-    bits_code = _json_int(g("rlAdcOutCfg_t.fmt.b2AdcBits"), f"{source}: b2AdcBits")
-    out_fmt = _json_int(g("rlAdcOutCfg_t.fmt.b2AdcOutFmt"), f"{source}: b2AdcOutFmt")
+    rx_mask = _json_int(_get(rf, "rlChanCfg_t.rxChannelEn", source), f"{source}: rxChannelEn")
+    tx_mask = _json_int(_get(rf, "rlChanCfg_t.txChannelEn", source), f"{source}: txChannelEn")
+    bits_code, out_fmt = _adc_codes(rf, source)
+    frame = _get(rf, "rlFrameCfg_t", source)
+    masks, pid = _frame_chirps(rf, frame, tx_mask, source)
+    profile = _profile(rf, pid, source)
+    iq_swap, layout = _capture_format(device, source)
+
+    def pf(key: str) -> float:
+        return _json_float(_get(profile, key, source), f"{source}: rlProfileCfg_t.{key}")
+
+    return build_config(
+        source,
+        None,
+        start_freq_hz=pf("startFreqConst_GHz") * 1e9,
+        idle_time_s=pf("idleTimeConst_usec") * 1e-6,
+        adc_start_time_s=pf("adcStartTimeConst_usec") * 1e-6,
+        ramp_end_time_s=pf("rampEndTime_usec") * 1e-6,
+        slope_hz_per_s=pf("freqSlopeConst_MHz_usec") * 1e12,
+        num_samples=_json_int(_get(profile, "numAdcSamples", source), f"{source}: numAdcSamples"),
+        sample_rate_hz=pf("digOutSampleRate") * 1e3,
+        rx_gain_db=pf("rxGain_dB") if "rxGain_dB" in profile else 30.0,
+        rx_mask=rx_mask,
+        chirp_tx_masks=masks,
+        loops_per_frame=_frame_int(frame, "numLoops", source),
+        num_frames=_frame_int(frame, "numFrames", source),
+        frame_period_s=_json_float(
+            _get(frame, "framePeriodicity_msec", source), f"{source}: framePeriodicity_msec"
+        )
+        * 1e-3,
+        adc_bits=ADC_BITS_BY_CODE[bits_code],
+        is_complex=out_fmt != 0,
+        iq_swap=iq_swap,
+        layout=layout,
+    )
+
+
+def _adc_codes(rf: Any, source: str) -> tuple[int, int]:
+    """``b2AdcBits`` and ``b2AdcOutFmt`` of ``rlAdcOutCfg_t``, checked."""
+    bits_code = _json_int(_get(rf, "rlAdcOutCfg_t.fmt.b2AdcBits", source), f"{source}: b2AdcBits")
+    out_fmt = _json_int(_get(rf, "rlAdcOutCfg_t.fmt.b2AdcOutFmt", source), f"{source}: b2AdcOutFmt")
     if bits_code not in ADC_BITS_BY_CODE:
         raise ConfigError(f"{source}: b2AdcBits {bits_code} is not 0, 1 or 2")
     if out_fmt not in (0, 1, 2):
         raise ConfigError(f"{source}: b2AdcOutFmt {out_fmt} is not 0, 1 or 2")
+    return bits_code, out_fmt
 
-    frame = g("rlFrameCfg_t")
-    fi = lambda key: _json_int(_get(frame, key, source), f"{source}: rlFrameCfg_t.{key}")  # noqa: E731
-    chirp_start, chirp_end = fi("chirpStartIdx"), fi("chirpEndIdx")
+
+def _frame_int(frame: Any, key: str, source: str) -> int:
+    return _json_int(_get(frame, key, source), f"{source}: rlFrameCfg_t.{key}")
+
+
+def _frame_chirps(rf: Any, frame: Any, tx_mask: int, source: str) -> tuple[tuple[int, ...], int]:
+    """The TX mask of each chirp of the frame's loop (``rlChirps``) and their one profile."""
+    chirp_start = _frame_int(frame, "chirpStartIdx", source)
+    chirp_end = _frame_int(frame, "chirpEndIdx", source)
     if chirp_end < chirp_start:
         raise ConfigError(f"{source}: rlFrameCfg_t chirpEndIdx < chirpStartIdx")
     if not 0 <= chirp_start <= chirp_end <= AWR1843_LIMITS["chirp_index"]:
@@ -92,12 +135,14 @@ def parse_mmwave_json(obj: Mapping[str, Any], source: str = "<json>") -> RadarCo
             f"{AWR1843_LIMITS['chirp_index']} (AWR1843 limit)"
         )
     chirps = []
-    for k, entry in enumerate(g("rlChirps")):
+    for k, entry in enumerate(_get(rf, "rlChirps", source)):
         c = _get(entry, "rlChirpCfg_t", source)
-        ci = lambda key, c=c, k=k: _json_int(  # noqa: E731
-            _get(c, key, source), f"{source}: rlChirps[{k}].{key}"
+        chirps.append(
+            tuple(
+                _json_int(_get(c, key, source), f"{source}: rlChirps[{k}].{key}")
+                for key in ("chirpStartIdx", "chirpEndIdx", "profileId", "txEnable")
+            )
         )
-        chirps.append((ci("chirpStartIdx"), ci("chirpEndIdx"), ci("profileId"), ci("txEnable")))
     masks, profile_ids = [], set()
     for index in range(chirp_start, chirp_end + 1):
         match = [c for c in chirps if c[0] <= index <= c[1]]
@@ -115,18 +160,23 @@ def parse_mmwave_json(obj: Mapping[str, Any], source: str = "<json>") -> RadarCo
         profile_ids.add(pid)
     if len(profile_ids) != 1:
         raise ConfigError(f"{source}: the frame mixes chirp profiles {sorted(profile_ids)}")
-    pid = profile_ids.pop()
+    return tuple(masks), profile_ids.pop()
+
+
+def _profile(rf: Any, pid: int, source: str) -> Any:
+    """The last ``rlProfiles`` entry with ``profileId`` ``pid``."""
     profile = None
-    for entry in g("rlProfiles"):
+    for entry in _get(rf, "rlProfiles", source):
         p = _get(entry, "rlProfileCfg_t", source)
         if _json_int(_get(p, "profileId", source), f"{source}: profileId") == pid:
             profile = p
     if profile is None:
         raise ConfigError(f"{source}: no rlProfiles entry with profileId {pid}")
-    pf = lambda key: _json_float(  # noqa: E731
-        _get(profile, key, source), f"{source}: rlProfileCfg_t.{key}"
-    )
+    return profile
 
+
+def _capture_format(device: Any, source: str) -> tuple[bool, LaneLayout]:
+    """I/Q order and LVDS layout from ``rawDataCaptureConfig`` (defaults without it)."""
     iq_swap, layout = False, LaneLayout.TWO_LANE
     capture = device.get("rawDataCaptureConfig") if isinstance(device, Mapping) else None
     if isinstance(capture, Mapping):
@@ -140,30 +190,7 @@ def parse_mmwave_json(obj: Mapping[str, Any], source: str = "<json>") -> RadarCo
                 layout = LaneLayout.FOUR_LANE
             elif n_lanes not in (1, 2):
                 raise ConfigError(f"{source}: laneEn enables {n_lanes} lanes; expected 2 or 4")
-    return build_config(
-        source,
-        None,
-        start_freq_hz=pf("startFreqConst_GHz") * 1e9,
-        idle_time_s=pf("idleTimeConst_usec") * 1e-6,
-        adc_start_time_s=pf("adcStartTimeConst_usec") * 1e-6,
-        ramp_end_time_s=pf("rampEndTime_usec") * 1e-6,
-        slope_hz_per_s=pf("freqSlopeConst_MHz_usec") * 1e12,
-        num_samples=_json_int(_get(profile, "numAdcSamples", source), f"{source}: numAdcSamples"),
-        sample_rate_hz=pf("digOutSampleRate") * 1e3,
-        rx_gain_db=pf("rxGain_dB") if "rxGain_dB" in profile else 30.0,
-        rx_mask=rx_mask,
-        chirp_tx_masks=tuple(masks),
-        loops_per_frame=fi("numLoops"),
-        num_frames=fi("numFrames"),
-        frame_period_s=_json_float(
-            _get(frame, "framePeriodicity_msec", source), f"{source}: framePeriodicity_msec"
-        )
-        * 1e-3,
-        adc_bits=ADC_BITS_BY_CODE[bits_code],
-        is_complex=out_fmt != 0,
-        iq_swap=iq_swap,
-        layout=layout,
-    )
+    return iq_swap, layout
 
 
 @dataclass(frozen=True)
