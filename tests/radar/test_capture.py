@@ -14,15 +14,11 @@ from hypothesis import strategies as st
 
 from mmphase.errors import CaptureError
 from mmphase.radar import capture as capture_module
-from mmphase.radar.capture import (
-    PACKET_HEADER_BYTES,
-    decode_frame,
-    looks_like_packet_headers,
-    open_capture,
-)
+from mmphase.radar.capture import decode_frame, looks_like_packet_headers, open_capture
 from mmphase.radar.capture_writer import encode_frame, packet_records, write_capture
 from mmphase.radar.config import LaneLayout, RadarConfig, example_config
 from mmphase.radar.load import load_config
+from mmphase.radar.packets import RECORD_HEADER_BYTES
 
 
 def make_config(**changes) -> RadarConfig:
@@ -351,7 +347,7 @@ def test_packet_record_layout(tiny_config):
     assert first[4:8] == (100).to_bytes(4, "little")
     assert first[8:14] == b"\0" * 6 and second[8:14] == (100).to_bytes(6, "little")
     assert len(records) == -(-len(data) // 100) and len(records[-1]) == 14 + len(data) % 100
-    assert looks_like_packet_headers(first[:PACKET_HEADER_BYTES])
+    assert looks_like_packet_headers(first[:RECORD_HEADER_BYTES])
     assert not looks_like_packet_headers(data[:14])
     assert not looks_like_packet_headers(first[:10])
 

@@ -53,14 +53,9 @@ import numpy as np
 
 from mmphase.errors import CaptureError
 from mmphase.radar.config import LaneLayout, RadarConfig
-
-PACKET_HEADER_BYTES = 14
-"""Bytes of a Studio record header: u32 sequence, u32 payload length, u48 byte count."""
+from mmphase.radar.packets import PAYLOAD_BYTES, RECORD_HEADER_BYTES
 
 _SCAN_BLOCK = 1 << 14  # records whose headers are read at once
-
-MAX_PACKET_PAYLOAD = 1456
-"""Largest payload the header detection rule accepts for the first record, bytes."""
 
 _RAW_SERIES = re.compile(r"^(?P<prefix>.*)_Raw_(?P<index>\d+)(?P<suffix>\.bin)$", re.IGNORECASE)
 
@@ -392,11 +387,11 @@ def looks_like_packet_headers(head: bytes | np.ndarray) -> bool:
     count of the first record) == 0.
     """
     raw = head.tobytes() if isinstance(head, np.ndarray) else bytes(head)
-    data = raw[:PACKET_HEADER_BYTES]
-    if len(data) < PACKET_HEADER_BYTES:
+    data = raw[:RECORD_HEADER_BYTES]
+    if len(data) < RECORD_HEADER_BYTES:
         return False
     seq, length = struct.unpack_from("<II", data)
-    return seq == 1 and 0 < length <= MAX_PACKET_PAYLOAD and data[8:14] == b"\0" * 6
+    return seq == 1 and 0 < length <= PAYLOAD_BYTES and data[8:14] == b"\0" * 6
 
 
 def index_packets(stream: _ByteStream, source: str) -> tuple[PacketIndex, list[str]]:
@@ -406,20 +401,20 @@ def index_packets(stream: _ByteStream, source: str) -> tuple[PacketIndex, list[s
     offsets: list[np.ndarray] = []
     notes: list[str] = []
     off, size = 0, stream.size
-    while off + PACKET_HEADER_BYTES <= size:
-        header = stream.read(off, PACKET_HEADER_BYTES).tobytes()
+    while off + RECORD_HEADER_BYTES <= size:
+        header = stream.read(off, RECORD_HEADER_BYTES).tobytes()
         length = struct.unpack_from("<I", header, 4)[0]
         if length > 65536:
             raise CaptureError(
                 f"{source}: record at byte {off} claims a {length}-byte payload; "
                 "not a packet-header capture (try --packet-headers no)"
             )
-        stride = PACKET_HEADER_BYTES + length
+        stride = RECORD_HEADER_BYTES + length
         block = min((size - off) // stride, _SCAN_BLOCK)
         if length and block > 1:
             # fast path: a run of records of the same length, headers read as one array
             rows = stream.read(off, block * stride).reshape(block, stride)
-            head = np.ascontiguousarray(rows[:, :PACKET_HEADER_BYTES])
+            head = np.ascontiguousarray(rows[:, :RECORD_HEADER_BYTES])
             lens = head[:, 4:8].copy().view("<u4")[:, 0]
             same = lens == length
             run = block if same.all() else int(np.argmin(same))
@@ -427,11 +422,11 @@ def index_packets(stream: _ByteStream, source: str) -> tuple[PacketIndex, list[s
             wide[:, :6] = head[:run, 8:14]
             counts.append(wide.view("<u8")[:, 0].astype(np.int64))
             lengths.append(np.full(run, length, dtype=np.int64))
-            offsets.append(off + PACKET_HEADER_BYTES + stride * np.arange(run, dtype=np.int64))
+            offsets.append(off + RECORD_HEADER_BYTES + stride * np.arange(run, dtype=np.int64))
             off += run * stride
             continue
         count = int.from_bytes(header[8:14], "little")
-        data_off = off + PACKET_HEADER_BYTES
+        data_off = off + RECORD_HEADER_BYTES
         if data_off + length > size:
             notes.append(
                 f"{source}: last record truncated: {size - data_off} of {length} payload bytes"
@@ -635,7 +630,8 @@ def open_capture(
         length][u48 byte count]`` before each payload (FORMATS.md section 2,
         *unverified*). Records are placed by byte count: reordered records are put back,
         holes are zero-filled and counted, duplicates are ignored. ``"auto"`` applies the
-        detection rule of :func:`looks_like_packet_headers` to the first 14 bytes.
+        detection rule of :func:`looks_like_packet_headers` to the first 14 bytes
+        (:data:`~mmphase.radar.packets.RECORD_HEADER_BYTES`).
 
     Returns
     -------
@@ -653,7 +649,9 @@ def open_capture(
     stream = _ByteStream(files)
     source = ", ".join(str(p) for p in files)
     if packet_headers == "auto":
-        use_packets = looks_like_packet_headers(stream.read(0, min(stream.size, 14)))
+        use_packets = looks_like_packet_headers(
+            stream.read(0, min(stream.size, RECORD_HEADER_BYTES))
+        )
     elif isinstance(packet_headers, bool):
         use_packets = packet_headers
     else:

@@ -27,6 +27,7 @@ import numpy as np
 
 from mmphase.files import temp_path
 from mmphase.radar.config import LaneLayout, RadarConfig
+from mmphase.radar.packets import PAYLOAD_BYTES
 
 _RAW_SERIES = re.compile(r"^(?P<prefix>.*)_Raw_\d+(?P<suffix>\.bin)$", re.IGNORECASE)
 
@@ -91,7 +92,7 @@ def _frame_bytes(frame: np.ndarray, config: RadarConfig) -> bytes:
 
 
 def packet_records(
-    data: bytes, payload_bytes: int = 1456, *, first_sequence: int = 1, byte_count: int = 0
+    data: bytes, payload_bytes: int = PAYLOAD_BYTES, *, first_sequence: int = 1, byte_count: int = 0
 ) -> Iterator[bytes]:
     """Cut a byte stream into Studio records ``[u32 seq][u32 length][u48 count][payload]``.
 
@@ -184,7 +185,7 @@ def write_capture(
     *,
     split_bytes: int | None = None,
     packet_headers: bool = False,
-    payload_bytes: int = 1456,
+    payload_bytes: int = PAYLOAD_BYTES,
 ) -> list[Path]:
     """Write frames as a raw ADC capture that :func:`mmphase.radar.capture.open_capture` reads.
 

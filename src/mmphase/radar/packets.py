@@ -1,4 +1,7 @@
-"""DCA1000 raw-data datagrams: parse and build (FORMATS.md section 3).
+"""DCA1000 packets: the raw-data datagrams (parse and build) and the record header.
+
+The facts of the DCA1000 packet format live here; :mod:`mmphase.radar.capture` (files
+recorded with packet headers) and :mod:`mmphase.live` (the UDP stream) import them.
 
 A datagram from the DCA1000 FPGA to the host data port (4098) is::
 
@@ -34,6 +37,10 @@ DATAGRAM_BYTES = HEADER_BYTES + PAYLOAD_BYTES
 
 MAX_BYTE_COUNT = (1 << 48) - 1
 """Largest value of the u48 byte-count field."""
+
+RECORD_HEADER_BYTES = 14
+"""Bytes of the header before each record of a mmWave Studio capture recorded with packet
+headers (FORMATS.md section 2): u32 sequence, u32 payload length, u48 byte count."""
 
 _HEADER = struct.Struct("<IIH")  # seq, byte count low 32 bits, byte count high 16 bits
 
