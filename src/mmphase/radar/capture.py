@@ -154,73 +154,106 @@ def decode_frame(
     """
     v = _as_values(values, config)
     if check_range:
-        lo, hi = adc_range(config)
-        vmin, vmax = int(v.min()), int(v.max())
-        if vmin < lo or vmax > hi:
-            raise CaptureError(
-                f"values {vmin}..{vmax} exceed the {config.adc_bits}-bit range {lo}..{hi} of "
-                f"{config.source} (wrong adcCfg bits, or offset-binary data?)"
-            )
-    n_loop, n_tx, n_rx, n = config.cube_shape
+        check_adc_range(v, config)
+    out = _output_cube(config, out)
+    re_im = out.view(out.real.dtype).reshape(*config.cube_shape, 2)
+    if config.layout is LaneLayout.TWO_LANE:
+        _decode_two_lane(v, re_im, config)
+    else:
+        _decode_four_lane(v, re_im, config)
+    return out
+
+
+def check_adc_range(values: np.ndarray, config: RadarConfig) -> None:
+    """Raise :class:`CaptureError` when a value lies outside the ``config.adc_bits`` range.
+
+    Parameters
+    ----------
+    values : ndarray of int16, shape ``(n,)``
+        Frame values in stream order.
+    config : RadarConfig
+        Gives the ADC bits and the source for the message.
+    """
+    lo, hi = adc_range(config)
+    vmin, vmax = int(values.min()), int(values.max())
+    if vmin < lo or vmax > hi:
+        raise CaptureError(
+            f"values {vmin}..{vmax} exceed the {config.adc_bits}-bit range {lo}..{hi} of "
+            f"{config.source} (wrong adcCfg bits, or offset-binary data?)"
+        )
+
+
+def _output_cube(config: RadarConfig, out: np.ndarray | None) -> np.ndarray:
+    """``out`` checked, or a new complex64 cube ``config.cube_shape``."""
+    shape = config.cube_shape
     if out is None:
-        out = np.empty((n_loop, n_tx, n_rx, n), dtype=np.complex64)
-    elif (
-        out.shape != (n_loop, n_tx, n_rx, n)
+        return np.empty(shape, dtype=np.complex64)
+    if (
+        out.shape != shape
         or out.dtype not in (np.complex64, np.complex128)
-        or not out.flags.c_contiguous
+        or not (out.flags.c_contiguous)
     ):
         raise ValueError(f"out must be a C-contiguous complex cube of shape {config.cube_shape}")
-    re_im = out.view(out.real.dtype).reshape(n_loop, n_tx, n_rx, n, 2)
+    return out
+
+
+def _decode_two_lane(v: np.ndarray, re_im: np.ndarray, config: RadarConfig) -> None:
+    """2-lane stream ``v`` (int16) into ``re_im``, shape ``(loop, tx, rx, sample, 2)``."""
+    n_loop, n_tx, n_rx, n = config.cube_shape
     slots = config.tx_slots
     identity = slots == tuple(range(n_tx))
-    first = 1 if config.iq_swap else 0  # where the first value of a pair (A) goes
-    second = 1 - first
-
-    if config.layout is LaneLayout.TWO_LANE:
-        if config.is_complex and _LITTLE_ENDIAN:
-            # Each group [A0 A1 B0 B1] becomes [I0 Q0 I1 Q1] by 16-bit lane shuffles of a
-            # uint64 view, then one contiguous int16 -> float32 conversion per TX slot.
-            pairs = _shuffle_two_lane(v, config.iq_swap).reshape(n_loop, n_tx, n_rx, n, 2)
-            if identity:
-                re_im[...] = pairs
-            else:
-                for j, slot in enumerate(slots):
-                    re_im[:, j] = pairs[:, slot]
-        elif config.is_complex:
-            # (loop, slot, rx, k, A/B, pair) -> out (loop, tx, rx, k, pair, re/im)
-            src = v.reshape(n_loop, n_tx, n_rx, n // 2, 2, 2)
-            dst = re_im.reshape(n_loop, n_tx, n_rx, n // 2, 2, 2)
+    if config.is_complex and _LITTLE_ENDIAN:
+        # Each group [A0 A1 B0 B1] becomes [I0 Q0 I1 Q1] by 16-bit lane shuffles of a
+        # uint64 view, then one contiguous int16 -> float32 conversion per TX slot.
+        pairs = _shuffle_two_lane(v, config.iq_swap).reshape(n_loop, n_tx, n_rx, n, 2)
+        if identity:
+            re_im[...] = pairs
+        else:
             for j, slot in enumerate(slots):
-                dst[:, j, ..., first] = src[:, slot, :, :, 0, :]
-                dst[:, j, ..., second] = src[:, slot, :, :, 1, :]
+                re_im[:, j] = pairs[:, slot]
+    elif config.is_complex:
+        first = 1 if config.iq_swap else 0  # where the first value of a pair (A) goes
+        # (loop, slot, rx, k, A/B, pair) -> out (loop, tx, rx, k, pair, re/im)
+        src = v.reshape(n_loop, n_tx, n_rx, n // 2, 2, 2)
+        dst = re_im.reshape(n_loop, n_tx, n_rx, n // 2, 2, 2)
+        for j, slot in enumerate(slots):
+            dst[:, j, ..., first] = src[:, slot, :, :, 0, :]
+            dst[:, j, ..., 1 - first] = src[:, slot, :, :, 1, :]
+    else:
+        src = v.reshape(n_loop, n_tx, n_rx, n)
+        re_im[..., 1] = 0
+        if identity:
+            re_im[..., 0] = src
         else:
-            src = v.reshape(n_loop, n_tx, n_rx, n)
-            re_im[..., 1] = 0
-            if identity:
-                re_im[..., 0] = src
-            else:
-                for j, slot in enumerate(slots):
-                    re_im[:, j, ..., 0] = src[:, slot]
-    else:  # FOUR_LANE: samples interleaved across the enabled RX
-        if config.is_complex:
-            # (loop, slot, sample, A/B, rx) -> (loop, slot, rx, sample) per part
-            src = v.reshape(n_loop, n_tx, n, 2, n_rx).transpose(0, 1, 4, 2, 3)
-            if identity:
-                re_im[..., first] = src[..., 0]
-                re_im[..., second] = src[..., 1]
-            else:
-                for j, slot in enumerate(slots):
-                    re_im[:, j, ..., first] = src[:, slot, ..., 0]
-                    re_im[:, j, ..., second] = src[:, slot, ..., 1]
+            for j, slot in enumerate(slots):
+                re_im[:, j, ..., 0] = src[:, slot]
+
+
+def _decode_four_lane(v: np.ndarray, re_im: np.ndarray, config: RadarConfig) -> None:
+    """4-lane stream ``v`` (samples interleaved across the enabled RX) into ``re_im``."""
+    n_loop, n_tx, n_rx, n = config.cube_shape
+    slots = config.tx_slots
+    identity = slots == tuple(range(n_tx))
+    if config.is_complex:
+        first = 1 if config.iq_swap else 0  # where the first value of a pair (A) goes
+        second = 1 - first
+        # (loop, slot, sample, A/B, rx) -> (loop, slot, rx, sample) per part
+        src = v.reshape(n_loop, n_tx, n, 2, n_rx).transpose(0, 1, 4, 2, 3)
+        if identity:
+            re_im[..., first] = src[..., 0]
+            re_im[..., second] = src[..., 1]
         else:
-            src = v.reshape(n_loop, n_tx, n, n_rx).transpose(0, 1, 3, 2)
-            re_im[..., 1] = 0
-            if identity:
-                re_im[..., 0] = src
-            else:
-                for j, slot in enumerate(slots):
-                    re_im[:, j, ..., 0] = src[:, slot]
-    return out
+            for j, slot in enumerate(slots):
+                re_im[:, j, ..., first] = src[:, slot, ..., 0]
+                re_im[:, j, ..., second] = src[:, slot, ..., 1]
+    else:
+        src = v.reshape(n_loop, n_tx, n, n_rx).transpose(0, 1, 3, 2)
+        re_im[..., 1] = 0
+        if identity:
+            re_im[..., 0] = src
+        else:
+            for j, slot in enumerate(slots):
+                re_im[:, j, ..., 0] = src[:, slot]
 
 
 # ====================================================================== byte stream
