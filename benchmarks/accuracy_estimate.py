@@ -26,6 +26,7 @@ import numpy as np
 
 from mmphase.radar.config import RadarConfig
 from mmphase.sim import (
+    Motion,
     PlatformReturn,
     SpeedProfile,
     Synthesizer,
@@ -179,10 +180,12 @@ def scenes(fast: bool = True) -> list[Scene]:
             make_scenario(
                 cfg,
                 static,
-                speed=SpeedProfile.ramp(0.2, 0.6, dur),
+                speed=Motion(
+                    SpeedProfile.ramp(0.2, 0.6, dur),
+                    vibration=(Vibration(40e-6, 23.0), Vibration(15e-6, 61.0, 40.0)),
+                ),
                 snr_db=8,
                 frames=n,
-                vibration=(Vibration(40e-6, 23.0), Vibration(15e-6, 61.0, 40.0)),
                 walkers=(walker,),
                 platform=(PlatformReturn(0.7, azimuth_deg=5.0, reflectivity=0.4),),
                 name="walker-vibration-lowsnr",

@@ -140,13 +140,12 @@ def _base(cfg, refl, frames, snr_db, name, imp, vibration=()) -> Scenario:
     s = make_scenario(
         cfg,
         refl,
-        speed=0.3,
+        speed=Motion(SpeedProfile.constant(0.3), vibration=tuple(vibration)),
         snr_db=snr_db,
         frames=frames,
         name=name,
         description=f"planar accuracy benchmark: {name}",
         platform=(acc.leakage(np.random.default_rng(len(name))),),
-        vibration=vibration,
     )
     return s.replace(impairments=imp)
 

@@ -11,6 +11,7 @@ import pytest
 from mmphase.radar.devices import SPEED_OF_LIGHT_MPS
 from mmphase.sim import (
     Ghost,
+    Motion,
     Noise,
     PlatformReturn,
     Reflector,
@@ -186,9 +187,10 @@ def test_linear_range_within_chirp_matches_exact_per_sample_range():
     s = make_scenario(
         cfg,
         reflectors_at([0.6, 3.0, 7.0], [30.0, -5.0, 10.0]),
-        speed=SpeedProfile.ramp(0.6, 2.0, duration_s=0.5),
+        speed=Motion(
+            SpeedProfile.ramp(0.6, 2.0, duration_s=0.5), vibration=(Vibration(0.2e-3, 23.0),)
+        ),
         frames=2,
-        vibration=(Vibration(0.2e-3, 23.0),),
     )
     fast = Synthesizer(s).clean_frame(1)
     exact = Synthesizer(s, exact_range=True).clean_frame(1)
@@ -271,7 +273,8 @@ def test_walker_radial_velocity_and_micro_motion():
 def test_vibration_moves_the_radar_along_boresight():
     cfg = get_waveform("paper")
     vib = Vibration(amplitude_m=0.1e-3, frequency_hz=10.0)
-    s = make_scenario(cfg, reflectors_at([3.0]), speed=0.0, snr_db=60.0, frames=1, vibration=(vib,))
+    still = Motion(SpeedProfile.constant(0.0), vibration=(vib,))
+    s = make_scenario(cfg, reflectors_at([3.0]), speed=still, snr_db=60.0, frames=1)
     # a platform that never moves does not vibrate, unless asked to
     t = np.linspace(0.0, 0.2, 7)
     assert np.all(Synthesizer(s).path.position(t) == 0.0)
@@ -290,7 +293,9 @@ def test_vibration_moves_the_radar_along_boresight():
 
 def test_vibration_fades_in_when_the_platform_starts_moving():
     vib = Vibration(amplitude_m=0.1e-3, frequency_hz=10.0)
-    s = make_scenario("paper", (), speed=SpeedProfile(((1.0, 0.0), (2.0, 0.5))), vibration=(vib,))
+    s = make_scenario(
+        "paper", (), speed=Motion(SpeedProfile(((1.0, 0.0), (2.0, 0.5))), vibration=(vib,))
+    )
     motion = s.motion
     assert motion.rest_until_s == 1.0
     t = np.linspace(-2.0, 1.0, 301)

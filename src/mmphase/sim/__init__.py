@@ -13,7 +13,8 @@ Public API
 - :class:`Synthesizer` / :func:`synthesize_frames` (frame cubes in memory) and
   :func:`simulate` (a recording directory) returning :class:`SimulationResult`;
 - :data:`WAVEFORMS` / :func:`get_waveform`: named radar configurations;
-  :func:`waveform_from_ti_units` builds one from GHz, us, MHz/us, ksps, ms.
+  :func:`waveform_from_ti_units` builds one from GHz, us, MHz/us, ksps, ms (a
+  :class:`TiChirp`).
 
 Example
 -------
@@ -52,7 +53,7 @@ from mmphase.sim.trajectory import (
     Vibration,
     YawWobble,
 )
-from mmphase.sim.waveforms import WAVEFORMS, get_waveform, waveform_from_ti_units
+from mmphase.sim.waveforms import WAVEFORMS, TiChirp, get_waveform, waveform_from_ti_units
 
 __all__ = [
     "FILE_NAMES",
@@ -72,6 +73,7 @@ __all__ = [
     "SimulationResult",
     "SpeedProfile",
     "Synthesizer",
+    "TiChirp",
     "Vibration",
     "Walker",
     "YawWobble",

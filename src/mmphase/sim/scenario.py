@@ -288,11 +288,9 @@ def make_scenario(
     config: RadarConfig | str = "paper",
     reflectors: Iterable[Reflector] = (),
     *,
-    speed: SpeedProfile | float = 0.3,
+    speed: SpeedProfile | Motion | float = 0.3,
     snr_db: float = 30.0,
     frames: int = 20,
-    heading_deg: float = 0.0,
-    vibration: Iterable[Vibration] = (),
     name: str = "custom",
     description: str = "built in code",
     **scene_parts: Any,
@@ -305,26 +303,30 @@ def make_scenario(
         A waveform or the name of one of :data:`~mmphase.sim.waveforms.WAVEFORMS`.
     reflectors : iterable of Reflector
         Static point reflectors (see :func:`reflectors_at`).
-    speed : SpeedProfile or float
-        Forward speed profile, or a constant speed in m/s (reached before frame 0).
+    speed : SpeedProfile, Motion or float
+        Forward speed profile, or a constant speed in m/s (reached before frame 0), at
+        heading 0 without vibration; or the whole :class:`Motion` (heading, vibration).
     snr_db : float
         :attr:`Noise.snr_db`.
     frames : int
-    heading_deg : float
-        Constant heading.
-    vibration : iterable of Vibration
+    name, description : str
+        :attr:`Scenario.name` and :attr:`Scenario.description`.
     **scene_parts
         ``objects``, ``walkers``, ``platform``, ``ghosts`` for :class:`Scene`.
     """
     cfg = get_waveform(config) if isinstance(config, str) else config
-    profile = speed if isinstance(speed, SpeedProfile) else SpeedProfile.constant(float(speed))
+    if isinstance(speed, Motion):
+        motion = speed
+    else:
+        profile = speed if isinstance(speed, SpeedProfile) else SpeedProfile.constant(float(speed))
+        motion = Motion(profile, heading_knots=((0.0, 0.0),), vibration=())
     return Scenario(
         name=name,
         description=description,
         config=cfg,
         frames=frames,
         scene=Scene(reflectors=tuple(reflectors), **scene_parts),
-        motion=Motion(profile, heading_knots=((0.0, heading_deg),), vibration=tuple(vibration)),
+        motion=motion,
         noise=Noise(snr_db=snr_db),
     )
 

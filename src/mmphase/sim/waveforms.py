@@ -18,21 +18,43 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 from mmphase.errors import ConfigError
 from mmphase.radar.config import LaneLayout, RadarConfig
 
 
+@dataclass(frozen=True)
+class TiChirp:
+    """A chirp profile in the units of TI's tools (the numbers of an SDK ``profileCfg``).
+
+    Parameters
+    ----------
+    start_ghz : float
+        Start frequency, GHz.
+    idle_us, adc_start_us, ramp_end_us : float
+        Idle time, ADC start time, ramp end time; us.
+    slope_mhz_us : float
+        Frequency slope, MHz/us.
+    samples : int
+        ADC samples per chirp.
+    ksps : float
+        ADC sample rate, ksps.
+    """
+
+    start_ghz: float
+    idle_us: float
+    adc_start_us: float
+    ramp_end_us: float
+    slope_mhz_us: float
+    samples: int
+    ksps: float
+
+
 def waveform_from_ti_units(
     name: str,
-    start_ghz: float,
-    idle_us: float,
-    adc_start_us: float,
-    ramp_end_us: float,
-    slope_mhz_us: float,
-    samples: int,
-    ksps: float,
+    chirp: TiChirp,
     tx_order: tuple[int, ...],
     loops: int,
     period_ms: float,
@@ -43,16 +65,17 @@ def waveform_from_ti_units(
 
     GHz, us, MHz/us, ksps and ms, converted as the SDK/Studio parsers do, so that a
     written ``radar.cfg`` reads back to an equal RadarConfig; ``tx_order`` is the TX of
-    each chirp slot of a loop.
+    each chirp slot of a loop, ``loops`` the loops per frame, ``period_ms`` the frame
+    period in ms.
     """
     return RadarConfig(
-        start_freq_hz=start_ghz * 1e9,
-        idle_time_s=idle_us * 1e-6,
-        adc_start_time_s=adc_start_us * 1e-6,
-        ramp_end_time_s=ramp_end_us * 1e-6,
-        slope_hz_per_s=slope_mhz_us * 1e12,
-        num_samples=samples,
-        sample_rate_hz=ksps * 1e3,
+        start_freq_hz=chirp.start_ghz * 1e9,
+        idle_time_s=chirp.idle_us * 1e-6,
+        adc_start_time_s=chirp.adc_start_us * 1e-6,
+        ramp_end_time_s=chirp.ramp_end_us * 1e-6,
+        slope_hz_per_s=chirp.slope_mhz_us * 1e12,
+        num_samples=chirp.samples,
+        sample_rate_hz=chirp.ksps * 1e3,
         rx_mask=0b1111,
         chirp_tx_masks=tuple(1 << tx for tx in tx_order),
         loops_per_frame=loops,
@@ -63,13 +86,17 @@ def waveform_from_ti_units(
 
 
 WAVEFORMS: dict[str, RadarConfig] = {
-    "paper": waveform_from_ti_units("paper", 77, 10, 6, 32, 60, 256, 10000, (0, 2, 1), 182, 200),
-    "demo": waveform_from_ti_units("demo", 77, 8, 5, 32, 50, 128, 5000, (0, 2, 1), 128, 100),
+    "paper": waveform_from_ti_units(
+        "paper", TiChirp(77, 10, 6, 32, 60, 256, 10000), (0, 2, 1), 182, 200
+    ),
+    "demo": waveform_from_ti_units(
+        "demo", TiChirp(77, 8, 5, 32, 50, 128, 5000), (0, 2, 1), 128, 100
+    ),
     "2tx-128": waveform_from_ti_units(
-        "2tx-128", 77, 10, 6, 50, 21.002, 128, 4000, (0, 2), 255, 100
+        "2tx-128", TiChirp(77, 10, 6, 50, 21.002, 128, 4000), (0, 2), 255, 100
     ),
     "3tx-64loops": waveform_from_ti_units(
-        "3tx-64loops", 77, 7, 5, 40, 40, 192, 6000, (0, 1, 2), 64, 150
+        "3tx-64loops", TiChirp(77, 7, 5, 40, 40, 192, 6000), (0, 1, 2), 64, 150
     ),
 }
 """Built-in waveforms: ``paper`` (3 TX x 4 RX, 256 samples, 182 loops, 5 FPS),
