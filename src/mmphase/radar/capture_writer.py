@@ -18,14 +18,16 @@ True
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 from collections.abc import Iterable, Iterator
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 
-from mmphase.files import temp_path
+from mmphase.files import atomic_path
 from mmphase.radar.config import LaneLayout, RadarConfig
 from mmphase.radar.packets import PAYLOAD_BYTES
 
@@ -118,7 +120,7 @@ def packet_records(
 
 
 class _Writer:
-    """Writes bytes to one file or a split series, each file atomically (``.tmp``)."""
+    """Writes bytes to one file or a split series, each file atomically (``atomic_path``)."""
 
     def __init__(self, path: Path, split_bytes: int | None) -> None:
         self.path = path
@@ -132,7 +134,8 @@ class _Writer:
             else:
                 self.prefix, self.suffix = path.stem, path.suffix or ".bin"
         self.paths: list[Path] = []
-        self._file = None
+        self._file: BinaryIO | None = None
+        self._atomic: contextlib.AbstractContextManager[Path] | None = None
         self._written = 0
 
     def _name(self, index: int) -> Path:
@@ -144,14 +147,15 @@ class _Writer:
         self._finish()
         target = self._name(len(self.paths))
         self.paths.append(target)
-        self._file = open(temp_path(target), "wb")  # noqa: SIM115
+        self._atomic = atomic_path(target)
+        self._file = open(self._atomic.__enter__(), "wb")  # noqa: SIM115
         self._written = 0
 
     def _finish(self) -> None:
-        if self._file is not None:
+        if self._file is not None and self._atomic is not None:
             self._file.close()
-            os.replace(f"{self.paths[-1]}.tmp", self.paths[-1])
             self._file = None
+            self._atomic.__exit__(None, None, None)  # moves the file into place
 
     def write(self, data: bytes) -> None:
         view = memoryview(data)
@@ -171,11 +175,12 @@ class _Writer:
         self._finish()
         return self.paths
 
-    def abort(self) -> None:
-        if self._file is not None:
+    def abort(self, exc: BaseException) -> None:
+        """Remove the file being written (``exc`` is the reason, not raised here)."""
+        if self._file is not None and self._atomic is not None:
             self._file.close()
-            Path(f"{self.paths[-1]}.tmp").unlink(missing_ok=True)
             self._file = None
+            self._atomic.__exit__(type(exc), exc, exc.__traceback__)  # removes it
 
 
 def write_capture(
@@ -238,6 +243,6 @@ def write_capture(
             ):
                 writer.write(record)
         return writer.close()
-    except BaseException:
-        writer.abort()
+    except BaseException as exc:
+        writer.abort(exc)
         raise

@@ -27,6 +27,7 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 from mmphase.errors import ConfigError
+from mmphase.files import atomic_path
 
 BAND_SPEEDS_MPS: Mapping[str, Sequence[float]] = {
     "low": (0.03, 0.06),
@@ -159,9 +160,8 @@ def simulate_planar_campaign(
                     f"frames ({shown})"
                 )
     manifest = out / PLANAR_MANIFEST
-    tmp = manifest.with_name(manifest.name + ".tmp")
-    tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    os.replace(tmp, manifest)
+    with atomic_path(manifest) as tmp:
+        tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return dirs
 
 

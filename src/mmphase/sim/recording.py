@@ -5,7 +5,7 @@ complex int16, written frame by frame with :func:`mmphase.radar.capture_writer.w
 ``radar.cfg`` and ``radar.mmwave.json`` (:mod:`mmphase.radar.config_writers`),
 ``groundtruth.csv``, ``groundtruth.tum``, ``vicon.csv``, ``imu.csv``
 (:mod:`mmphase.sim.sensors`) and ``simulation.json`` (metadata). Every file is written as
-``NAME.tmp`` and renamed.
+``NAME.tmp`` and renamed (:func:`mmphase.files.atomic_path`).
 """
 
 from __future__ import annotations
@@ -22,12 +22,14 @@ import numpy as np
 
 from mmphase import __version__
 from mmphase.errors import MmphaseError
-from mmphase.files import temp_path
+from mmphase.files import atomic_path
 from mmphase.radar.capture_writer import write_capture
+from mmphase.radar.config import RadarConfig
 from mmphase.radar.config_writers import to_mmwave_json, to_sdk_cfg
 from mmphase.sim.scenario import Scenario, scenario_to_toml
 from mmphase.sim.sensors import (
     MARKERS_BODY_M,
+    SensorTiming,
     groundtruth_csv,
     groundtruth_table,
     groundtruth_vectors,
@@ -40,7 +42,8 @@ from mmphase.sim.sensors import (
     vicon_csv,
     vicon_rotation,
 )
-from mmphase.sim.synth import Synthesizer
+from mmphase.sim.synth import Synthesizer, default_path_span
+from mmphase.sim.trajectory import PlatformPath
 
 FILE_NAMES = {
     "adc": "adc_data.bin",
@@ -96,9 +99,8 @@ class SimulationResult:
 
 
 def _write_text(path: Path, text: str) -> None:
-    tmp = temp_path(path)
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
 
 
 def _progress(iterable: Iterator[np.ndarray], total: int, enabled: bool, desc: str):
@@ -122,28 +124,55 @@ def write_truth_files(
     :func:`simulate` writes for the same scenario, frames and seed. Returns name -> path
     (keys ``groundtruth``, ``groundtruth_tum``, ``vicon``, ``imu``).
     """
-    from mmphase.sim.synth import default_path_span
-    from mmphase.sim.trajectory import PlatformPath
+    scenario = _with_frames(scenario, frames)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {key: out / FILE_NAMES[key] for key in TRUTH_FILES}
+    path = PlatformPath.build(scenario.motion, *default_path_span(scenario))
+    _write_truth(scenario, paths, path, sensor_timing(scenario), seed)
+    return paths
 
+
+TRUTH_FILES = ("groundtruth", "groundtruth_tum", "vicon", "imu")
+"""Keys of :data:`FILE_NAMES` of the truth files (:func:`write_truth_files`)."""
+
+
+def _with_frames(scenario: Scenario, frames: int | None) -> Scenario:
+    """``scenario`` with ``frames`` set (its own when None); refuses fewer than 1."""
     n_frames = scenario.frames if frames is None else int(frames)
     if n_frames < 1:
         raise MmphaseError(f"frames must be >= 1, got {n_frames}")
-    scenario = scenario.replace(frames=n_frames)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = {
-        key: out / FILE_NAMES[key] for key in ("groundtruth", "groundtruth_tum", "vicon", "imu")
-    }
-    path = PlatformPath.build(scenario.motion, *default_path_span(scenario))
-    timing = sensor_timing(scenario)
+    return scenario.replace(frames=n_frames)
+
+
+@dataclass(frozen=True)
+class _Truth:
+    """The per-frame truth of :func:`groundtruth_table` and :func:`groundtruth_vectors`."""
+
+    times: np.ndarray
+    velocity: np.ndarray
+    vectors: np.ndarray
+    yaw_rate: np.ndarray
+
+
+def _write_truth(
+    scenario: Scenario,
+    paths: dict[str, Path],
+    path: PlatformPath,
+    timing: SensorTiming,
+    seed: int,
+) -> _Truth:
+    """Write ``groundtruth.csv``, ``groundtruth.tum``, ``vicon.csv``, ``imu.csv``."""
+    n_frames = scenario.frames
     times, velocity = groundtruth_table(scenario, n_frames)
     vectors, yaw_rate = groundtruth_vectors(scenario, n_frames)
     _write_text(paths["groundtruth"], groundtruth_csv(times, velocity, vectors, yaw_rate))
     pose_t = tum_times(scenario, n_frames)
     _write_text(paths["groundtruth_tum"], tum_text(pose_t, *radar_poses(path, pose_t)))
     _write_text(paths["vicon"], vicon_csv(scenario, path, timing, seed))
-    _write_text(paths["imu"], imu_csv(*imu_table(scenario, timing, seed)))
-    return paths
+    imu_t, acc, gyro = imu_table(scenario, timing, seed)
+    _write_text(paths["imu"], imu_csv(imu_t, acc, gyro))
+    return _Truth(times, velocity, vectors, yaw_rate)
 
 
 def simulate(
@@ -182,10 +211,8 @@ def simulate(
     ...     sorted(p.name for p in r.paths.values())[:3], r.paths["adc"].stat().st_size
     (['adc_data.bin', 'groundtruth.csv', 'groundtruth.tum'], 1572864)
     """
-    n_frames = scenario.frames if frames is None else int(frames)
-    if n_frames < 1:
-        raise MmphaseError(f"frames must be >= 1, got {n_frames}")
-    scenario = scenario.replace(frames=n_frames)
+    scenario = _with_frames(scenario, frames)
+    n_frames = scenario.frames
     config = scenario.config.replace(num_frames=n_frames)
     out = Path(out_dir)
     try:
@@ -200,20 +227,44 @@ def simulate(
     comment = f"mmphase simulate: scenario {scenario.name}, seed {seed}, {n_frames} frames"
     _write_text(paths["cfg"], to_sdk_cfg(config, comment=comment))
     _write_text(paths["mmwave_json"], json.dumps(to_mmwave_json(config), indent=2) + "\n")
-    times, velocity = groundtruth_table(scenario, n_frames)
-    vectors, yaw_rate = groundtruth_vectors(scenario, n_frames)
-    _write_text(paths["groundtruth"], groundtruth_csv(times, velocity, vectors, yaw_rate))
-    pose_t = tum_times(scenario, n_frames)
-    _write_text(paths["groundtruth_tum"], tum_text(pose_t, *radar_poses(synth.path, pose_t)))
-    _write_text(paths["vicon"], vicon_csv(scenario, synth.path, timing, seed))
-    imu_t, acc, gyro = imu_table(scenario, timing, seed)
-    _write_text(paths["imu"], imu_csv(imu_t, acc, gyro))
+    truth = _write_truth(scenario, paths, synth.path, timing, seed)
 
     frames_iter = _progress(synth.frames(0, n_frames), n_frames, progress, "simulate")
     write_capture(paths["adc"], frames_iter, config)
 
+    meta = simulation_metadata(scenario, config, synth, timing, seed, truth.velocity, paths)
+    _write_text(paths["metadata"], json.dumps(meta, indent=2) + "\n")
+    return SimulationResult(
+        directory=out,
+        paths=paths,
+        scenario=scenario,
+        config=config,
+        seed=int(seed),
+        frames=n_frames,
+        time_s=truth.times,
+        velocity_mps=truth.velocity,
+        time_offset_s=timing.time_offset_s,
+        velocity_xyz_mps=truth.vectors,
+        yaw_rate_rps=truth.yaw_rate,
+    )
+
+
+def simulation_metadata(
+    scenario: Scenario,
+    config: RadarConfig,
+    synth: Synthesizer,
+    timing: SensorTiming,
+    seed: int,
+    velocity: np.ndarray,
+    paths: dict[str, Path],
+) -> dict[str, Any]:
+    """The content of ``simulation.json``: what was simulated, the conventions, the files.
+
+    ``velocity`` is the per-frame true forward velocity, m/s, shape ``(frames,)``.
+    """
+    n_frames = scenario.frames
     points = synth.point_truth(0.0)
-    meta = {
+    return {
         "mmphase_version": __version__,
         "scenario": scenario.name,
         "description": scenario.description,
@@ -260,17 +311,3 @@ def simulate(
         "files": {k: p.name for k, p in paths.items()},
         "scenario_toml": scenario_to_toml(scenario),
     }
-    _write_text(paths["metadata"], json.dumps(meta, indent=2) + "\n")
-    return SimulationResult(
-        directory=out,
-        paths=paths,
-        scenario=scenario,
-        config=config,
-        seed=int(seed),
-        frames=n_frames,
-        time_s=times,
-        velocity_mps=velocity,
-        time_offset_s=timing.time_offset_s,
-        velocity_xyz_mps=vectors,
-        yaw_rate_rps=yaw_rate,
-    )
