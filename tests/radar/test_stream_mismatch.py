@@ -94,7 +94,7 @@ def test_swapped_iq_and_wrong_layout(data, request):
     kinds, text = _kinds(values, config.replace(iq_swap=not config.iq_swap))
     assert kinds == ["iq"] and f"SampleSwap {int(config.iq_swap)}" in text
     kinds, text = _kinds(values, config.replace(layout=LaneLayout.FOUR_LANE))
-    assert kinds == ["layout"] and "--layout 2lane" in text
+    assert kinds == ["layout"] and "use layout 2lane" in text
 
 
 def test_real_versus_complex(sim, sim_real, real):

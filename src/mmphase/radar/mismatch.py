@@ -378,7 +378,7 @@ def check_values(values: np.ndarray, config) -> MismatchReport:
         else:
             text = (
                 f"the range spectrum is flat (10^{mine:.2f}) with the {c.layout.value} layout "
-                f"and one-sided with {other.value} (10^{scores[best]:.2f}): use --layout "
+                f"and one-sided with {other.value} (10^{scores[best]:.2f}): use layout "
                 f"{other.value}"
             )
         report.findings.append(Finding(best, text))
