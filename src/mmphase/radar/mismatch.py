@@ -29,6 +29,7 @@ collects the first frames of a stream and runs the checks once.
 from __future__ import annotations
 
 import contextlib
+import threading
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -367,7 +368,7 @@ def check_values(values: np.ndarray, config) -> MismatchReport:
         report.measures[f"asymmetry_{kind}"] = scores[kind]
     if mine >= CLEAR_ASYMMETRY:
         return report
-    best = max(scores, key=scores.get) if scores else None
+    best = max(scores, key=lambda kind: scores[kind]) if scores else None
     if best is not None and scores[best] >= 0.2 and scores[best] > mine + 0.2:
         if best == "iq":
             text = (
@@ -463,7 +464,7 @@ class MismatchMonitor:
         self._chunks: list[np.ndarray] = []
         self._last_index: int | None = None
         self.report: MismatchReport | None = None
-        self._thread = None
+        self._thread: threading.Thread | None = None
         self._reported = False
         self._bursts_checked = False
 
@@ -478,7 +479,7 @@ class MismatchMonitor:
             self._reported = True
             if tally is not None:
                 found = self._burst_finding(tally)
-                if found is not None:
+                if found is not None and self.report is not None:  # run() always sets it
                     self.report.findings.append(found)
             return self.report
         if not self._bursts_checked and tally is not None:
@@ -504,8 +505,6 @@ class MismatchMonitor:
         return MismatchReport(findings) if findings else None
 
     def _collect(self, frame) -> None:
-        import threading
-
         if not frame.complete or (
             self._last_index is not None and frame.index != self._last_index + 1
         ):

@@ -241,7 +241,8 @@ def parse_setup_json(obj: Mapping[str, Any], path: str | os.PathLike[str]) -> St
             layout = config.layout
         if layout is not config.layout and layout is LaneLayout.FOUR_LANE:
             config = config.replace(layout=layout)
-    raw, processed = [], []
+    raw: list[Path] = []
+    processed: list[Path] = []
     captured = obj.get("capturedFiles") or {}
     base = str(captured.get("fileBasePath", "") or "")
     base_dir = _resolve_beside(base, setup_path.parent) if base else setup_path.parent

@@ -562,7 +562,7 @@ def _items(t: _Table, key: str) -> list[_Table]:
 
 
 def _scene(t: _Table) -> Scene:
-    reflectors = []
+    reflectors: list[Reflector] = []
     for it in _items(t, "reflectors"):
         name = str(it.pop("name", f"r{len(reflectors)}"))
         g = it.number("reflectivity", 1.0)

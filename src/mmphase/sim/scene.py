@@ -37,7 +37,7 @@ def _vec3(value, what: str) -> Vec3:
         raise ConfigError(f"{what}: expected three numbers [x, y, z], got {value!r}") from None
     if len(out) != 3 or not all(math.isfinite(x) for x in out):
         raise ConfigError(f"{what}: expected three finite numbers [x, y, z], got {value!r}")
-    return out  # type: ignore[return-value]
+    return out
 
 
 @dataclass(frozen=True)

@@ -499,7 +499,10 @@ class Synthesizer:
         positive right), ``elevation_deg``, ``radial_velocity_mps`` (range rate).
         """
         times = np.array([t - dt / 2, t + dt / 2, t])
-        kinds, ranges, rates, az, el = [], [], [], [], []
+        ranges: list[np.ndarray] = []
+        rates: list[np.ndarray] = []
+        az: list[np.ndarray] = []
+        el: list[np.ndarray] = []
         names = ("static", "walker", "platform", "ghost")
         sc = self.scenario.scene
         counts = [len(self.points.static_refl), sum(w.n_points for w in sc.walkers)]

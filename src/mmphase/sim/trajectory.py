@@ -46,6 +46,7 @@ import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -167,7 +168,7 @@ class SpeedProfile:
         return cls(tuple(knots))
 
     @classmethod
-    def from_shape(cls, shape: str, **params: float) -> SpeedProfile:
+    def from_shape(cls, shape: str, **params: Any) -> SpeedProfile:
         """A named shape: ``constant`` (speed_mps), ``ramp`` (start_mps, end_mps,
         duration_s, start_s), ``steps`` (speeds_mps, hold_s, accel_mps2, start_s),
         ``stop-and-go`` (speed_mps, go_s, stop_s, cycles, accel_mps2, start_s),
