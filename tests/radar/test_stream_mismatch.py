@@ -8,7 +8,8 @@ import sys
 import numpy as np
 import pytest
 
-from mmphase.radar.config import LaneLayout, load_config
+from mmphase.radar.config import LaneLayout
+from mmphase.radar.load import load_config
 from mmphase.radar.mismatch import (
     MismatchMonitor,
     check_file_size,
@@ -93,7 +94,7 @@ def test_swapped_iq_and_wrong_layout(data, request):
     kinds, text = _kinds(values, config.replace(iq_swap=not config.iq_swap))
     assert kinds == ["iq"] and f"SampleSwap {int(config.iq_swap)}" in text
     kinds, text = _kinds(values, config.replace(layout=LaneLayout.FOUR_LANE))
-    assert kinds == ["layout"] and "--layout 2lane" in text
+    assert kinds == ["layout"] and "use layout 2lane" in text
 
 
 def test_real_versus_complex(sim, sim_real, real):

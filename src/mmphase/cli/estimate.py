@@ -341,7 +341,7 @@ def run(args: argparse.Namespace) -> int:
         estimate_columns,
     )
     from mmphase.radar.capture import open_capture
-    from mmphase.radar.config import load_config
+    from mmphase.radar.load import load_config
     from mmphase.velocity import estimate_capture
 
     paths, config_path = resolve_recording(args)

@@ -45,11 +45,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mmphase.radar.config import (
+from mmphase.radar.config import RadarConfig
+from mmphase.radar.devices import (
     AWR1843BOOST_RX_POSITIONS,
     AWR1843BOOST_TX_POSITIONS,
     SPEED_OF_LIGHT_MPS,
-    RadarConfig,
 )
 from mmphase.sim.scenario import Scenario
 from mmphase.sim.trajectory import PlatformPath, forward_axis, right_axis
@@ -499,7 +499,10 @@ class Synthesizer:
         positive right), ``elevation_deg``, ``radial_velocity_mps`` (range rate).
         """
         times = np.array([t - dt / 2, t + dt / 2, t])
-        kinds, ranges, rates, az, el = [], [], [], [], []
+        ranges: list[np.ndarray] = []
+        rates: list[np.ndarray] = []
+        az: list[np.ndarray] = []
+        el: list[np.ndarray] = []
         names = ("static", "walker", "platform", "ghost")
         sc = self.scenario.scene
         counts = [len(self.points.static_refl), sum(w.n_points for w in sc.walkers)]
