@@ -26,7 +26,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-from mmphase.pipeline.demo import run_demo
+from mmphase.pipeline.demo import DemoOptions, run_demo
 
 REPO = Path(__file__).resolve().parents[2]
 FIGURES = {
@@ -41,7 +41,9 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     args.out_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="mmphase-docs-demo-") as tmp:
-        result = run_demo(Path(tmp) / "demo", seed=0, progress=False, log=lambda _msg: None)
+        result = run_demo(
+            Path(tmp) / "demo", DemoOptions(seed=0, progress=False), log=lambda _msg: None
+        )
         for name, target in FIGURES.items():
             shutil.copyfile(result.directory / name, args.out_dir / target)
             print(f"wrote {args.out_dir / target}")

@@ -12,7 +12,13 @@ import pytest
 from mmphase.cli import main
 from mmphase.errors import MmphaseError
 from mmphase.io.tables import read_estimates
-from mmphase.pipeline.demo import LEARNED_MISSING, headline, learned_extra_missing, run_demo
+from mmphase.pipeline.demo import (
+    LEARNED_MISSING,
+    DemoOptions,
+    headline,
+    learned_extra_missing,
+    run_demo,
+)
 from mmphase.truth.motion_capture import read_truth_csv
 
 FIGURES = ("error_boxplot", "velocity_timeseries", "error_vs_speed", "error_cdf")
@@ -45,7 +51,7 @@ def test_quick_demo(tmp_path):
     truth's clock offset is recovered, and the Vicon truth agrees with the exact one to
     the size of the simulated vibration (0.03 mm at 12 Hz, +-2.3 mm/s)."""
     out = tmp_path / "demo"
-    result = run_demo(out, quick=True, progress=False, log=lambda _msg: None)
+    result = run_demo(out, DemoOptions(quick=True, progress=False), log=lambda _msg: None)
     m = result.metrics["estimates"]
     check_outputs(out, result.metrics, result.summary)
     assert m["phase"]["mae_mps"] < m["doppler"]["mae_mps"] / 5
@@ -97,12 +103,15 @@ def test_demo_without_the_learned_extra_says_so_in_one_line(tmp_path, monkeypatc
     for name in ("jax", "equinox", "optax"):
         monkeypatch.setitem(sys.modules, name, None)  # import raises ImportError
     with pytest.raises(MmphaseError, match=r"pip install 'mmphase\[learned\]'"):
-        run_demo(tmp_path / "refused", learned=True, progress=False, log=lambda _msg: None)
+        run_demo(
+            tmp_path / "refused",
+            DemoOptions(learned=True, progress=False),
+            log=lambda _msg: None,
+        )
     assert not (tmp_path / "refused").exists()
     out = tmp_path / "demo"
-    result = run_demo(
-        out, quick=True, frames=10, figures=False, progress=False, log=lambda _msg: None
-    )
+    options = DemoOptions(quick=True, frames=10, figures=False, progress=False)
+    result = run_demo(out, options, log=lambda _msg: None)
     assert set(result.metrics["estimates"]) == {"phase", "doppler", "doppler-interp", "imu"}
     assert not (out / "estimates" / "learned.csv").exists()
     last = headline(result).splitlines()[-1]

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from mmphase.pipeline import campaign as cp
+from mmphase.pipeline.run import RunOptions
 from mmphase.pipeline.runs import check_run, read_manifest
 
 FRAMES = 10
@@ -38,7 +39,7 @@ def _run(spec, tmp_path):
     assert not checked.problems, checked.problems
     chunk = cp.estimate_chunk(spec, checked.methods, 0, checked.n_frames, 0)
     tmp_path.mkdir()
-    rec = cp.finish_run(spec, checked.methods, str(tmp_path), {}, (0.1, 0.3), False, chunk)
+    rec = cp.finish_run(spec, checked.methods, str(tmp_path), {}, RunOptions(figures=False), chunk)
     return checked, rec["metrics"]["phase"]
 
 

@@ -35,20 +35,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from mmphase.pipeline.demo import headline, run_demo
+    from mmphase.pipeline.demo import DemoOptions, headline, run_demo
     from mmphase.sim import get_scenario
 
     check_outputs(args, [("DIR", args.directory)], directories=["DIR"])
     get_scenario(args.scenario)  # an unknown scenario is refused before DIR is made
     t0 = time.perf_counter()
-    result = run_demo(
-        args.directory,
+    options = DemoOptions(
         scenario=args.scenario,
         frames=args.frames,
         seed=args.seed,
         quick=args.quick,
         figures=not args.no_figures,
     )
+    result = run_demo(args.directory, options)
     print(headline(result))
     print(f"report: {result.report}  ({time.perf_counter() - t0:.1f} s)")
     return 0

@@ -48,6 +48,14 @@ from pathlib import Path
 from typing import Any
 
 from mmphase.errors import ConfigError, MmphaseError
+from mmphase.pipeline.run import (
+    ESTIMATES_DIR,
+    RunOptions,
+    estimate_frames,
+    evaluate_run,
+    write_baseline,
+    write_estimate_table,
+)
 from mmphase.pipeline.runs import (
     DEFAULT_METHODS,
     RADAR_RUN_METHODS,
@@ -127,17 +135,12 @@ def estimate_chunk(
         for m in methods
         if m not in RUN_METHODS
     }
-    rows: dict[str, list[dict[str, Any]]] = {m: [] for m in estimators}
     with _open(spec, config) as capture:
         stop = min(stop, len(capture))
-        raw = hasattr(capture, "raw_frame")
-        for i in range(warm_start, stop):
-            values = capture.raw_frame(i) if raw else None
-            cube = None if raw else capture.frame(i)
-            for m, est in estimators.items():
-                r = est.process_raw(values, i) if raw else est.process(cube, i)
-                if i >= start:
-                    rows[m].append(r.row())
+        estimates = estimate_frames(
+            capture, estimators, start=start, stop=stop, warm_start=warm_start
+        )
+    rows = {m: [r.row() for r in est] for m, est in estimates.items()}
     return {
         "rows": rows,
         "frames": stop - start,
@@ -164,7 +167,9 @@ per-axis metrics of the campaign are computed from these)."""
 ODOMETRY_DIR = "odometry"
 
 
-def _planar_truth(spec: RunSpec, config: Any, reference: Path, out: Path) -> tuple[Path, float]:
+def _planar_truth(
+    spec: RunSpec, config: Any, reference: Path, out: Path, options: RunOptions
+) -> tuple[Path, float]:
     """``mmphase truth TRUTH.tum --motion planar --config CFG --estimate REFERENCE`` into
     ``out/truth_planar.csv`` (clock aligned as that command aligns it: a known
     ``time_offset_s``, ``align = none``, else auto against the reference estimate).
@@ -175,18 +180,19 @@ def _planar_truth(spec: RunSpec, config: Any, reference: Path, out: Path) -> tup
     from mmphase.evaluate.vector import align_pose_truth
     from mmphase.truth.poses import poses_from_tum, vector_truth, write_vector_truth_csv
 
-    s = spec.settings
-    smooth = s.get("smooth_s", 0.3)
+    if spec.truth is None:
+        raise MmphaseError(f"run {spec.name}: no truth poses")
+    smooth = options.smooth_s
     poses = poses_from_tum(spec.truth)
     estimate = read_estimates_csv(reference)
-    if s.get("time_offset_s") is not None:
-        offset = float(s["time_offset_s"])
-    elif s.get("align") == "none":
+    if options.time_offset_s is not None:
+        offset = float(options.time_offset_s)
+    elif options.align == "none":
         offset = 0.0
     else:  # the speed vector's profile when the reference estimate has one
-        m = s.get("max_offset_s")
-        search = None if m is None else (-m, m)
-        alignment = align_pose_truth(poses, reference, config, smooth_s=smooth, search_s=search)
+        alignment = align_pose_truth(
+            poses, reference, config, smooth_s=smooth, search_s=options.search_s
+        )
         offset = alignment.time_offset_s
     truth = vector_truth(
         poses, config, frames=estimate.frame, time_offset_s=offset, smooth_s=smooth
@@ -309,8 +315,7 @@ def finish_run(
     methods: Sequence[str],
     out_dir: str,
     inputs: Mapping[str, Any],
-    band_edges_mps: Sequence[float],
-    figures: bool,
+    options: RunOptions,
     *chunks: Mapping[str, Any],
 ) -> dict[str, Any]:
     """Write a run's outputs from its estimated chunks (a Dask task).
@@ -322,15 +327,7 @@ def finish_run(
     and ``run.json``: the record (status, metrics per method, timings, inputs, outputs).
     Written in a temporary directory moved into place when complete.
     """
-    from mmphase.evaluate.metrics import (
-        evaluate,
-        read_estimates_csv,
-        write_json,
-        write_velocity_csv,
-    )
-    from mmphase.io.tables import ESTIMATE_COLUMNS, TableWriter, estimate_columns
-    from mmphase.truth.motion_capture import load_truth
-    from mmphase.velocity.motion import MOTIONS
+    from mmphase.evaluate.metrics import write_json
 
     t0 = time.perf_counter()
     c0 = time.thread_time()
@@ -339,125 +336,23 @@ def finish_run(
     tmp = _tmp_dir(out, spec.name)
     try:
         config = _load_config(spec)
-        rows = _stitch(chunks)
         n_frames = sum(int(c["frames"]) for c in chunks)
-        est_dir = tmp / "estimates"
-        est_dir.mkdir()
-        paths: dict[str, Path] = {}
         warnings: list[str] = []
-        for m in methods:
-            name = method_name(m)
-            paths[name] = est_dir / f"{name}.csv"
-            if m in RUN_METHODS:
-                try:  # a bad IMU log costs that baseline only, not the radar results
-                    series = RUN_METHODS[m](spec, config, n_frames)
-                except MmphaseError as exc:
-                    warnings.append(f"method {name} left out: {exc}")
-                    del paths[name]
-                    continue
-                if isinstance(series, list):  # estimate rows (learned)
-                    # a model with a lateral output writes vy (no std), as `estimate` does:
-                    # its table then joins the per-axis metrics of a planar run
-                    lateral = any("velocity_y_mps" in r for r in series)
-                    columns = estimate_columns("planar") if lateral else ESTIMATE_COLUMNS
-                    with TableWriter(paths[name], columns) as w:
-                        for r in series:
-                            w.write(r)
-                else:
-                    write_velocity_csv(
-                        paths[name], series.time_s, series.velocity_mps, series.frame
-                    )
-            else:
-                # a planar / 3-D motion model's columns too, as `estimate --motion` writes
-                motion = _estimator_options(spec, m).get("motion", "forward")
-                columns = estimate_columns(motion) if motion in MOTIONS else ESTIMATE_COLUMNS
-                with TableWriter(paths[name], columns) as w:
-                    for r in rows[name]:
-                        w.write(r)
+        paths = write_run_tables(spec, methods, config, _stitch(chunks), n_frames, tmp, warnings)
         t_est = time.perf_counter() - t0
         metrics: dict[str, Any] = {}
         planar_record: dict[str, Any] = {}
         if spec.truth is not None:
-            from mmphase.truth.motion_capture import detect_format
-
-            s = spec.settings
-            fmt = s.get("truth_format", "auto")
-            fmt = detect_format(spec.truth) if fmt == "auto" else fmt
-            vector = [method_name(m) for m in methods if vector_motion(spec, m)]
-            radar = [m for m in methods if m not in RUN_METHODS] or [
-                m for m in methods if m in RADAR_RUN_METHODS and method_name(m) in paths
-            ]
-            if not radar:
-                raise MmphaseError(f"no radar estimate to evaluate: {'; '.join(warnings)}")
-            reference = method_name(radar[0])
-            poses_truth = None  # the radar's TUM poses: trajectory errors of the odometry
-            forward_poses = None  # forward methods on a TUM of the radar: its vx, all axes aligned
-            if vector and truth_motion(spec, fmt, True) == "planar":
-                # as `mmphase truth TUM --motion planar --estimate <reference>` writes it
-                truth_csv, offset = _planar_truth(spec, config, paths[reference], tmp)
-                truth = load_truth(truth_csv)
-                planar_record["truth_time_offset_s"] = offset
-                poses_truth = spec.truth
-            elif s.get("truth_motion") == "planar":
-                from mmphase.truth.poses import poses_from_tum, radar_velocity_axes
-
-                forward_poses = poses_from_tum(spec.truth)
-                truth = radar_velocity_axes(forward_poses, s.get("smooth_s", 0.3))["vx"]
-            else:
-                truth = load_truth(
-                    spec.truth,
-                    format=s.get("truth_format", "auto"),
-                    forward_axis=s.get("forward_axis"),
-                    max_gap_s=s.get("max_gap_s", 0.1),
-                    smooth_s=s.get("smooth_s", 0.3),
-                    markers=s.get("markers"),
-                )
-            from mmphase.truth.motion_capture import FrameTruth
-
-            align = s.get("align") or ("none" if isinstance(truth, FrameTruth) else "auto")
-            alignment = None
-            if forward_poses is not None and align == "auto" and s.get("time_offset_s") is None:
-                from mmphase.evaluate.vector import align_pose_truth
-
-                m = s.get("max_offset_s")
-                alignment = align_pose_truth(
-                    forward_poses, paths[reference], config, name=reference,
-                    smooth_s=s.get("smooth_s", 0.3), search_s=None if m is None else (-m, m),
-                )  # fmt: skip
-            if poses_truth is not None:  # aligned already, as `evaluate --truth truth.csv`
-                align = "none"
-            planar = None
-            if vector:
-                truth_file = tmp / PLANAR_TRUTH_FILE if poses_truth is not None else spec.truth
-                planar = _planar_inputs(
-                    spec, config, paths, truth_file if fmt == "frames" or poses_truth else None,
-                    poses_truth, tmp, warnings,
-                )  # fmt: skip
-            result = evaluate(
-                [read_estimates_csv(p, n) for n, p in paths.items()],
-                truth,
-                config,
-                align=align,
-                time_offset_s=s.get("time_offset_s"),
-                band_edges_mps=band_edges_mps,
-                reference=reference,
-                max_offset_s=s.get("max_offset_s"),
-                out_dir=tmp,
-                figures=figures,
+            run_options = RunOptions.from_settings(
+                spec.settings,
+                band_edges_mps=options.band_edges_mps,
+                figures=options.figures,
                 title=f"mmphase evaluation: run {spec.name}",
-                alignment=alignment,
-                planar=planar,
             )
-            metrics = result.metrics["estimates"]
-            if planar is not None and planar.metrics:
-                planar_record["planar"] = planar.metrics
-                if planar.trajectories:
-                    planar_record["trajectory"] = {
-                        n: r.metrics for n, r in planar.trajectories.items()
-                    }
-                write_axes_table(planar, tmp / AXES_FILE)
+            metrics, planar_record = evaluate_run_truth(
+                spec, methods, config, paths, tmp, warnings, run_options
+            )
         files = sorted(str(p.relative_to(tmp)) for p in tmp.rglob("*") if p.is_file())
-        outputs = [*files, RUN_FILE]
         record = {
             "name": spec.name,
             "status": "ok",
@@ -467,17 +362,9 @@ def finish_run(
             "metrics": metrics,
             **planar_record,
             "warnings": warnings,
-            "timings": {
-                "estimate_s": sum(float(c["seconds"]) for c in chunks),
-                "estimate_cpu_s": sum(float(c["cpu_seconds"]) for c in chunks),
-                "write_s": t_est,
-                "evaluate_s": time.perf_counter() - t0 - t_est,
-                "finish_cpu_s": time.thread_time() - c0,
-                "chunks": len(chunks),
-                "workers": sorted({int(c["worker"]) for c in chunks}),
-            },
+            "timings": _timings(chunks, t_est, time.perf_counter() - t0 - t_est, c0),
             "inputs": inputs,
-            "outputs": outputs,
+            "outputs": [*files, RUN_FILE],
         }
         write_json(record, tmp / RUN_FILE)
         _replace_dir(tmp, final)
@@ -485,6 +372,160 @@ def finish_run(
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+def _timings(
+    chunks: Sequence[Mapping[str, Any]], write_s: float, evaluate_s: float, cpu0: float
+) -> dict[str, Any]:
+    """``run.json``'s ``timings``: of the estimate tasks, the writing and the evaluation."""
+    return {
+        "estimate_s": sum(float(c["seconds"]) for c in chunks),
+        "estimate_cpu_s": sum(float(c["cpu_seconds"]) for c in chunks),
+        "write_s": write_s,
+        "evaluate_s": evaluate_s,
+        "finish_cpu_s": time.thread_time() - cpu0,
+        "chunks": len(chunks),
+        "workers": sorted({int(c["worker"]) for c in chunks}),
+    }
+
+
+def write_run_tables(
+    spec: RunSpec,
+    methods: Sequence[str],
+    config: Any,
+    rows: Mapping[str, Sequence[Mapping[str, Any]]],
+    n_frames: int,
+    out: Path,
+    warnings: list[str],
+) -> dict[str, Path]:
+    """``out/estimates/<method>.csv`` of every method (frame methods from their stitched
+    rows, run methods computed here); a run method that fails is left out with a warning.
+
+    Returns method name -> table.
+    """
+    est_dir = out / ESTIMATES_DIR
+    est_dir.mkdir()
+    paths: dict[str, Path] = {}
+    for m in methods:
+        name = method_name(m)
+        path = est_dir / f"{name}.csv"
+        if m not in RUN_METHODS:
+            # a planar / 3-D motion model's columns too, as `estimate --motion` writes
+            motion = _estimator_options(spec, m).get("motion", "forward")
+            paths[name] = write_estimate_table(rows[name], path, motion)
+            continue
+        try:  # a bad IMU log costs that baseline only, not the radar results
+            series = RUN_METHODS[m](spec, config, n_frames)
+        except MmphaseError as exc:
+            warnings.append(f"method {name} left out: {exc}")
+            continue
+        if isinstance(series, list):  # estimate rows (learned)
+            # a model with a lateral output writes vy (no std), as `estimate` does:
+            # its table then joins the per-axis metrics of a planar run
+            lateral = any("velocity_y_mps" in r for r in series)
+            paths[name] = write_estimate_table(series, path, "planar" if lateral else "forward")
+        else:
+            paths[name] = write_baseline(series, path)
+    return paths
+
+
+def evaluate_run_truth(
+    spec: RunSpec,
+    methods: Sequence[str],
+    config: Any,
+    paths: Mapping[str, Path],
+    out: Path,
+    warnings: list[str],
+    options: RunOptions,
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The run's tables against its truth (:func:`mmphase.pipeline.run.evaluate_run`), with
+    per-axis and trajectory errors for its vector methods.
+
+    Returns the metrics per method and the record's planar keys (``truth_time_offset_s``,
+    ``planar``, ``trajectory``).
+    """
+    from mmphase.truth.motion_capture import detect_format
+
+    s = spec.settings
+    fmt = s.get("truth_format", "auto")
+    fmt = detect_format(spec.truth) if fmt == "auto" else fmt
+    vector = [method_name(m) for m in methods if vector_motion(spec, m)]
+    radar = [m for m in methods if m not in RUN_METHODS] or [
+        m for m in methods if m in RADAR_RUN_METHODS and method_name(m) in paths
+    ]
+    if not radar:
+        raise MmphaseError(f"no radar estimate to evaluate: {'; '.join(warnings)}")
+    reference = method_name(radar[0])
+    planar_record: dict[str, Any] = {}
+    truth, poses_truth, alignment = _run_truth(
+        spec, fmt, bool(vector), config, paths[reference], out, options, planar_record
+    )
+    if poses_truth is not None:  # aligned already, as `evaluate --truth truth.csv`
+        options = dataclasses.replace(options, align="none")
+    planar = None
+    if vector:
+        truth_file = out / PLANAR_TRUTH_FILE if poses_truth is not None else spec.truth
+        planar = _planar_inputs(
+            spec, config, paths, truth_file if fmt == "frames" or poses_truth else None,
+            poses_truth, out, warnings,
+        )  # fmt: skip
+    result = evaluate_run(
+        paths, truth, config, out, options, reference=reference, planar=planar,
+        alignment=alignment,
+    )  # fmt: skip
+    if planar is not None and planar.metrics:
+        planar_record["planar"] = planar.metrics
+        if planar.trajectories:
+            planar_record["trajectory"] = {n: r.metrics for n, r in planar.trajectories.items()}
+        write_axes_table(planar, out / AXES_FILE)
+    return result.metrics["estimates"], planar_record
+
+
+def _run_truth(
+    spec: RunSpec,
+    fmt: str,
+    vector: bool,
+    config: Any,
+    reference: Path,
+    out: Path,
+    options: RunOptions,
+    record: dict[str, Any],
+) -> tuple[Any, Path | None, Any]:
+    """The run's truth signal, the TUM poses of a planar truth (None otherwise) and a
+    clock alignment found on them (None: :func:`evaluate_run` aligns)."""
+    from mmphase.truth.motion_capture import load_truth
+
+    if spec.truth is None:
+        raise MmphaseError(f"run {spec.name}: no truth to evaluate against")
+    if vector and truth_motion(spec, fmt, True) == "planar":
+        # as `mmphase truth TUM --motion planar --estimate <reference>` writes it
+        truth_csv, offset = _planar_truth(spec, config, reference, out, options)
+        record["truth_time_offset_s"] = offset
+        return load_truth(truth_csv), spec.truth, None
+    if spec.settings.get("truth_motion") != "planar":
+        truth = load_truth(
+            spec.truth,
+            format=spec.settings.get("truth_format", "auto"),
+            forward_axis=spec.settings.get("forward_axis"),
+            max_gap_s=options.max_gap_s,
+            smooth_s=options.smooth_s,
+            markers=spec.settings.get("markers"),
+        )
+        return truth, None, None
+    from mmphase.truth.poses import poses_from_tum, radar_velocity_axes
+
+    # forward methods on a TUM of the radar: its vx, all axes aligned
+    forward_poses = poses_from_tum(spec.truth)
+    truth = radar_velocity_axes(forward_poses, options.smooth_s)["vx"]
+    alignment = None
+    if options.align_for(truth) == "auto" and options.time_offset_s is None:
+        from mmphase.evaluate.vector import align_pose_truth
+
+        alignment = align_pose_truth(
+            forward_poses, reference, config, name=reference.stem,
+            smooth_s=options.smooth_s, search_s=options.search_s,
+        )  # fmt: skip
+    return truth, None, alignment
 
 
 # ====================================================================== campaign
@@ -666,6 +707,7 @@ def run_campaign(
         "band_edges_mps": list(band_edges_mps),
         "figures": figures,
     }
+    run_options = RunOptions(band_edges_mps=tuple(band_edges_mps), figures=figures)
     records: dict[str, dict[str, Any]] = {}
     futures: dict[Any, tuple[CheckedRun, dict[str, Any], list[Any]]] = {}
     frame_total = sum(c.n_frames for c in checked if c.ok)
@@ -707,8 +749,8 @@ def run_campaign(
                 chunk_futs.append(f)
                 chunk_of[f] = b - a
             fin = client.submit(
-                finish_run, spec, c.methods, str(out.resolve()), inputs, tuple(band_edges_mps),
-                figures, *chunk_futs, pure=False, key=f"finish-{spec.name}-{time.time_ns()}",
+                finish_run, spec, c.methods, str(out.resolve()), inputs, run_options,
+                *chunk_futs, pure=False, key=f"finish-{spec.name}-{time.time_ns()}",
             )  # fmt: skip
             futures[fin] = (c, inputs, chunk_futs)
             return fin

@@ -35,10 +35,12 @@ import math
 import os
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from mmphase.errors import ConfigError
 
 METHODS = ("phase", "doppler", "doppler-interp")
 LEARNED_MISSING = "learned row left out: it needs pip install 'mmphase[learned]'"
@@ -127,17 +129,51 @@ def learned_extra_missing() -> str | None:
     return None
 
 
+@dataclass(frozen=True)
+class DemoOptions:
+    """What :func:`run_demo` simulates and writes.
+
+    Attributes
+    ----------
+    scenario : str
+        Built-in scenario (default ``paper``).
+    frames : int or None
+        Frames to simulate (default: the scenario's, or what ``quick`` needs).
+    seed : int
+    quick : bool
+        Short holds (for tests).
+    methods : tuple of str
+        Radar estimators; the first is the alignment reference.
+    learned : bool or None
+        Add the learned baseline (the shipped model with ``imu.csv``). None: when the
+        ``learned`` extra imports; ``True`` without it raises
+        :class:`~mmphase.errors.MmphaseError`.
+    progress : bool
+        Progress bars on stderr (quiet when not a terminal).
+    figures : bool
+    """
+
+    scenario: str = "paper"
+    frames: int | None = None
+    seed: int = 0
+    quick: bool = False
+    methods: tuple[str, ...] = METHODS
+    learned: bool | None = None
+    progress: bool = True
+    figures: bool = True
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "methods", tuple(self.methods))
+        if not self.methods:
+            raise ConfigError("methods must name at least one estimator")
+        if self.frames is not None and self.frames < 1:
+            raise ConfigError(f"frames must be >= 1, got {self.frames}")
+
+
 def run_demo(
     out_dir: str | os.PathLike[str],
+    options: DemoOptions = DemoOptions(),
     *,
-    scenario: str = "paper",
-    frames: int | None = None,
-    seed: int = 0,
-    quick: bool = False,
-    methods: Sequence[str] = METHODS,
-    learned: bool | None = None,
-    progress: bool = True,
-    figures: bool = True,
     log: Callable[[str], None] = _log,
 ) -> DemoResult:
     """Run the whole demo into ``out_dir`` (see the module notes).
@@ -145,22 +181,7 @@ def run_demo(
     Parameters
     ----------
     out_dir : path-like
-    scenario : str
-        Built-in scenario (default ``paper``).
-    frames : int, optional
-        Frames to simulate (default: the scenario's, or what ``quick`` needs).
-    seed : int
-    quick : bool
-        Short holds (for tests).
-    methods : sequence of str
-        Radar estimators; the first is the alignment reference.
-    learned : bool, optional
-        Add the learned baseline (the shipped model with ``imu.csv``). Default: when the
-        ``learned`` extra imports; ``True`` without it raises
-        :class:`~mmphase.errors.MmphaseError`.
-    progress : bool
-        Progress bars on stderr (quiet when not a terminal).
-    figures : bool
+    options : DemoOptions
     log : callable
         Where progress lines go (stderr by default).
 
@@ -168,98 +189,69 @@ def run_demo(
     -------
     DemoResult
     """
-    import numpy as np
-
     from mmphase.errors import MmphaseError
-    from mmphase.evaluate.metrics import (
-        EstimateSeries,
-        evaluate,
-        read_estimates_csv,
-        write_json,
-        write_velocity_csv,
-    )
-    from mmphase.io.tables import write_estimates
-    from mmphase.radar.capture import open_capture
+    from mmphase.evaluate.metrics import write_json
     from mmphase.sim import simulate
-    from mmphase.truth.motion_capture import load_truth, per_frame_truth, read_truth_csv
-    from mmphase.velocity import make_estimator
-    from mmphase.velocity.imu import imu_forward_velocity, read_imu_csv
 
+    o = options
     t_start = time.perf_counter()
-    missing = learned_extra_missing() if learned is not False else None
-    if learned and missing:
+    missing = learned_extra_missing() if o.learned is not False else None
+    if o.learned and missing:
         raise MmphaseError(missing)
-    learned_info: dict[str, Any] = {"included": learned is not False and missing is None}
+    learned_info: dict[str, Any] = {"included": o.learned is not False and missing is None}
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    scen, default_frames = demo_scenario(scenario, quick=quick)
-    n_frames = int(frames) if frames is not None else default_frames
-    timings: dict[str, float] = {}
+    scen, default_frames = demo_scenario(o.scenario, quick=o.quick)
+    n_frames = int(o.frames) if o.frames is not None else default_frames
 
-    # 1. simulate -----------------------------------------------------------------
-    log(f"[1/5] simulating scenario {scen.name!r}: {n_frames} frames, seed {seed} ...")
+    log(f"[1/5] simulating scenario {scen.name!r}: {n_frames} frames, seed {o.seed} ...")
     t0 = time.perf_counter()
-    sim = simulate(scen, out / "recording", frames=n_frames, seed=seed, progress=progress)
-    config = sim.config
-    timings["simulate_s"] = time.perf_counter() - t0
+    sim = simulate(scen, out / "recording", frames=n_frames, seed=o.seed, progress=o.progress)
+    timings: dict[str, float] = {"simulate_s": time.perf_counter() - t0}
 
-    # 2. estimate -----------------------------------------------------------------
-    log(f"[2/5] estimating with {', '.join(methods)} ...")
-    t0 = time.perf_counter()
-    est_dir = out / "estimates"
-    est_dir.mkdir(exist_ok=True)
-    estimators = {m: make_estimator(config, m) for m in methods}
-    rows: dict[str, list[Any]] = {m: [] for m in methods}
-    with open_capture(sim.paths["adc"], config) as capture:
-        indices = range(len(capture))
-        if progress:
-            from tqdm import tqdm
-
-            indices = tqdm(indices, file=sys.stderr, disable=None, unit="frame", desc="estimate")
-        for i in indices:
-            raw = capture.raw_frame(i)
-            for m, est in estimators.items():
-                rows[m].append(est.process_raw(raw, i))
-    paths = {}
-    for m in methods:
-        paths[m] = est_dir / f"{m}.csv"
-        write_estimates(rows[m], paths[m])
-    timings["estimate_s"] = time.perf_counter() - t0
-
-    t0 = time.perf_counter()
-    log("[3/5] IMU baseline ...")
-    imu = imu_forward_velocity(read_imu_csv(sim.paths["imu"]))
-    imu_frames = per_frame_truth(imu.signal, config, frames=n_frames)
-    paths["imu"] = est_dir / "imu.csv"
-    write_velocity_csv(paths["imu"], imu_frames.time_s, imu_frames.velocity_mps, imu_frames.frame)
-    timings["imu_s"] = time.perf_counter() - t0
-
-    if learned_info["included"]:
-        from mmphase.learned.infer import estimate_learned
-
-        t0 = time.perf_counter()
-        log("      learned baseline (shipped model, radar heatmaps + imu.csv) ...")
-        with open_capture(sim.paths["adc"], config) as capture:
-            learned_rows, info = estimate_learned(
-                capture, config, imu=read_imu_csv(sim.paths["imu"]), progress=progress
-            )
-        paths["learned"] = est_dir / "learned.csv"
-        # a model trained with lateral truth (the shipped one) writes vy too
-        write_estimates(learned_rows, paths["learned"], motion=info.get("motion", "forward"))
-        timings["learned_s"] = time.perf_counter() - t0
-        learned_info.update(info)
-    elif learned is None:
+    log(f"[2/5] estimating with {', '.join(o.methods)}; IMU baseline; metrics ...")
+    included = bool(learned_info["included"])
+    run, exact = _main_run(sim, scen, o, n_frames, included, out, log)
+    timings.update(run.timings)
+    if run.learned is not None:
+        learned_info.update(run.learned)
+    elif o.learned is None:
         learned_info["note"] = LEARNED_MISSING  # the headline's last line
+    result = run.evaluation
 
-    # 3. evaluate -------------------------------------------------------------------
-    log("[4/5] truth from vicon.csv (clock aligned automatically), metrics, figures ...")
     t0 = time.perf_counter()
-    series: list[EstimateSeries] = [read_estimates_csv(p, name) for name, p in paths.items()]
-    vicon = load_truth(sim.paths["vicon"])
-    true_offset = float(sim.time_offset_s)
+    log(f"[5/5] turning run {TURN_SCENARIO!r}: estimate, odometry, trajectory errors ...")
+    turn = run_turn(
+        out / "turn",
+        seed=o.seed,
+        quick=o.quick,
+        progress=o.progress,
+        figures=o.figures,
+        learned=included,
+    )
+    append_turn_section(result.paths["report"], turn, out)
+    timings["turn_s"] = time.perf_counter() - t0
+    summary = _summary(scen, o, n_frames, sim, result, exact, learned_info, turn)
+    summary["run_time_s"] = time.perf_counter() - t_start
+    summary["timings_s"] = timings
+    summary = {k: summary[k] for k in SUMMARY_KEYS}
+    write_json(summary, out / "demo.json")
+    return DemoResult(out, result.paths["report"], result.metrics, exact.metrics, summary)
+
+
+SUMMARY_KEYS = (
+    "scenario", "seed", "frames", "quick", "run_time_s", "timings_s", "time_offset_true_s",
+    "time_offset_found_s", "time_offset_error_s", "vicon_truth_mae_vs_groundtruth_mps",
+    "mae_mps", "report", "learned", "turn",
+)  # fmt: skip
+"""The keys of ``demo.json``, in order."""
+
+
+def _notes(scen: Any, o: DemoOptions, n_frames: int, true_offset: float, learned: bool):
+    """The main report's lines under the title."""
     notes = [
-        f"**Simulated data** (`mmphase demo`, scenario `{scen.name}`, seed {seed}, "
-        f"{n_frames} frames{', quick' if quick else ''}): {scen.description}.",
+        f"**Simulated data** (`mmphase demo`, scenario `{scen.name}`, seed {o.seed}, "
+        f"{n_frames} frames{', quick' if o.quick else ''}): {scen.description}.",
         "",
         f"Truth: `recording/vicon.csv` (Vicon Nexus export, 3 markers, 100 Hz, "
         f"{scen.sensors.vicon_noise_m * 1e3:g} mm noise) turned into per-frame forward "
@@ -267,7 +259,7 @@ def run_demo(
         f"(the simulator's true offset is {true_offset:.4f} s). The IMU baseline integrates "
         "`recording/imu.csv` (MPU6050-like noise and biases).",
     ]
-    if learned_info["included"]:
+    if learned:
         notes += [
             "",
             "The learned baseline (`learned`) is the milliEgo-style network shipped with "
@@ -275,54 +267,63 @@ def run_demo(
             "runs of random scenes (this waveform among others), not on this scene; see "
             "mmphase's docs/learned.md.",
         ]
-    elif learned is None:
+    elif o.learned is None:
         notes += ["", f"The learned baseline is not shown: {LEARNED_MISSING}."]
-    result = evaluate(
-        series,
-        vicon,
-        config,
-        align="auto",
-        out_dir=out,
-        figures=figures,
-        title="mmphase demo: the paper's experiment, simulated"
+    return notes
+
+
+def _main_run(
+    sim: Any, scen: Any, o: DemoOptions, n_frames: int, learned: bool, out: Path, log: Any
+) -> tuple[Any, Any]:
+    """The sweep: :func:`mmphase.pipeline.run.run_recording` against ``vicon.csv`` (clock
+    aligned automatically), then the same tables against the exact ``groundtruth.csv``."""
+    from mmphase.pipeline.run import Recording, RunOptions, evaluate_run, run_recording
+    from mmphase.truth.motion_capture import load_truth, read_truth_csv
+    from mmphase.velocity import make_estimator
+
+    config = sim.config
+    estimators = {m: make_estimator(config, m) for m in o.methods}
+    recording = Recording(sim.paths["adc"], config, sim.paths["imu"])
+    title = (
+        "mmphase demo: the paper's experiment, simulated"
         if scen.name == "paper"
-        else f"mmphase demo: scenario {scen.name}, simulated",
-        notes=notes,
+        else f"mmphase demo: scenario {scen.name}, simulated"
     )
-    exact = evaluate(
-        series,
+    notes = _notes(scen, o, n_frames, float(sim.time_offset_s), learned)
+    options = RunOptions(
+        figures=o.figures, progress=o.progress, align="auto", title=title, notes=tuple(notes)
+    )
+    vicon = load_truth(sim.paths["vicon"])
+    run = run_recording(recording, estimators, vicon, out, options, learned=learned, log=log)
+    t0 = time.perf_counter()
+    exact_options = RunOptions(
+        figures=False,
+        align="none",
+        title="mmphase demo against the simulator's exact ground truth",
+        notes=("**Simulated data**: the same estimates against `recording/groundtruth.csv`.",),
+    )
+    exact = evaluate_run(
+        run.paths,
         read_truth_csv(sim.paths["groundtruth"]),
         config,
-        align="none",
-        out_dir=out / "vs-groundtruth",
-        figures=False,
-        title="mmphase demo against the simulator's exact ground truth",
-        notes=["**Simulated data**: the same estimates against `recording/groundtruth.csv`."],
+        out / "vs-groundtruth",
+        exact_options,
     )
-    timings["evaluate_s"] = time.perf_counter() - t0
+    run.timings["evaluate_s"] += time.perf_counter() - t0
+    return run, exact
 
-    # 5. a turning run: odometry ---------------------------------------------------------
-    t0 = time.perf_counter()
-    log(f"[5/5] turning run {TURN_SCENARIO!r}: estimate, odometry, trajectory errors ...")
-    turn = run_turn(
-        out / "turn",
-        seed=seed,
-        quick=quick,
-        progress=progress,
-        figures=figures,
-        learned=bool(learned_info["included"]),
-    )
-    append_turn_section(result.paths["report"], turn, out)
-    timings["turn_s"] = time.perf_counter() - t0
-    elapsed = time.perf_counter() - t_start
+
+def _summary(scen, o, n_frames, sim, result, exact, learned_info, turn) -> dict[str, Any]:
+    """``demo.json`` but the run time and timings."""
+    import numpy as np
+
+    true_offset = float(sim.time_offset_s)
     truth_err = result.truth.velocity_mps - exact.truth.velocity_mps
-    summary = {
+    return {
         "scenario": scen.name,
-        "seed": seed,
+        "seed": o.seed,
         "frames": n_frames,
-        "quick": quick,
-        "run_time_s": elapsed,
-        "timings_s": timings,
+        "quick": o.quick,
         "time_offset_true_s": true_offset,
         "time_offset_found_s": result.alignment.time_offset_s,
         "time_offset_error_s": result.alignment.time_offset_s - true_offset,
@@ -338,8 +339,6 @@ def run_demo(
         "learned": learned_info,
         "turn": turn["summary"],
     }
-    write_json(summary, out / "demo.json")
-    return DemoResult(out, result.paths["report"], result.metrics, exact.metrics, summary)
 
 
 def headline(result: DemoResult) -> str:
@@ -388,10 +387,15 @@ def run_turn(
     Returns a dict with ``evaluation`` (:class:`~mmphase.evaluate.metrics.Evaluation`),
     ``summary`` (JSON-ready numbers) and ``trajectories`` (name -> TUM path).
     """
-    from mmphase.evaluate.metrics import evaluate, read_estimates_csv
     from mmphase.evaluate.vector import evaluate_planar, read_vector_estimate
-    from mmphase.io.tables import write_estimates
     from mmphase.odometry.integrate import gyro_heading, integrate, read_frame_velocities, write_tum
+    from mmphase.pipeline.run import (
+        RunOptions,
+        estimate_frames,
+        evaluate_run,
+        learned_baseline,
+        write_estimate_table,
+    )
     from mmphase.radar.capture import open_capture
     from mmphase.sim import get_scenario, simulate
     from mmphase.truth.motion_capture import read_truth_csv
@@ -406,19 +410,20 @@ def run_turn(
     config = sim.config
     est = make_estimator(config, "phase", **TURN_ESTIMATOR_OPTIONS)
     with open_capture(sim.paths["adc"], config) as capture:
-        rows = [est.process_raw(capture.raw_frame(i), i) for i in range(len(capture))]
-    est_path = out_dir / "phase.csv"
-    write_estimates(rows, est_path, motion=TURN_ESTIMATOR_OPTIONS.get("motion", "forward"))
-    learned_path = None
+        rows = estimate_frames(capture, {"phase": est})["phase"]
+    est_path = write_estimate_table(
+        rows, out_dir / "phase.csv", TURN_ESTIMATOR_OPTIONS.get("motion", "forward")
+    )
+    tables = {"phase": est_path}
     if learned:
-        from mmphase.learned.infer import estimate_learned
-
         with open_capture(sim.paths["adc"], config) as capture:
-            learned_rows, info = estimate_learned(
-                capture, config, imu=read_imu_csv(sim.paths["imu"]), progress=progress
+            learned_rows, info = learned_baseline(
+                capture, config, sim.paths["imu"], progress=progress
             )
-        learned_path = out_dir / "learned.csv"
-        write_estimates(learned_rows, learned_path, motion=info.get("motion", "forward"))
+        tables["learned"] = write_estimate_table(
+            learned_rows, out_dir / "learned.csv", info.get("motion", "forward")
+        )
+    learned_path = tables.get("learned")
 
     velocities, warnings = read_frame_velocities(est_path)
     offset = config.active_frame_time_s / 2
@@ -463,19 +468,14 @@ def run_turn(
             "n/a) and no yaw rate (no trajectory of its own).",
         ]
     notes += [f"Note: {w}" for w in warnings]
-    forward = [read_estimates_csv(est_path, "phase")]
-    if learned_path is not None:
-        forward.append(read_estimates_csv(learned_path, "learned"))
-    evaluation = evaluate(
-        forward,
-        read_truth_csv(sim.paths["groundtruth"]),
-        config,
-        align="none",
-        out_dir=out_dir,
+    options = RunOptions(
         figures=figures,
+        align="none",
         title=f"mmphase demo: turning run ({scen.name}), simulated",
-        notes=notes,
-        planar=planar,
+        notes=tuple(notes),
+    )
+    evaluation = evaluate_run(
+        tables, read_truth_csv(sim.paths["groundtruth"]), config, out_dir, options, planar=planar
     )
     summary = {
         "scenario": scen.name,

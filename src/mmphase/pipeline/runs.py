@@ -398,19 +398,11 @@ def discover_campaign(path: str | os.PathLike[str]) -> list[RunSpec]:
 # ====================================================================== methods
 def _imu_method(spec: RunSpec, config: Any, n_frames: int):
     """The IMU baseline of ``mmphase imu LOG --config CFG --frames N`` (a FrameTruth)."""
-    from mmphase.truth.motion_capture import per_frame_truth
-    from mmphase.velocity.imu import imu_forward_velocity, read_imu_csv
+    from mmphase.pipeline.run import imu_baseline
 
-    s = spec.settings
-    result = imu_forward_velocity(
-        read_imu_csv(spec.imu),
-        forward_axis=s.get("imu_forward_axis", "x"),
-        orientation=s.get("imu_orientation", "auto"),
-        zupt=bool(s.get("zupt", False)),
-    )
-    return per_frame_truth(
-        result.signal, config, frames=n_frames, time_offset_s=s.get("imu_time_offset_s", 0.0)
-    )
+    if spec.imu is None:
+        raise MmphaseError(f"run {spec.name}: the imu method needs an IMU log")
+    return imu_baseline(spec.imu, config, n_frames, spec.settings)
 
 
 LEARNED_OPTIONS = ("model",)
@@ -428,13 +420,11 @@ def _learned_method(spec: RunSpec, config: Any, n_frames: int) -> list[dict[str,
     from mmphase.learned import require_extra
 
     require_extra()
-    from mmphase.learned.infer import estimate_learned
-    from mmphase.velocity.imu import read_imu_csv
+    from mmphase.pipeline.run import learned_baseline
 
-    imu = read_imu_csv(spec.imu) if spec.imu is not None else None
     with _open(spec, config) as capture:
-        rows, _info = estimate_learned(
-            capture, config, imu=imu, model_path=_learned_model(spec), stop=n_frames
+        rows, _info = learned_baseline(
+            capture, config, spec.imu, model=_learned_model(spec), stop=n_frames
         )
     return rows
 
