@@ -4,7 +4,7 @@
    ``--frames`` frames) and copies every run ``--copies`` times (same work, more runs).
 2. Starts a LocalCluster of 1 and of 2 worker processes (one thread, one BLAS thread
    each), warms each worker up (imports, one tiny run) and runs the whole campaign on it
-   (`run_campaign(..., force=True)`, every method, no figures): wall time, runs per
+   (`run_campaign(..., CampaignOptions(force=True))`, every method, no figures): wall time, runs per
    minute, frames per second; the speed-up of 2 workers over 1 in the same run.
 3. Per-frame cost: the phase method on a worker (the chunk tasks' wall and CPU time per
    frame, 1 worker, phase only) against ``mmphase estimate``'s loop in this process
@@ -40,6 +40,8 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import numpy as np  # noqa: E402
 
 from mmphase.pipeline import campaign as cp  # noqa: E402
+
+QUIET_FORCE = cp.CampaignOptions(force=True, figures=False, progress=False)
 
 
 def _burn(n: int) -> float:
@@ -98,7 +100,7 @@ def _warm(client, camp: Path, root: Path) -> None:
     spec = cp.run_from_directory(first, name="warm")
     checked = cp.check_runs([spec], ("phase",))
     out = root / f"warm-{time.time_ns()}"
-    cp.run_campaign(checked, out, client=client, force=True, figures=False, progress=False)
+    cp.run_campaign(checked, out, QUIET_FORCE, client=client)
     shutil.rmtree(out)
 
 
@@ -114,9 +116,7 @@ def _batch(camp: Path, root: Path, workers: int, methods: tuple[str, ...]) -> di
         _warm(client, camp, root)
         out = root / f"out-{workers}-{'-'.join(methods)}"
         t0 = time.perf_counter()
-        result = cp.run_campaign(
-            checked, out, client=client, force=True, figures=False, progress=False
-        )
+        result = cp.run_campaign(checked, out, QUIET_FORCE, client=client)
         wall = time.perf_counter() - t0
     finally:
         client.close()

@@ -6,8 +6,8 @@
    TUM poses, and its phase method's planar motion model and platform).
 2. Starts a LocalCluster of 1 and of 2 worker processes (one thread, one BLAS thread
    each), warms each up (imports, one run) and runs the whole campaign on it
-   (``run_campaign(..., force=True)``, every default method, no figures), interleaved
-   ``--repeat`` times: wall time, runs per minute, frames per second, the speed-up of 2
+   (``run_campaign(..., CampaignOptions(force=True))``, every default method, no figures),
+   interleaved ``--repeat`` times: wall time, runs per minute, frames per second, the speed-up of 2
    workers over 1 in the same run and the machine's parallelism in each trial (as
    ``bench_batch.py``).
 3. Prints the campaign's pooled per-axis table (vx, vy, yaw rate MAE/RMSE, the shares of
@@ -38,13 +38,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_batch import machine_parallelism  # noqa: E402
 from mmphase.pipeline import campaign as cp  # noqa: E402
 
+QUIET_FORCE = cp.CampaignOptions(force=True, figures=False, progress=False)
+
 
 def _warm(client, camp: Path, root: Path) -> None:
     """Imports and one run on the workers, so start-up is not timed."""
     spec = cp.discover_campaign(camp)[0]
     checked = cp.check_runs([spec], ("phase",))
     out = root / f"warm-{time.time_ns()}"
-    cp.run_campaign(checked, out, client=client, force=True, figures=False, progress=False)
+    cp.run_campaign(checked, out, QUIET_FORCE, client=client)
     shutil.rmtree(out)
 
 
@@ -56,10 +58,7 @@ def _batch(camp: Path, root: Path, workers: int) -> dict:
     try:
         _warm(client, camp, root)
         t0 = time.perf_counter()
-        result = cp.run_campaign(
-            checked, root / f"out-{workers}", client=client, force=True, figures=False,
-            progress=False,
-        )  # fmt: skip
+        result = cp.run_campaign(checked, root / f"out-{workers}", QUIET_FORCE, client=client)
         wall = time.perf_counter() - t0
     finally:
         client.close()

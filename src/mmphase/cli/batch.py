@@ -252,9 +252,7 @@ def run(args: argparse.Namespace) -> int:
         return 1 if n_bad else 0
     if n_bad == len(checked):
         print(f"batch: none of the {len(checked)} runs can start", file=sys.stderr)
-    result = cp.run_campaign(
-        checked,
-        args.out,
+    options = cp.CampaignOptions(
         workers=args.workers or os.cpu_count() or 1,
         scheduler=args.scheduler,
         force=args.force,
@@ -265,6 +263,7 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         command="mmphase batch " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else "",
     )
+    result = cp.run_campaign(checked, args.out, options)
     for r in result.runs:
         if r["status"] != "ok":
             print(f"run {r['name']}: failed: {r['error']}", file=sys.stderr)

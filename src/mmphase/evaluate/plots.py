@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from mmphase.files import temp_path
+from mmphase.files import atomic_path
 
 COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2")
 """Colour of the n-th method."""
@@ -29,7 +29,8 @@ LOG_FLOOR_MMPS = 0.01
 """Smallest error drawn on a logarithmic axis, mm/s."""
 
 
-def _pyplot():
+def pyplot() -> Any:
+    """``matplotlib.pyplot`` on the Agg backend (no display needed)."""
     import matplotlib
 
     matplotlib.use("Agg", force=True)
@@ -38,11 +39,11 @@ def _pyplot():
     return plt
 
 
-def _save(fig, path: str | os.PathLike[str]) -> Path:
+def save_figure(fig: Any, path: str | os.PathLike[str]) -> Path:
+    """Save a figure as PNG (:data:`DPI`) atomically; returns ``path``."""
     out = Path(path)
-    tmp = temp_path(out.with_suffix(""), ".tmp.png")
-    fig.savefig(tmp, dpi=DPI, bbox_inches="tight")
-    os.replace(tmp, out)
+    with atomic_path(out, ".tmp.png") as tmp:
+        fig.savefig(tmp, dpi=DPI, bbox_inches="tight")
     return out
 
 
@@ -66,7 +67,7 @@ def plot_error_boxplot(
     log_scale : bool, optional
         Default: logarithmic when the medians span more than a factor 20.
     """
-    plt = _pyplot()
+    plt = pyplot()
     methods = list(abs_errors)
     bands = list(next(iter(abs_errors.values()))) if methods else []
     width_in = min(10.0, max(6.0, 2.0 + 0.6 * len(bands) * max(1, len(methods))))
@@ -118,7 +119,7 @@ def plot_error_boxplot(
     ax.grid(axis="y", alpha=0.3, which="both")
     if methods:
         ax.legend(loc="best", fontsize=8)
-    out = _save(fig, path)
+    out = save_figure(fig, path)
     plt.close(fig)
     return out
 
@@ -139,7 +140,7 @@ def plot_timeseries(
     estimates : mapping method -> ndarray, shape (frame,)
         NaN = no estimate (a gap in the line).
     """
-    plt = _pyplot()
+    plt = pyplot()
     fig, (ax, ax_err) = plt.subplots(
         2, 1, figsize=(9, 5.5), sharex=True, gridspec_kw={"height_ratios": [3, 2]}
     )
@@ -156,7 +157,7 @@ def plot_timeseries(
     ax_err.set_ylabel("error (mm/s)")
     ax_err.set_xlabel("time (s, radar clock)")
     ax_err.grid(alpha=0.3)
-    out = _save(fig, path)
+    out = save_figure(fig, path)
     plt.close(fig)
     return out
 
@@ -174,7 +175,7 @@ def plot_error_vs_speed(
     Half the Doppler resolution (the rounding error of a Doppler bin) is drawn as dashed
     lines, band edges as dotted verticals.
     """
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7.5, 4.5))
     for m, (name, v) in enumerate(estimates.items()):
         ax.scatter(
@@ -197,14 +198,14 @@ def plot_error_vs_speed(
     ax.set_title("Error against speed")
     ax.grid(alpha=0.3)
     ax.legend(loc="best", fontsize=8, markerscale=2)
-    out = _save(fig, path)
+    out = save_figure(fig, path)
     plt.close(fig)
     return out
 
 
 def plot_error_cdf(abs_errors: Mapping[str, np.ndarray], path: str | os.PathLike[str]) -> Path:
     """Empirical CDF of the absolute error (mm/s, log axis) per method."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6.5, 4.2))
     for m, (name, e) in enumerate(abs_errors.items()):
         x = np.sort(np.asarray(e, dtype=float)[np.isfinite(e)]) * 1e3
@@ -218,7 +219,7 @@ def plot_error_cdf(abs_errors: Mapping[str, np.ndarray], path: str | os.PathLike
     ax.set_title("Cumulative distribution of the absolute error")
     ax.grid(alpha=0.3, which="both")
     ax.legend(loc="best", fontsize=8)
-    out = _save(fig, path)
+    out = save_figure(fig, path)
     plt.close(fig)
     return out
 
@@ -278,7 +279,7 @@ def plot_axes_timeseries(
 ) -> Path:
     """Per-axis velocity over time: one panel per axis (vx, vy, vz, yaw rate) with the
     truth in black and one line per method; axes nobody estimated are left out."""
-    plt = _pyplot()
+    plt = pyplot()
     axes = [a for a in AXIS_LABELS if any(np.isfinite(e[a]).any() for e in estimates.values())]
     axes = axes or ["vx"]
     fig, panels = plt.subplots(len(axes), 1, figsize=(9, 2.2 * len(axes) + 0.6), sharex=True)
@@ -294,7 +295,7 @@ def plot_axes_timeseries(
     panels[0].set_title("Radar velocity per axis (radar frame, REP 103)")
     panels[0].legend(loc="best", fontsize=8)
     panels[-1].set_xlabel("time (s, radar clock)")
-    out = _save(fig, path)
+    out = save_figure(fig, path)
     plt.close(fig)
     return out
 
@@ -306,7 +307,7 @@ def plot_axes_error(
     path: str | os.PathLike[str],
 ) -> Path:
     """Error per axis over time (mm/s; yaw rate in mrad/s), one panel per axis."""
-    plt = _pyplot()
+    plt = pyplot()
     axes = [a for a in AXIS_LABELS if any(np.isfinite(e[a]).any() for e in estimates.values())]
     axes = axes or ["vx"]
     fig, panels = plt.subplots(len(axes), 1, figsize=(9, 1.9 * len(axes) + 0.6), sharex=True)
@@ -323,7 +324,7 @@ def plot_axes_error(
     panels[0].set_title("Error per axis")
     panels[0].legend(loc="best", fontsize=8)
     panels[-1].set_xlabel("time (s, radar clock)")
-    out = _save(fig, path)
+    out = save_figure(fig, path)
     plt.close(fig)
     return out
 
@@ -343,7 +344,7 @@ def plot_trajectory_top(
         REP 103 positions relative to the first radar frame.
     estimates_xyz : mapping name -> ndarray, shape (M, 3)
     """
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6.5, 6.5))
     # seen from above with x forward up the page: plot (-y, x)
     ax.plot(-truth_xyz[:, 1], truth_xyz[:, 0], color="black", lw=2.2, label="truth")
@@ -361,7 +362,7 @@ def plot_trajectory_top(
     ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend(loc="best", fontsize=8)
-    out = _save(fig, path)
+    out = save_figure(fig, path)
     plt.close(fig)
     return out
 
@@ -378,9 +379,7 @@ def write_planar_figures(planar: Any, out_dir: str | os.PathLike[str]) -> dict[s
         truth = truth_axes(planar.truth)
         series = {e.name: e.values for e in planar.estimates}
         t = planar.truth.time_s
-        paths["axes_timeseries"] = plot_axes_timeseries(
-            t, truth, series, out / "velocity_axes.png"
-        )
+        paths["axes_timeseries"] = plot_axes_timeseries(t, truth, series, out / "velocity_axes.png")
         paths["axes_error"] = plot_axes_error(t, truth, series, out / "error_axes.png")
     if planar.trajectories:
         first = next(iter(planar.trajectories.values()))

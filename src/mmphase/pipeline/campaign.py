@@ -48,6 +48,8 @@ from pathlib import Path
 from typing import Any
 
 from mmphase.errors import ConfigError, MmphaseError
+from mmphase.evaluate.metrics import DEFAULT_BAND_EDGES_MPS
+from mmphase.pipeline.results import AXES_FILE, CampaignResult, failed_record, read_campaign
 from mmphase.pipeline.run import (
     ESTIMATES_DIR,
     RunOptions,
@@ -63,18 +65,18 @@ from mmphase.pipeline.runs import (
     RUN_METHODS,
     CheckedRun,
     RunSpec,
-    _estimator_options,
-    _load_config,
-    _open,
     check_run,
     check_runs,
     discover_campaign,
+    estimator_options,
     fingerprint,
     frame_estimator,
     frame_options,
     is_complete,
+    load_run_config,
     method_name,
     motion_overrides,
+    open_run_capture,
     parse_methods,
     read_manifest,
     run_from_directory,
@@ -129,13 +131,13 @@ def estimate_chunk(
     """
     t0 = time.perf_counter()
     c0 = time.thread_time()  # the task's own thread (the worker's comms are others)
-    config = _load_config(spec)
+    config = load_run_config(spec)
     estimators = {
         method_name(m): frame_estimator(config, m, frame_options(spec, config, m))
         for m in methods
         if m not in RUN_METHODS
     }
-    with _open(spec, config) as capture:
+    with open_run_capture(spec, config) as capture:
         stop = min(stop, len(capture))
         estimates = estimate_frames(
             capture, estimators, start=start, stop=stop, warm_start=warm_start
@@ -161,9 +163,6 @@ def _stitch(chunks: Sequence[Mapping[str, Any]]) -> dict[str, list[dict[str, Any
 PLANAR_TRUTH_FILE = "truth_planar.csv"
 """A run's per-frame vx, vy, vz, yaw-rate truth from its TUM poses (``mmphase truth
 --motion planar`` of the run's truth against its reference estimate)."""
-AXES_FILE = "per_frame_axes.csv"  # campaign_report.AXES_FILE
-"""A run's per-frame per-axis truth, estimates and stds of its vector methods (the pooled
-per-axis metrics of the campaign are computed from these)."""
 ODOMETRY_DIR = "odometry"
 
 
@@ -335,7 +334,7 @@ def finish_run(
     final = out / spec.name
     tmp = _tmp_dir(out, spec.name)
     try:
-        config = _load_config(spec)
+        config = load_run_config(spec)
         n_frames = sum(int(c["frames"]) for c in chunks)
         warnings: list[str] = []
         paths = write_run_tables(spec, methods, config, _stitch(chunks), n_frames, tmp, warnings)
@@ -411,7 +410,7 @@ def write_run_tables(
         path = est_dir / f"{name}.csv"
         if m not in RUN_METHODS:
             # a planar / 3-D motion model's columns too, as `estimate --motion` writes
-            motion = _estimator_options(spec, m).get("motion", "forward")
+            motion = estimator_options(spec, m).get("motion", "forward")
             paths[name] = write_estimate_table(rows[name], path, motion)
             continue
         try:  # a bad IMU log costs that baseline only, not the radar results
@@ -529,35 +528,6 @@ def _run_truth(
 
 
 # ====================================================================== campaign
-@dataclass
-class CampaignResult:
-    """What :func:`run_campaign` did.
-
-    Attributes
-    ----------
-    runs : list of dict
-        Per run: ``name``, ``status`` (``ok``/``failed``), ``error``, ``metrics``,
-        ``timings``, ``skipped`` (resumed from an earlier run).
-    pooled : dict
-        Method -> frame-weighted metrics over every scored run.
-    pooled_axes : dict
-        Vector method -> frame-weighted per-axis metrics (``campaign.json``'s
-        ``pooled_axes``; empty without a vector-motion run).
-    paths : dict
-        ``json``, ``report`` and figure paths.
-    """
-
-    runs: list[dict[str, Any]]
-    pooled: dict[str, Any]
-    paths: dict[str, Path]
-    wall_s: float = 0.0
-    pooled_axes: dict[str, Any] = dataclasses.field(default_factory=dict)
-
-    @property
-    def n_failed(self) -> int:
-        return sum(r["status"] != "ok" for r in self.runs)
-
-
 def error_message(exc: BaseException) -> str:
     """The one line the CLI would print for an exception raised in a task."""
     if isinstance(exc, MmphaseError):
@@ -644,50 +614,85 @@ def require_dask():
     return dask, distributed
 
 
-def run_campaign(
-    checked: Sequence[CheckedRun],
-    out_dir: str | os.PathLike[str],
-    *,
-    client: Any = None,
-    workers: int | None = None,
-    scheduler: str | None = None,
-    force: bool = False,
-    chunk_frames: int = DEFAULT_CHUNK_FRAMES,
-    overlap_frames: int = DEFAULT_OVERLAP_FRAMES,
-    band_edges_mps: Sequence[float] = (0.1, 0.3),
-    figures: bool = True,
-    progress: bool = True,
-    command: str = "",
-) -> CampaignResult:
-    """Run every checked run on ``client`` and write ``campaign.json`` and ``campaign.md``.
+@dataclass(frozen=True)
+class CampaignOptions:
+    """How :func:`run_campaign` runs and writes a campaign.
 
-    Runs with problems are recorded as failed without work; runs whose outputs are complete
-    and whose inputs are unchanged are skipped unless ``force``. A task that fails (a bad
-    capture, a worker that dies) fails its run only.
-
-    Parameters
+    Attributes
     ----------
-    checked : sequence of CheckedRun
-        From :func:`check_runs`.
-    out_dir : path-like
-    client : dask.distributed.Client, optional
-        Default: :func:`make_client` of ``workers`` / ``scheduler``, made only when some
-        run needs work and closed at the end.
-    workers : int, optional
-        Worker processes of that local cluster (default 1).
-    scheduler : str, optional
+    workers : int or None
+        Worker processes of a local cluster (default 1).
+    scheduler : str or None
         Address of a running scheduler (``tcp://host:8786``) instead.
     force : bool
         Redo complete runs.
     chunk_frames, overlap_frames : int
         Split of long runs (:func:`plan_chunks`).
     band_edges_mps : (float, float)
+        Speed-band edges, m/s.
     figures : bool
         Per-run and campaign figures.
     progress : bool
         Progress bars on stderr (quiet when not a terminal).
     command : str
         The command line, for the report.
+    """
+
+    workers: int | None = None
+    scheduler: str | None = None
+    force: bool = False
+    chunk_frames: int = DEFAULT_CHUNK_FRAMES
+    overlap_frames: int = DEFAULT_OVERLAP_FRAMES
+    band_edges_mps: tuple[float, float] = DEFAULT_BAND_EDGES_MPS
+    figures: bool = True
+    progress: bool = True
+    command: str = ""
+
+    def __post_init__(self) -> None:
+        if self.workers is not None and self.workers < 1:
+            raise ConfigError(f"workers must be >= 1, got {self.workers}")
+        if self.chunk_frames < 1:
+            raise ConfigError(f"chunk_frames must be >= 1, got {self.chunk_frames}")
+        if self.overlap_frames < 0:
+            raise ConfigError(f"overlap_frames must be >= 0, got {self.overlap_frames}")
+        object.__setattr__(self, "band_edges_mps", self.run_options().band_edges_mps)
+
+    def run_options(self) -> RunOptions:
+        """The options every run is evaluated with (validates the band edges)."""
+        return RunOptions(band_edges_mps=tuple(self.band_edges_mps), figures=self.figures)
+
+    def settings(self) -> dict[str, Any]:
+        """What a run's outputs depend on beyond its inputs (its fingerprint's part)."""
+        return {
+            "chunk_frames": self.chunk_frames,
+            "overlap_frames": self.overlap_frames,
+            "band_edges_mps": list(self.band_edges_mps),
+            "figures": self.figures,
+        }
+
+
+def run_campaign(
+    checked: Sequence[CheckedRun],
+    out_dir: str | os.PathLike[str],
+    options: CampaignOptions = CampaignOptions(),
+    *,
+    client: Any = None,
+) -> CampaignResult:
+    """Run every checked run on ``client`` and write ``campaign.json`` and ``campaign.md``.
+
+    Runs with problems are recorded as failed without work; runs whose outputs are complete
+    and whose inputs are unchanged are skipped unless ``options.force``. A task that fails
+    (a bad capture, a worker that dies) fails its run only.
+
+    Parameters
+    ----------
+    checked : sequence of CheckedRun
+        From :func:`check_runs`.
+    out_dir : path-like
+    options : CampaignOptions
+    client : dask.distributed.Client, optional
+        Default: :func:`make_client` of ``options.workers`` / ``options.scheduler``, made
+        only when some run needs work and closed at the end.
 
     Returns
     -------
@@ -697,76 +702,100 @@ def run_campaign(
 
     t_start = time.perf_counter()
     out = Path(out_dir)
-    created = not out.exists()
-    out.mkdir(exist_ok=True)
-    for stale in out.glob(".*.tmp-*"):  # left by an interrupted run
-        shutil.rmtree(stale, ignore_errors=True)
-    settings = {
-        "chunk_frames": chunk_frames,
-        "overlap_frames": overlap_frames,
-        "band_edges_mps": list(band_edges_mps),
-        "figures": figures,
-    }
-    run_options = RunOptions(band_edges_mps=tuple(band_edges_mps), figures=figures)
-    records: dict[str, dict[str, Any]] = {}
-    futures: dict[Any, tuple[CheckedRun, dict[str, Any], list[Any]]] = {}
-    frame_total = sum(c.n_frames for c in checked if c.ok)
-    skipped_frames = 0
-    todo: list[tuple[CheckedRun, dict[str, Any]]] = []
-    for c in checked:
-        if not c.ok:
-            records[c.spec.name] = _failed(c.spec.name, "; ".join(c.problems), {})
-            continue
-        inputs = fingerprint(c, settings)
-        if not force and is_complete(out / c.spec.name, inputs):
-            rec = json.loads((out / c.spec.name / RUN_FILE).read_text(encoding="utf-8"))
-            rec["skipped"] = True
-            records[c.spec.name] = rec
-            skipped_frames += c.n_frames
-            continue
-        todo.append((c, inputs))
-    bars = _Bars(len(checked), frame_total, progress)
+    created = prepare_output(out)
+    records, todo = plan_runs(checked, out, options)
+    bars = _Bars(len(checked), sum(c.n_frames for c in checked if c.ok), options.progress)
+    skipped_frames = sum(c.n_frames for c in checked if c.ok and c.spec.name in records)
     bars.update(
         runs=len(records),
         frames=skipped_frames,
         failed=sum(r["status"] != "ok" for r in records.values()),
     )
-    own = None
     try:
-        if todo and client is None:
-            client, cluster = make_client(workers=workers, scheduler=scheduler)
-            own = (client, cluster)
-        chunk_of: dict[Any, int] = {}
+        records.update(_run_tasks(todo, out, options, client, bars, created))
+    finally:
+        bars.close()
+    runs = [records[c.spec.name] for c in checked]
+    result = campaign_report.write_campaign(
+        runs, out, band_edges_mps=options.band_edges_mps, figures=options.figures,
+        command=options.command, wall_s=time.perf_counter() - t_start,
+    )  # fmt: skip
+    return result
 
-        def submit_run(c: CheckedRun, inputs: dict[str, Any]) -> Any:
-            spec = c.spec
-            chunk_futs = []
-            for k, (a, b, w) in enumerate(plan_chunks(c.n_frames, chunk_frames, overlap_frames)):
-                f = client.submit(
-                    estimate_chunk, spec, c.methods, a, b, w, pure=False,
-                    key=f"estimate-{spec.name}-{k}-{time.time_ns()}",
-                )  # fmt: skip
-                chunk_futs.append(f)
-                chunk_of[f] = b - a
-            fin = client.submit(
-                finish_run, spec, c.methods, str(out.resolve()), inputs, run_options,
-                *chunk_futs, pure=False, key=f"finish-{spec.name}-{time.time_ns()}",
+
+def prepare_output(out: Path) -> bool:
+    """Make ``out`` and remove what an interrupted campaign left there; True when made."""
+    created = not out.exists()
+    out.mkdir(exist_ok=True)
+    for stale in out.glob(".*.tmp-*"):  # left by an interrupted run
+        shutil.rmtree(stale, ignore_errors=True)
+    return created
+
+
+def plan_runs(
+    checked: Sequence[CheckedRun], out: Path, options: CampaignOptions
+) -> tuple[dict[str, dict[str, Any]], list[tuple[CheckedRun, dict[str, Any]]]]:
+    """The records of the runs that need no work (problems; complete and unchanged unless
+    ``force``) and the runs to do, with their fingerprints."""
+    settings = options.settings()
+    records: dict[str, dict[str, Any]] = {}
+    todo: list[tuple[CheckedRun, dict[str, Any]]] = []
+    for c in checked:
+        if not c.ok:
+            records[c.spec.name] = failed_record(c.spec.name, "; ".join(c.problems), {})
+            continue
+        inputs = fingerprint(c, settings)
+        if not options.force and is_complete(out / c.spec.name, inputs):
+            rec = json.loads((out / c.spec.name / RUN_FILE).read_text(encoding="utf-8"))
+            rec["skipped"] = True
+            records[c.spec.name] = rec
+            continue
+        todo.append((c, inputs))
+    return records, todo
+
+
+class _Tasks:
+    """The Dask tasks of the runs to do: submitted, watched, a run retried once when its
+    worker dies."""
+
+    def __init__(self, client: Any, out: Path, options: CampaignOptions) -> None:
+        self.client = client
+        self.out = str(out.resolve())
+        self.options = options
+        self.run_options = options.run_options()
+        self.futures: dict[Any, tuple[CheckedRun, dict[str, Any], list[Any]]] = {}
+        self.chunk_of: dict[Any, int] = {}
+
+    def submit_run(self, c: CheckedRun, inputs: dict[str, Any]) -> Any:
+        spec, o, client = c.spec, self.options, self.client
+        chunk_futs = []
+        for k, (a, b, w) in enumerate(plan_chunks(c.n_frames, o.chunk_frames, o.overlap_frames)):
+            f = client.submit(
+                estimate_chunk, spec, c.methods, a, b, w, pure=False,
+                key=f"estimate-{spec.name}-{k}-{time.time_ns()}",
             )  # fmt: skip
-            futures[fin] = (c, inputs, chunk_futs)
-            return fin
+            chunk_futs.append(f)
+            self.chunk_of[f] = b - a
+        fin = client.submit(
+            finish_run, spec, c.methods, self.out, inputs, self.run_options,
+            *chunk_futs, pure=False, key=f"finish-{spec.name}-{time.time_ns()}",
+        )  # fmt: skip
+        self.futures[fin] = (c, inputs, chunk_futs)
+        return fin
 
-        for c, inputs in todo:
-            submit_run(c, inputs)
+    def collect(self, bars: _Bars) -> dict[str, dict[str, Any]]:
+        """Wait for every run; its record (a failed one for a task's error)."""
         _, distributed = require_dask()
-        watched = list(futures) + list(chunk_of)
+        watched = list(self.futures) + list(self.chunk_of)
         pending = distributed.as_completed(watched) if watched else ()
         retried: set[str] = set()
+        records: dict[str, dict[str, Any]] = {}
         for fut in pending:
-            if fut in chunk_of:
+            if fut in self.chunk_of:
                 if fut.status == "finished":
-                    bars.update(frames=chunk_of[fut])
+                    bars.update(frames=self.chunk_of[fut])
                 continue
-            c, inputs, chunk_futs = futures[fut]
+            c, inputs, chunk_futs = self.futures[fut]
             try:
                 rec = fut.result()
             except Exception as exc:  # a task's error, or a dead worker
@@ -774,39 +803,57 @@ def run_campaign(
                     # a dying worker also takes the tasks waiting on it: run this one
                     # again once; the run that kills its worker dies again and is reported
                     retried.add(c.spec.name)
-                    fin = submit_run(c, inputs)
-                    pending.update([fin, *futures[fin][2]])
+                    fin = self.submit_run(c, inputs)
+                    pending.update([fin, *self.futures[fin][2]])  # type: ignore[union-attr]
                     continue
-                rec = _failed(c.spec.name, error_message(exc), {})
-                done = sum(chunk_of[f] for f in chunk_futs if f.status == "finished")
+                rec = failed_record(c.spec.name, error_message(exc), {})
+                done = sum(self.chunk_of[f] for f in chunk_futs if f.status == "finished")
                 bars.update(frames=c.n_frames - done)
             rec["skipped"] = False
             records[c.spec.name] = rec
             bars.update(runs=1, failed=int(rec["status"] != "ok"))
+        return records
+
+    def cancel(self) -> None:
+        if self.futures:
+            with contextlib.suppress(Exception):
+                self.client.cancel(
+                    list(self.futures) + [f for *_, fs in self.futures.values() for f in fs]
+                )
+
+
+def _run_tasks(
+    todo: Sequence[tuple[CheckedRun, dict[str, Any]]],
+    out: Path,
+    options: CampaignOptions,
+    client: Any,
+    bars: _Bars,
+    created: bool,
+) -> dict[str, dict[str, Any]]:
+    """Run the runs to do on ``client`` (a local cluster of ``options`` made when None and
+    some run needs work, closed at the end); their records."""
+    own = None
+    tasks = None
+    try:
+        if todo and client is None:
+            client, cluster = make_client(workers=options.workers, scheduler=options.scheduler)
+            own = (client, cluster)
+        tasks = _Tasks(client, out, options)
+        for c, inputs in todo:
+            tasks.submit_run(c, inputs)
+        return tasks.collect(bars)
     except BaseException:
         if created and not any(out.iterdir()):  # e.g. no scheduler: leave no empty OUT
             out.rmdir()
-        if client is not None and futures:
-            with contextlib.suppress(Exception):
-                client.cancel(list(futures) + [f for *_, fs in futures.values() for f in fs])
+        if client is not None and tasks is not None:
+            tasks.cancel()
         raise
     finally:
-        bars.close()
         if own is not None:
             for closable in own:
                 if closable is not None:
                     with contextlib.suppress(Exception):
                         closable.close()
-    runs = [records[c.spec.name] for c in checked]
-    result = campaign_report.write_campaign(
-        runs, out, band_edges_mps=band_edges_mps, figures=figures, command=command,
-        wall_s=time.perf_counter() - t_start,
-    )  # fmt: skip
-    return result
-
-
-def _failed(name: str, error: str, timings: dict[str, Any]) -> dict[str, Any]:
-    return {"name": name, "status": "failed", "error": error, "metrics": {}, "timings": timings}
 
 
 class _Bars:
@@ -837,17 +884,13 @@ class _Bars:
                 bar.close()
 
 
-def read_campaign(out_dir: str | os.PathLike[str]) -> dict[str, Any]:
-    """``OUT/campaign.json`` as a dict."""
-    return json.loads((Path(out_dir) / "campaign.json").read_text(encoding="utf-8"))
-
-
 __all__ = [
     "DEFAULT_CHUNK_FRAMES",
     "DEFAULT_METHODS",
     "DEFAULT_OVERLAP_FRAMES",
     "RUN_METHODS",
     "SPLIT_TOLERANCE_MPS",
+    "CampaignOptions",
     "CampaignResult",
     "CheckedRun",
     "RunSpec",

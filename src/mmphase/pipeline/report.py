@@ -33,8 +33,10 @@ from typing import Any
 import numpy as np
 
 from mmphase import __version__
+from mmphase.evaluate.metrics import DEFAULT_BAND_EDGES_MPS
+from mmphase.files import atomic_path
+from mmphase.pipeline.results import AXES_FILE, CampaignResult
 
-AXES_FILE = "per_frame_axes.csv"  # mmphase.pipeline.campaign.AXES_FILE (no import cycle)
 PLANAR_KEYS = ("planar", "trajectory", "truth_time_offset_s")
 """Keys of a vector-motion run's record (per-axis and trajectory metrics, truth offset)."""
 
@@ -61,7 +63,7 @@ def read_per_frame(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
 def pooled_metrics(
     per_frame: Sequence[Mapping[str, np.ndarray]],
     methods: Sequence[str],
-    band_edges_mps: Sequence[float] = (0.1, 0.3),
+    band_edges_mps: Sequence[float] = DEFAULT_BAND_EDGES_MPS,
 ) -> dict[str, Any]:
     """Metrics per method over the frames of every run that has the method (frame-weighted).
 
@@ -126,7 +128,7 @@ def read_axes_table(path: str | os.PathLike[str]) -> dict[str, Any]:
 
 def pooled_axes_metrics(
     runs: Sequence[Mapping[str, Any]],
-    band_edges_mps: Sequence[float] = (0.1, 0.3),
+    band_edges_mps: Sequence[float] = DEFAULT_BAND_EDGES_MPS,
     min_speed_mps: float = 0.05,
 ) -> dict[str, Any]:
     """Per-axis metrics per vector method over the frames of every run that has it.
@@ -216,9 +218,9 @@ def plot_mae_per_run(
     ----------
     mae_mps : mapping run -> (mapping method -> MAE in m/s or None)
     """
-    from mmphase.evaluate.plots import COLORS, _pyplot, _save
+    from mmphase.evaluate.plots import COLORS, pyplot, save_figure
 
-    plt = _pyplot()
+    plt = pyplot()
     runs = list(mae_mps)
     methods: list[str] = []
     for per in mae_mps.values():
@@ -243,7 +245,7 @@ def plot_mae_per_run(
     ax.grid(axis="y", alpha=0.3, which="both")
     if methods:
         ax.legend(loc="best", fontsize=8)
-    out = _save(fig, path)
+    out = save_figure(fig, path)
     plt.close(fig)
     return out
 
@@ -465,7 +467,7 @@ def write_campaign(
     runs: Sequence[dict[str, Any]],
     out_dir: str | os.PathLike[str],
     *,
-    band_edges_mps: Sequence[float] = (0.1, 0.3),
+    band_edges_mps: Sequence[float] = DEFAULT_BAND_EDGES_MPS,
     figures: bool = True,
     command: str = "",
     wall_s: float = 0.0,
@@ -474,10 +476,9 @@ def write_campaign(
 
     Returns
     -------
-    mmphase.pipeline.campaign.CampaignResult
+    mmphase.pipeline.results.CampaignResult
     """
     from mmphase.evaluate.metrics import write_json
-    from mmphase.pipeline.campaign import CampaignResult
 
     out = Path(out_dir)
     methods: list[str] = []
@@ -540,9 +541,8 @@ def write_campaign(
     }
     paths = {"json": write_json(summary, out / "campaign.json")}
     md = out / "campaign.md"
-    tmp = md.with_name(md.name + ".tmp")
-    tmp.write_text(render_markdown(summary, fig_paths, out), encoding="utf-8")
-    os.replace(tmp, md)
+    with atomic_path(md) as tmp:
+        tmp.write_text(render_markdown(summary, fig_paths, out), encoding="utf-8")
     paths["report"] = md
     paths.update(fig_paths)
     return CampaignResult(list(summary["runs"]), pooled, paths, wall_s, pooled_axes)

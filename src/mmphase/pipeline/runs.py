@@ -422,7 +422,7 @@ def _learned_method(spec: RunSpec, config: Any, n_frames: int) -> list[dict[str,
     require_extra()
     from mmphase.pipeline.run import learned_baseline
 
-    with _open(spec, config) as capture:
+    with open_run_capture(spec, config) as capture:
         rows, _info = learned_baseline(
             capture, config, spec.imu, model=_learned_model(spec), stop=n_frames
         )
@@ -475,7 +475,8 @@ def frame_estimator(config: Any, method: str, options: Mapping[str, Any]) -> Any
         raise ConfigError(f"method {method}: {exc}") from None
 
 
-def _estimator_options(spec: RunSpec, method: str) -> dict[str, Any]:
+def estimator_options(spec: RunSpec, method: str) -> dict[str, Any]:
+    """The estimator options of one method of a run (the run's, then the method's own)."""
     return {**spec.options, **spec.method_options.get(method_name(method), {})}
 
 
@@ -489,7 +490,7 @@ def frame_options(spec: RunSpec, config: Any, method: str) -> dict[str, Any]:
     ConfigError
         An unreadable calibration file, or one without a channel of the config.
     """
-    options = _estimator_options(spec, method)
+    options = estimator_options(spec, method)
     if method != "phase":
         return options
     from mmphase.cli.motion_args import calibration_options
@@ -502,7 +503,7 @@ def vector_motion(spec: RunSpec, method: str) -> bool:
     """True when a frame method of the run fits a velocity vector (``motion`` planar/3d)."""
     if method in RUN_METHODS:
         return False
-    return _estimator_options(spec, method).get("motion", "forward") != "forward"
+    return estimator_options(spec, method).get("motion", "forward") != "forward"
 
 
 def motion_overrides(specs: Sequence[RunSpec], motion: Mapping[str, Any]) -> list[str]:
@@ -510,7 +511,7 @@ def motion_overrides(specs: Sequence[RunSpec], motion: Mapping[str, Any]) -> lis
     command line's and is kept (see :func:`with_motion_defaults`)."""
     lines = []
     for spec in specs:
-        own = _estimator_options(spec, "phase")
+        own = estimator_options(spec, "phase")
         for key, value in motion.items():
             given = list(value) if isinstance(value, tuple) else value
             if key in own and own[key] != given:
@@ -601,16 +602,20 @@ def _headers(spec: RunSpec) -> bool | str:
     return choices[value]
 
 
-def _open(spec: RunSpec, config: Any):
+def open_run_capture(spec: RunSpec, config: Any) -> Any:
+    """The run's capture (its files read back to back), opened."""
     from mmphase.radar.capture import open_capture
 
     paths = spec.capture if len(spec.capture) > 1 else spec.capture[0]
     return open_capture(paths, config, packet_headers=_headers(spec))
 
 
-def _load_config(spec: RunSpec):
+def load_run_config(spec: RunSpec) -> Any:
+    """The run's radar config."""
     from mmphase.radar.config import load_config
 
+    if spec.config is None:
+        raise ConfigError(f"run {spec.name}: no radar config")
     return load_config(spec.config, layout=spec.settings.get("layout"))
 
 
@@ -699,9 +704,9 @@ def check_run(spec: RunSpec, methods: Sequence[str]) -> CheckedRun:
     if out.problems:
         return out
     try:
-        config = _load_config(spec)
+        config = load_run_config(spec)
         out.config = config
-        with _open(spec, config) as capture:
+        with open_run_capture(spec, config) as capture:
             out.n_frames = len(capture)
             out.warnings.extend(capture.warnings)
         if out.n_frames < 1:
