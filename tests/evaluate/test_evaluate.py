@@ -14,7 +14,6 @@ from mmphase.cli import main
 from mmphase.errors import DataError
 from mmphase.evaluate.metrics import (
     EstimateSeries,
-    align_time_offset,
     compute_metrics,
     error_metrics,
     evaluate,
@@ -23,6 +22,7 @@ from mmphase.evaluate.metrics import (
     write_velocity_csv,
 )
 from mmphase.radar.config import RadarConfig, example_config
+from mmphase.truth.alignment import align_time_offset
 from mmphase.truth.motion_capture import ForwardVelocity, FrameTruth, per_frame_truth
 
 PERIOD = 0.1
@@ -123,7 +123,7 @@ def test_alignment_uses_the_axes_that_vary_and_refuses_flat_ones():
     """Multi-axis matching: a constant vx is left out, the yaw rate pins the offset; an
     estimate that varies only by its own error (truth constant there) is refused, and so
     is one where nothing varies."""
-    from mmphase.evaluate.metrics import align_time_offset_axes
+    from mmphase.truth.alignment import align_time_offset_axes
 
     c = config()
     tm = np.arange(0.0, 30.0, 0.01)

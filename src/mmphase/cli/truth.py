@@ -159,7 +159,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from mmphase.errors import DataError
-    from mmphase.evaluate.metrics import Alignment, align_time_offset, read_estimates_csv
+    from mmphase.evaluate.metrics import read_estimates_csv
+    from mmphase.truth.alignment import Alignment, align_time_offset
     from mmphase.truth.motion_capture import (
         ForwardVelocity,
         per_frame_truth,
@@ -247,7 +248,8 @@ def _run_planar(args: argparse.Namespace, config) -> int:
     import numpy as np
 
     from mmphase.errors import DataError
-    from mmphase.evaluate.metrics import Alignment, read_estimates_csv
+    from mmphase.evaluate.metrics import read_estimates_csv
+    from mmphase.truth.alignment import Alignment
     from mmphase.truth.motion_capture import detect_format, read_trajectory, select_markers
     from mmphase.truth.poses import (
         poses_from_markers,

@@ -226,7 +226,7 @@ def align_pose_truth(
     Matched on every axis of the estimate that varies (:func:`estimate_axes`: ``vx`` and,
     when the table has them, ``vy``, ``vz``, the yaw rate) against the same axes of the
     radar's motion from the poses (:func:`mmphase.truth.poses.radar_velocity_axes`), by
-    :func:`mmphase.evaluate.metrics.align_time_offset_axes`: a turn at a constant forward speed is
+    :func:`mmphase.truth.alignment.align_time_offset_axes`: a turn at a constant forward speed is
     aligned by its turn (``vx`` alone left a differential-drive turn at 0.3 m/s 0.37 s off
     on simulated Vicon markers).
 
@@ -238,9 +238,9 @@ def align_pose_truth(
 
     Returns
     -------
-    mmphase.evaluate.metrics.Alignment
+    mmphase.truth.alignment.Alignment
     """
-    from mmphase.evaluate.metrics import align_time_offset_axes
+    from mmphase.truth.alignment import AlignOptions, align_time_offset_axes
     from mmphase.truth.poses import radar_velocity_axes
 
     series, values = estimate_axes(estimate, name)
@@ -249,10 +249,9 @@ def align_pose_truth(
         values,
         series.frame,
         config,
+        AlignOptions(search_s=search_s, require_variation=require_variation),
         name=series.name,
         source=series.source,
-        search_s=search_s,
-        require_variation=require_variation,
     )
 
 
