@@ -21,6 +21,7 @@ from mmphase.evaluate.metrics import (
     read_estimates_csv,
     write_velocity_csv,
 )
+from mmphase.evaluate.outputs import write_outputs
 from mmphase.radar.config import RadarConfig, example_config
 from mmphase.truth.alignment import align_time_offset
 from mmphase.truth.motion_capture import ForwardVelocity, FrameTruth, per_frame_truth
@@ -204,7 +205,8 @@ def test_evaluate_writes_metrics_report_and_figures(tmp_path):
     good = EstimateSeries("phase", frames, frames * PERIOD, truth + rng.normal(0, 0.002, 250))
     res = c.velocity_resolution_mps
     coarse = EstimateSeries("doppler", frames, frames * PERIOD, np.round(truth / res) * res)
-    result = evaluate([good, coarse], sig, c, out_dir=tmp_path, notes=["(test)"])
+    result = evaluate([good, coarse], sig, c)
+    write_outputs(result, tmp_path, notes=["(test)"])
     m = json.loads((tmp_path / "metrics.json").read_text())
     for key in ("mae_mps", "rmse_mps", "median_abs_error_mps", "time_offset_s", "n_frames"):
         assert key in m

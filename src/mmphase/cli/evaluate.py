@@ -101,8 +101,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=input_path,
         default=None,
         metavar="TRUTH.tum",
-        help="truth poses of the radar frame (TUM, radar time), e.g. a recording's "
-        "groundtruth.tum",
+        help="truth poses of the radar frame (TUM, radar time), e.g. a recording's groundtruth.tum",
     )
     planar.add_argument(
         "--trajectory-align",
@@ -218,7 +217,13 @@ def print_planar(metrics: dict, file=None) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from mmphase.evaluate.metrics import evaluate, parse_named_path, read_estimates_csv
+    from mmphase.evaluate.metrics import (
+        EvaluateOptions,
+        evaluate,
+        parse_named_path,
+        read_estimates_csv,
+    )
+    from mmphase.evaluate.outputs import write_outputs
     from mmphase.truth.motion_capture import FrameTruth, load_truth
 
     named = [parse_named_path(text) for text in args.estimate]
@@ -265,20 +270,15 @@ def run(args: argparse.Namespace) -> int:
     for warning in getattr(truth, "warnings", ()):
         print(f"warning: {warning}", file=sys.stderr)
     align = args.align or ("none" if isinstance(truth, FrameTruth) else "auto")
-    result = evaluate(
-        estimates,
-        truth,
-        config,
+    options = EvaluateOptions(
         align=align,
         time_offset_s=args.time_offset,
         band_edges_mps=args.bands,
         reference=args.reference,
         max_offset_s=args.max_offset,
-        out_dir=args.out,
-        figures=not args.no_figures,
-        title=args.title,
-        planar=planar,
     )
+    result = evaluate(estimates, truth, config, options, planar=planar)
+    write_outputs(result, args.out, figures=not args.no_figures, title=args.title)
     print(alignment_line(result.alignment), file=sys.stderr)
     print_table(result.metrics)
     print_planar(result.metrics)

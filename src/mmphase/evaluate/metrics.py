@@ -6,8 +6,8 @@
   :func:`mmphase.truth.alignment.align_time_offset`.
 - :func:`compute_metrics` gives the error statistics of one estimate (overall, by speed
   band, below/above the Doppler velocity resolution).
-- :func:`evaluate` runs all of it for several estimates and writes ``metrics.json``,
-  the figures (:mod:`mmphase.evaluate.plots`), ``truth_aligned.csv`` and ``report.md``.
+- :func:`evaluate` runs all of it for several estimates (:mod:`mmphase.evaluate.outputs`
+  writes ``metrics.json``, the figures, ``truth_aligned.csv`` and ``report.md``).
 
 Examples
 --------
@@ -19,17 +19,16 @@ Examples
 
 from __future__ import annotations
 
-import json
 import math
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from mmphase.errors import DataError
+from mmphase.errors import ConfigError, DataError
 from mmphase.files import temp_path
 from mmphase.truth.alignment import Alignment, align_time_offset
 from mmphase.truth.motion_capture import (
@@ -37,7 +36,6 @@ from mmphase.truth.motion_capture import (
     FrameTruth,
     per_frame_truth,
     read_csv_rows,
-    write_truth_csv,
 )
 
 DEFAULT_BAND_EDGES_MPS = (0.1, 0.3)
@@ -309,89 +307,132 @@ def _on_frames(series: EstimateSeries, frames: np.ndarray, period: float) -> Est
     return EstimateSeries(series.name, frames, frames * period, v, series.source)
 
 
+@dataclass(frozen=True)
+class EvaluateOptions:
+    """How :func:`evaluate` aligns the truth and groups the errors.
+
+    Attributes
+    ----------
+    align : {"auto", "none"}
+        Clock alignment; ignored when ``time_offset_s`` is given.
+    time_offset_s : float or None
+        Known offset (added to radar times to get truth times), s.
+    band_edges_mps : (float, float)
+        Speed-band edges, m/s.
+    reference : str or None
+        Name of the estimate to align against (default the first).
+    max_offset_s : float or None
+        Search offsets within +- this, s (default: all that overlap).
+    """
+
+    align: str = "auto"
+    time_offset_s: float | None = None
+    band_edges_mps: tuple[float, float] = DEFAULT_BAND_EDGES_MPS
+    reference: str | None = None
+    max_offset_s: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.align not in ("auto", "none"):
+            raise ConfigError(f"align must be auto or none, got {self.align!r}")
+        edges = tuple(float(e) for e in self.band_edges_mps)
+        if len(edges) != 2 or not edges[0] < edges[1]:
+            raise ConfigError(f"band_edges_mps must be two increasing speeds, got {edges}")
+        object.__setattr__(self, "band_edges_mps", edges)
+        if self.max_offset_s is not None and not self.max_offset_s > 0:
+            raise ConfigError(f"max_offset_s must be > 0, got {self.max_offset_s}")
+
+
 def evaluate(
     estimates: Sequence[EstimateSeries],
     truth: ForwardVelocity | FrameTruth,
-    config,
+    config: Any,
+    options: EvaluateOptions = EvaluateOptions(),
     *,
-    align: str = "auto",
-    time_offset_s: float | None = None,
-    band_edges_mps: Sequence[float] = DEFAULT_BAND_EDGES_MPS,
-    reference: str | None = None,
-    max_offset_s: float | None = None,
-    out_dir: str | os.PathLike[str] | None = None,
-    figures: bool = True,
-    title: str = "mmphase evaluation",
-    notes: Sequence[str] = (),
     planar: Any = None,
     alignment: Alignment | None = None,
 ) -> Evaluation:
-    """Align, compute the metrics of every estimate, and (with ``out_dir``) write outputs.
+    """Align the truth and compute the metrics of every estimate (nothing written:
+    :func:`mmphase.evaluate.outputs.write_outputs` writes them).
 
     Parameters
     ----------
     estimates : sequence of EstimateSeries
         The first is the headline (top-level keys of ``metrics.json``) and, unless
-        ``reference`` names another, the one alignment matches against.
+        ``options.reference`` names another, the one alignment matches against.
     truth : ForwardVelocity or FrameTruth
     config : RadarConfig
-    align : {"auto", "none"}
-        Ignored when ``time_offset_s`` is given.
-    time_offset_s : float, optional
-        Known offset (added to radar times to get truth times), s.
-    band_edges_mps : (float, float)
-    reference : str, optional
-        Name of the estimate to align against (default the first).
-    max_offset_s : float, optional
-        Search offsets within +- this, s (default: all that overlap).
-    out_dir : path-like, optional
-        Writes ``metrics.json``, ``truth_aligned.csv``, ``report.md`` and the figures.
-    figures : bool
-    title : str
-        Report title.
-    notes : sequence of str
-        Lines added to the report under the title (e.g. "simulated data").
+    options : EvaluateOptions
     planar : PlanarInputs, optional
         Per-axis and trajectory errors (:func:`mmphase.evaluate.vector.evaluate_planar`):
-        added to ``metrics.json`` as ``planar`` and ``trajectory``, with their figures.
+        added to the metrics as ``planar`` and ``trajectory``.
     alignment : Alignment, optional
         A clock alignment found beforehand (e.g. by
         :func:`mmphase.truth.alignment.align_time_offset_axes` on several axes); used as it
-        is, instead of ``align``.
+        is, instead of ``options``'.
 
     Returns
     -------
     Evaluation
     """
+    check_estimates(estimates)
+    if alignment is None:
+        alignment = find_alignment(estimates, truth, config, options)
+    frames = np.unique(np.concatenate([e.frame for e in estimates]))
+    truth_frames = per_frame_truth(
+        truth, config, frames=frames, time_offset_s=alignment.time_offset_s
+    )
+    series = [_on_frames(e, frames, config.frame_period_s) for e in estimates]
+    source = getattr(truth, "source", "<memory>")
+    metrics = evaluation_metrics(series, truth_frames, alignment, config, options, source)
+    if planar is not None:
+        metrics.update(planar.json())
+    return Evaluation(metrics, alignment, truth_frames, series, planar=planar)
+
+
+def check_estimates(estimates: Sequence[EstimateSeries]) -> None:
+    """Refuse no estimate, or two with one name (DataError)."""
     if not estimates:
         raise DataError("no estimate to evaluate")
     names = [e.name for e in estimates]
     if len(set(names)) != len(names):
         raise DataError(f"estimate names repeat ({', '.join(names)}): use NAME=PATH")
-    if alignment is not None:
-        pass
-    elif time_offset_s is not None:
-        alignment = Alignment(float(time_offset_s), "given")
-    elif align == "none":
-        alignment = Alignment(0.0, "none")
-    elif align == "auto":
-        ref = estimates[0]
-        if reference is not None:
-            match = [e for e in estimates if e.name == reference]
-            if not match:
-                raise DataError(f"reference estimate {reference!r} not among {names}")
-            ref = match[0]
-        search = None if max_offset_s is None else (-max_offset_s, max_offset_s)
-        alignment = align_time_offset(truth, ref, config, search_s=search)
-    else:
-        raise DataError(f"unknown alignment {align!r}: use auto or none")
 
-    frames = np.unique(np.concatenate([e.frame for e in estimates]))
-    truth_frames = per_frame_truth(
-        truth, config, frames=frames, time_offset_s=alignment.time_offset_s
-    )
-    period = config.frame_period_s
-    series = [_on_frames(e, frames, period) for e in estimates]
+
+def find_alignment(
+    estimates: Sequence[EstimateSeries],
+    truth: ForwardVelocity | FrameTruth,
+    config: Any,
+    options: EvaluateOptions,
+) -> Alignment:
+    """The clock alignment ``options`` ask for: given, none, or found against the
+    reference estimate (:func:`mmphase.truth.alignment.align_time_offset`)."""
+    if options.time_offset_s is not None:
+        return Alignment(float(options.time_offset_s), "given")
+    if options.align == "none":
+        return Alignment(0.0, "none")
+    ref = estimates[0]
+    if options.reference is not None:
+        match = [e for e in estimates if e.name == options.reference]
+        if not match:
+            names = [e.name for e in estimates]
+            raise DataError(f"reference estimate {options.reference!r} not among {names}")
+        ref = match[0]
+    m = options.max_offset_s
+    search = None if m is None else (-m, m)
+    return align_time_offset(truth, ref, config, search_s=search)
+
+
+def evaluation_metrics(
+    series: Sequence[EstimateSeries],
+    truth_frames: FrameTruth,
+    alignment: Alignment,
+    config: Any,
+    options: EvaluateOptions,
+    truth_source: str,
+) -> dict[str, Any]:
+    """What ``metrics.json`` holds (but the planar keys): the headline
+    estimate's metrics at the top, every estimate's under ``estimates``."""
+    band_edges_mps = options.band_edges_mps
     per: dict[str, Any] = {}
     for s in series:
         m = compute_metrics(
@@ -404,89 +445,15 @@ def evaluate(
         m["source"] = s.source
         per[s.name] = m
     first = per[series[0].name]
-    metrics: dict[str, Any] = {
+    return {
         "estimate": series[0].name,
         **{k: v for k, v in first.items() if k not in ("bands", "resolution", "source")},
         "time_offset_s": alignment.time_offset_s,
         "alignment": alignment.as_dict(),
-        "truth": getattr(truth, "source", "<memory>"),
+        "truth": truth_source,
         "band_edges_mps": [float(band_edges_mps[0]), float(band_edges_mps[1])],
         "velocity_resolution_mps": config.velocity_resolution_mps,
         "frame_period_s": config.frame_period_s,
         "active_frame_time_s": config.active_frame_time_s,
         "estimates": per,
     }
-    if planar is not None:
-        metrics.update(planar.json())
-    result = Evaluation(metrics, alignment, truth_frames, series, planar=planar)
-    if out_dir is not None:
-        write_outputs(result, out_dir, figures=figures, title=title, notes=notes)
-    return result
-
-
-def _json_ready(obj: Any) -> Any:
-    if isinstance(obj, Mapping):
-        return {str(k): _json_ready(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_json_ready(v) for v in obj]
-    if isinstance(obj, float | np.floating):
-        return float(obj) if math.isfinite(obj) else None
-    if isinstance(obj, np.integer):
-        return int(obj)
-    return obj
-
-
-def write_json(obj: Any, path: str | os.PathLike[str]) -> Path:
-    """Write JSON atomically (NaN/inf become null)."""
-    out = Path(path)
-    tmp = temp_path(out)
-    tmp.write_text(json.dumps(_json_ready(obj), indent=2) + "\n", encoding="utf-8")
-    os.replace(tmp, out)
-    return out
-
-
-def write_per_frame_csv(result: Evaluation, path: str | os.PathLike[str]) -> Path:
-    """``frame,time_s,truth_mps,<name>_mps...`` (empty = none), one row per frame."""
-    out = Path(path)
-    tmp = temp_path(out)
-    t = result.truth
-
-    def cell(v: float) -> str:
-        return f"{v:.6f}" if math.isfinite(v) else ""
-
-    with open(tmp, "w", newline="", encoding="utf-8") as fh:
-        names = [f"{s.name}_mps" for s in result.estimates]
-        fh.write(",".join(["frame", "time_s", "truth_mps", *names]) + "\n")
-        for k in range(t.frame.size):
-            cells = [str(int(t.frame[k])), f"{t.time_s[k]:.6f}", cell(t.velocity_mps[k])]
-            cells += [cell(s.velocity_mps[k]) for s in result.estimates]
-            fh.write(",".join(cells) + "\n")
-    os.replace(tmp, out)
-    return out
-
-
-def write_outputs(
-    result: Evaluation,
-    out_dir: str | os.PathLike[str],
-    *,
-    figures: bool = True,
-    title: str = "mmphase evaluation",
-    notes: Sequence[str] = (),
-) -> dict[str, Path]:
-    """Write ``metrics.json``, ``truth_aligned.csv``, ``per_frame.csv`` (truth and every
-    estimate side by side), the figures and ``report.md`` into a directory."""
-    from mmphase.evaluate import plots, report
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    paths: dict[str, Path] = {}
-    paths["metrics"] = write_json(result.metrics, out / "metrics.json")
-    paths["truth"] = write_truth_csv(result.truth, out / "truth_aligned.csv")
-    paths["per_frame"] = write_per_frame_csv(result, out / "per_frame.csv")
-    if figures:
-        paths.update(plots.write_figures(result, out))
-        if result.planar is not None:
-            paths.update(plots.write_planar_figures(result.planar, out))
-    result.paths = paths
-    paths["report"] = report.write_report(result, out / "report.md", title=title, notes=notes)
-    return paths

@@ -111,6 +111,86 @@ def _stats(err: np.ndarray) -> dict[str, float]:
     }
 
 
+def associate(
+    estimate: str | os.PathLike[str], truth: str | os.PathLike[str], max_diff_s: float
+) -> tuple[Any, Any]:
+    """The truth and estimated TUM trajectories (evo's), their poses associated in time.
+
+    Raises
+    ------
+    DataError
+        No poses, or fewer than 3, match within ``max_diff_s``.
+    """
+    _, sync, _ = _evo()
+    est = read_tum_evo(estimate)
+    ref = read_tum_evo(truth)
+    try:
+        ref, est = sync.associate_trajectories(ref, est, max_diff=max_diff_s)
+    except Exception as exc:
+        raise DataError(f"{estimate} vs {truth}: no poses match in time: {exc}") from None
+    if ref.num_poses < 3:
+        raise DataError(f"{estimate} vs {truth}: fewer than 3 poses match in time")
+    return ref, est
+
+
+def absolute_errors(ref: Any, est: Any, align: str) -> tuple[dict[str, dict[str, float]], Any]:
+    """ATE statistics (``rmse``, ``mean``, ``median``, ``max``, m) with each alignment
+    (``none``, ``se2``, ``se3``) and the estimated positions, shape (pose, 3), aligned as
+    ``align`` says."""
+    metrics, _, _ = _evo()
+    from evo.core.metrics import PoseRelation
+
+    tx, ex = ref.positions_xyz.copy(), est.positions_xyz.copy()
+    ate: dict[str, dict[str, float]] = {}
+    ate["none"] = _stats(np.linalg.norm(ex - tx, axis=1))
+    rot, trans = align_se2(tx, ex)
+    se2_xyz = ex @ rot.T + trans
+    ate["se2"] = _stats(np.linalg.norm(se2_xyz - tx, axis=1))
+    ape = metrics.APE(PoseRelation.translation_part)
+    est_se3 = type(est)(
+        positions_xyz=est.positions_xyz.copy(),
+        orientations_quat_wxyz=est.orientations_quat_wxyz.copy(),
+        timestamps=est.timestamps.copy(),
+    )
+    est_se3.align(ref, correct_scale=False)
+    ape.process_data((ref, est_se3))
+    stats = ape.get_all_statistics()
+    ate["se3"] = {k: float(stats[k]) for k in ("rmse", "mean", "median", "max")}
+    aligned = {"se2": se2_xyz, "se3": est_se3.positions_xyz, "none": ex}[align]
+    return ate, aligned
+
+
+def relative_errors(ref: Any, est: Any, delta_m: float, delta_s: float) -> dict[str, Any]:
+    """RPE per metre of path (pairs ``delta_m`` apart) and per second (``delta_s``, rounded
+    to whole poses): translation (m) and rotation (deg) RMSE; None without such a pair."""
+    metrics, _, _ = _evo()
+    from evo.core.metrics import PoseRelation, Unit
+
+    def rpe(relation: Any, delta: float, unit: Any) -> float | None:
+        m = metrics.RPE(relation, delta, unit, all_pairs=True)
+        try:
+            m.process_data((ref, est))
+        except Exception:  # no pair that far apart
+            return None
+        return float(m.get_statistic(metrics.StatisticsType.rmse))
+
+    rt = rpe(PoseRelation.translation_part, delta_m, Unit.meters)
+    rr = rpe(PoseRelation.rotation_angle_deg, delta_m, Unit.meters)
+    step = float(np.median(np.diff(ref.timestamps)))
+    frames = max(1, round(delta_s / step))
+    st = rpe(PoseRelation.translation_part, frames, Unit.frames)
+    sr = rpe(PoseRelation.rotation_angle_deg, frames, Unit.frames)
+    return {
+        "delta_m": delta_m,
+        "translation_per_m": None if rt is None else rt / delta_m,
+        "rotation_deg_per_m": None if rr is None else rr / delta_m,
+        "delta_s": frames * step,
+        "delta_frames": frames,
+        "translation_per_s_m": st,
+        "rotation_per_s_deg": sr,
+    }
+
+
 def trajectory_errors(
     estimate: str | os.PathLike[str],
     truth: str | os.PathLike[str],
@@ -140,67 +220,14 @@ def trajectory_errors(
     for name, value in (("delta_m", delta_m), ("delta_s", delta_s), ("max_diff_s", max_diff_s)):
         if not (math.isfinite(value) and value > 0):
             raise MmphaseError(f"{name} must be positive, got {value}")
-    metrics, sync, _ = _evo()
-    from evo.core.metrics import PoseRelation, Unit
-
-    est = read_tum_evo(estimate)
-    ref = read_tum_evo(truth)
-    try:
-        ref, est = sync.associate_trajectories(ref, est, max_diff=max_diff_s)
-    except Exception as exc:
-        raise DataError(f"{estimate} vs {truth}: no poses match in time: {exc}") from None
-    if ref.num_poses < 3:
-        raise DataError(f"{estimate} vs {truth}: fewer than 3 poses match in time")
+    ref, est = associate(estimate, truth, max_diff_s)
     tx, ex = ref.positions_xyz.copy(), est.positions_xyz.copy()
-
-    # ATE, three alignments
-    ate: dict[str, dict[str, float]] = {}
-    ate["none"] = _stats(np.linalg.norm(ex - tx, axis=1))
-    rot, trans = align_se2(tx, ex)
-    se2_xyz = ex @ rot.T + trans
-    ate["se2"] = _stats(np.linalg.norm(se2_xyz - tx, axis=1))
-    ape = metrics.APE(PoseRelation.translation_part)
-    est_se3 = type(est)(
-        positions_xyz=est.positions_xyz.copy(),
-        orientations_quat_wxyz=est.orientations_quat_wxyz.copy(),
-        timestamps=est.timestamps.copy(),
-    )
-    est_se3.align(ref, correct_scale=False)
-    ape.process_data((ref, est_se3))
-    stats = ape.get_all_statistics()
-    ate["se3"] = {k: float(stats[k]) for k in ("rmse", "mean", "median", "max")}
-    aligned = {"se2": se2_xyz, "se3": est_se3.positions_xyz, "none": ex}[align]
-
-    # RPE: per metre of path and per second
+    ate, aligned = absolute_errors(ref, est, align)
     out: dict[str, Any] = {"align": align, "n_poses": int(ref.num_poses)}
-    seg = np.linalg.norm(np.diff(tx, axis=0), axis=1)
-    length = float(seg.sum())
+    length = float(np.linalg.norm(np.diff(tx, axis=0), axis=1).sum())
     out["path_length_m"] = length
     out["duration_s"] = float(ref.timestamps[-1] - ref.timestamps[0])
-
-    def rpe(relation, delta, unit) -> float | None:
-        m = metrics.RPE(relation, delta, unit, all_pairs=True)
-        try:
-            m.process_data((ref, est))
-        except Exception:  # no pair that far apart
-            return None
-        return float(m.get_statistic(metrics.StatisticsType.rmse))
-
-    rt = rpe(PoseRelation.translation_part, delta_m, Unit.meters)
-    rr = rpe(PoseRelation.rotation_angle_deg, delta_m, Unit.meters)
-    step = float(np.median(np.diff(ref.timestamps)))
-    frames = max(1, round(delta_s / step))
-    st = rpe(PoseRelation.translation_part, frames, Unit.frames)
-    sr = rpe(PoseRelation.rotation_angle_deg, frames, Unit.frames)
-    out["rpe"] = {
-        "delta_m": delta_m,
-        "translation_per_m": None if rt is None else rt / delta_m,
-        "rotation_deg_per_m": None if rr is None else rr / delta_m,
-        "delta_s": frames * step,
-        "delta_frames": frames,
-        "translation_per_s_m": st,
-        "rotation_per_s_deg": sr,
-    }
+    out["rpe"] = relative_errors(ref, est, delta_m, delta_s)
     end = float(np.linalg.norm(ex[-1] - tx[-1]))
     out["end_point_error_m"] = end
     out["end_point_error_ratio"] = end / length if length > 0 else None

@@ -326,7 +326,7 @@ def finish_run(
     and ``run.json``: the record (status, metrics per method, timings, inputs, outputs).
     Written in a temporary directory moved into place when complete.
     """
-    from mmphase.evaluate.metrics import write_json
+    from mmphase.evaluate.outputs import write_json
 
     t0 = time.perf_counter()
     c0 = time.thread_time()

@@ -190,7 +190,7 @@ def run_demo(
     DemoResult
     """
     from mmphase.errors import MmphaseError
-    from mmphase.evaluate.metrics import write_json
+    from mmphase.evaluate.outputs import write_json
     from mmphase.sim import simulate
 
     o = options

@@ -478,7 +478,7 @@ def write_campaign(
     -------
     mmphase.pipeline.results.CampaignResult
     """
-    from mmphase.evaluate.metrics import write_json
+    from mmphase.evaluate.outputs import write_json
 
     out = Path(out_dir)
     methods: list[str] = []

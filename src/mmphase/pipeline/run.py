@@ -238,24 +238,28 @@ def evaluate_run(
 ) -> Evaluation:
     """The written tables (name -> path) read back and evaluated as ``mmphase evaluate
     --estimate NAME=PATH ... --truth TRUTH --config CFG --out OUT`` evaluates them."""
-    from mmphase.evaluate.metrics import evaluate, read_estimates_csv
+    from mmphase.evaluate.metrics import EvaluateOptions, evaluate, read_estimates_csv
+    from mmphase.evaluate.outputs import write_outputs
 
-    return evaluate(
-        [read_estimates_csv(p, n) for n, p in paths.items()],
-        truth,
-        config,
+    evaluation = EvaluateOptions(
         align=options.align_for(truth),
         time_offset_s=options.time_offset_s,
         band_edges_mps=options.band_edges_mps,
         reference=reference,
         max_offset_s=options.max_offset_s,
-        out_dir=out_dir,
-        figures=options.figures,
-        title=options.title,
-        notes=options.notes,
-        alignment=alignment,
-        planar=planar,
     )
+    result = evaluate(
+        [read_estimates_csv(p, n) for n, p in paths.items()],
+        truth,
+        config,
+        evaluation,
+        planar=planar,
+        alignment=alignment,
+    )
+    write_outputs(
+        result, out_dir, figures=options.figures, title=options.title, notes=options.notes
+    )
+    return result
 
 
 # ====================================================================== one recording

@@ -1,0 +1,82 @@
+"""The files of an evaluation: ``metrics.json``, ``truth_aligned.csv``, ``per_frame.csv``,
+the figures (:mod:`mmphase.evaluate.plots`) and ``report.md`` (:mod:`mmphase.evaluate.report`)."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mmphase.evaluate import plots, report
+from mmphase.evaluate.metrics import Evaluation
+from mmphase.files import atomic_path
+from mmphase.truth.motion_capture import write_truth_csv
+
+
+def _json_ready(obj: Any) -> Any:
+    if isinstance(obj, Mapping):
+        return {str(k): _json_ready(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_json_ready(v) for v in obj]
+    if isinstance(obj, float | np.floating):
+        return float(obj) if math.isfinite(obj) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return obj
+
+
+def write_json(obj: Any, path: str | os.PathLike[str]) -> Path:
+    """Write JSON atomically (NaN/inf become null)."""
+    out = Path(path)
+    with atomic_path(out) as tmp:
+        tmp.write_text(json.dumps(_json_ready(obj), indent=2) + "\n", encoding="utf-8")
+    return out
+
+
+def write_per_frame_csv(result: Evaluation, path: str | os.PathLike[str]) -> Path:
+    """``frame,time_s,truth_mps,<name>_mps...`` (empty = none), one row per frame."""
+    out = Path(path)
+    t = result.truth
+
+    def cell(v: float) -> str:
+        return f"{v:.6f}" if math.isfinite(v) else ""
+
+    with atomic_path(out) as tmp, open(tmp, "w", newline="", encoding="utf-8") as fh:
+        names = [f"{s.name}_mps" for s in result.estimates]
+        fh.write(",".join(["frame", "time_s", "truth_mps", *names]) + "\n")
+        for k in range(t.frame.size):
+            cells = [str(int(t.frame[k])), f"{t.time_s[k]:.6f}", cell(t.velocity_mps[k])]
+            cells += [cell(s.velocity_mps[k]) for s in result.estimates]
+            fh.write(",".join(cells) + "\n")
+    return out
+
+
+def write_outputs(
+    result: Evaluation,
+    out_dir: str | os.PathLike[str],
+    *,
+    figures: bool = True,
+    title: str = "mmphase evaluation",
+    notes: Sequence[str] = (),
+) -> dict[str, Path]:
+    """Write ``metrics.json``, ``truth_aligned.csv``, ``per_frame.csv`` (truth and every
+    estimate side by side), the figures and ``report.md`` into a directory."""
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths: dict[str, Path] = {}
+    paths["metrics"] = write_json(result.metrics, out / "metrics.json")
+    paths["truth"] = write_truth_csv(result.truth, out / "truth_aligned.csv")
+    paths["per_frame"] = write_per_frame_csv(result, out / "per_frame.csv")
+    if figures:
+        paths.update(plots.write_figures(result, out))
+        if result.planar is not None:
+            paths.update(plots.write_planar_figures(result.planar, out))
+    result.paths = paths
+    paths["report"] = report.write_report(result, out / "report.md", title=title, notes=notes)
+    return paths
