@@ -7,7 +7,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from mmphase.files import temp_path
+from mmphase.files import atomic_path
 
 FIGURES = (
     ("trajectory", "Trajectory against the truth, seen from above"),
@@ -199,7 +199,6 @@ def write_report(
     """Write ``report.md`` atomically beside the figures."""
     out = Path(path)
     text = render_report(result, out.parent, title=title, notes=notes)
-    tmp = temp_path(out)
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, out)
+    with atomic_path(out) as tmp:
+        tmp.write_text(text, encoding="utf-8")
     return out

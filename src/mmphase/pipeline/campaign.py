@@ -49,6 +49,7 @@ from typing import Any
 
 from mmphase.errors import ConfigError, MmphaseError
 from mmphase.evaluate.metrics import DEFAULT_BAND_EDGES_MPS
+from mmphase.files import atomic_path
 from mmphase.pipeline.results import AXES_FILE, CampaignResult, failed_record, read_campaign
 from mmphase.pipeline.run import (
     ESTIMATES_DIR,
@@ -288,7 +289,8 @@ def write_axes_table(planar: Any, path: Path) -> Path:
     lines = [",".join(header)]
     for k in range(len(planar.truth.frame)):
         lines.append(",".join([str(int(cols[0][k]))] + [cell(c[k]) for c in cols[1:]]))
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    with atomic_path(path) as tmp:
+        tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path
 
 
@@ -445,6 +447,8 @@ def evaluate_run_truth(
     """
     from mmphase.truth.motion_capture import detect_format
 
+    if spec.truth is None:
+        raise MmphaseError(f"run {spec.name}: no truth to evaluate against")
     s = spec.settings
     fmt = s.get("truth_format", "auto")
     fmt = detect_format(spec.truth) if fmt == "auto" else fmt
@@ -659,7 +663,7 @@ class CampaignOptions:
 
     def run_options(self) -> RunOptions:
         """The options every run is evaluated with (validates the band edges)."""
-        return RunOptions(band_edges_mps=tuple(self.band_edges_mps), figures=self.figures)
+        return RunOptions(band_edges_mps=self.band_edges_mps, figures=self.figures)
 
     def settings(self) -> dict[str, Any]:
         """What a run's outputs depend on beyond its inputs (its fingerprint's part)."""

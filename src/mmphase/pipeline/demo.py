@@ -41,6 +41,7 @@ from pathlib import Path
 from typing import Any
 
 from mmphase.errors import ConfigError
+from mmphase.files import atomic_path
 
 METHODS = ("phase", "doppler", "doppler-interp")
 LEARNED_MISSING = "learned row left out: it needs pip install 'mmphase[learned]'"
@@ -502,7 +503,6 @@ def run_turn(
 
 def append_turn_section(report: Path, turn: dict[str, Any], out_dir: Path) -> None:
     """Add the turning run (its trajectory table and figure) to the main report."""
-    import os
 
     s = turn["summary"]
     lines = [
@@ -534,6 +534,5 @@ def append_turn_section(report: Path, turn: dict[str, Any], out_dir: Path) -> No
         rel = os.path.relpath(fig, report.parent)
         lines += ["", f"![Turning run: trajectory seen from above]({rel})"]
     text = report.read_text(encoding="utf-8").rstrip() + "\n" + "\n".join(lines) + "\n"
-    tmp = report.with_name(report.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, report)
+    with atomic_path(report) as tmp:
+        tmp.write_text(text, encoding="utf-8")
