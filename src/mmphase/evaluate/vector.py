@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -289,7 +290,7 @@ def evaluate_planar(
     estimates: list[VectorEstimate],
     truth: VectorTruth | None,
     *,
-    trajectories: list[tuple[str, Path]] = (),
+    trajectories: Sequence[tuple[str, Path]] = (),
     truth_trajectory: str | os.PathLike[str] | None = None,
     align: str = "se2",
     delta_m: float = 0.5,

@@ -505,7 +505,7 @@ def write_campaign(
         fig_paths["axes_boxplot"] = plot_axes_boxplot(
             axes_runs, out / "figures" / "axes_boxplot.png", band_edges_mps
         )
-    summary = {
+    summary: dict[str, Any] = {
         "mmphase": __version__,
         "created": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "command": command,

@@ -29,7 +29,7 @@ import tomllib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from mmphase import __version__
 from mmphase.errors import ConfigError, MmphaseError
@@ -594,9 +594,15 @@ class CheckedRun:
         return not self.problems
 
 
-def _headers(spec: RunSpec) -> bool | str:
+def _headers(spec: RunSpec) -> bool | Literal["auto"]:
     value = str(spec.settings.get("packet_headers", "no")).lower()
-    choices = {"auto": "auto", "yes": True, "true": True, "no": False, "false": False}
+    choices: dict[str, bool | Literal["auto"]] = {
+        "auto": "auto",
+        "yes": True,
+        "true": True,
+        "no": False,
+        "false": False,
+    }
     if value not in choices:
         raise ConfigError(f"packet_headers {value!r}: use auto, yes or no")
     return choices[value]

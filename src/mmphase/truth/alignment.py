@@ -32,10 +32,14 @@ HUBER_DELTA_MPS = 0.02
 class FrameEstimateSeries(Protocol):
     """What the alignment reads of an estimate (e.g. an ``EstimateSeries``)."""
 
-    name: str
-    frame: np.ndarray
-    velocity_mps: np.ndarray
-    source: str
+    @property
+    def name(self) -> str: ...
+    @property
+    def frame(self) -> np.ndarray: ...
+    @property
+    def velocity_mps(self) -> np.ndarray: ...
+    @property
+    def source(self) -> str: ...
 
 
 def finite_or_none(x: float | None) -> float | None:
