@@ -389,7 +389,6 @@ def run_turn(
     ``summary`` (JSON-ready numbers) and ``trajectories`` (name -> TUM path).
     """
     from mmphase.evaluate.vector import evaluate_planar, read_vector_estimate
-    from mmphase.odometry.integrate import gyro_heading, integrate, read_frame_velocities, write_tum
     from mmphase.pipeline.run import (
         RunOptions,
         estimate_frames,
@@ -402,7 +401,6 @@ def run_turn(
     from mmphase.truth.motion_capture import read_truth_csv
     from mmphase.truth.poses import read_vector_truth_csv
     from mmphase.velocity import make_estimator
-    from mmphase.velocity.imu import read_imu_csv
 
     out_dir.mkdir(parents=True, exist_ok=True)
     scen = get_scenario(TURN_SCENARIO)
@@ -426,6 +424,41 @@ def run_turn(
         )
     learned_path = tables.get("learned")
 
+    trajectories, warnings = _turn_odometry(sim, est_path, out_dir)
+    vector_truth = read_vector_truth_csv(sim.paths["groundtruth"])
+    vector = read_vector_estimate(est_path, "phase")
+    vectors = [vector] if vector is not None else []
+    if learned_path is not None:  # its vy beside phase's, when the model writes one
+        learned_vector = read_vector_estimate(learned_path, "learned")
+        vectors += [learned_vector] if learned_vector is not None else []
+    planar = evaluate_planar(
+        vectors,
+        vector_truth,
+        trajectories=list(trajectories.items()),
+        truth_trajectory=sim.paths["groundtruth_tum"],
+    )
+    notes = _turn_notes(scen, seed, frames, learned_path is not None, warnings)
+    options = RunOptions(
+        figures=figures,
+        align="none",
+        title=f"mmphase demo: turning run ({scen.name}), simulated",
+        notes=tuple(notes),
+    )
+    evaluation = evaluate_run(
+        tables, read_truth_csv(sim.paths["groundtruth"]), config, out_dir, options, planar=planar
+    )
+    summary = _turn_summary(scen, frames, evaluation, planar, vector is not None)
+    return {"evaluation": evaluation, "summary": summary, "trajectories": trajectories}
+
+
+def _turn_odometry(sim: Any, est_path: Path, out_dir: Path) -> tuple[dict[str, Path], list[str]]:
+    """The turning run's trajectories (name -> TUM): the estimate with its own yaw rate
+    (when it has one), with the IMU's gyro heading, and the exact per-frame truth
+    integrated; with the warnings of the estimate's odometry."""
+    from mmphase.odometry.integrate import gyro_heading, integrate, read_frame_velocities, write_tum
+    from mmphase.velocity.imu import read_imu_csv
+
+    config = sim.config
     velocities, warnings = read_frame_velocities(est_path)
     offset = config.active_frame_time_s / 2
     trajectories: dict[str, Path] = {}
@@ -440,18 +473,11 @@ def run_turn(
     odo_truth = integrate(truth_velocities, sample_offset_s=offset)
     trajectories["truth-velocity"] = write_tum(odo_truth, out_dir / "truth-velocity.tum")
 
-    vector_truth = read_vector_truth_csv(sim.paths["groundtruth"])
-    vector = read_vector_estimate(est_path, "phase")
-    vectors = [vector] if vector is not None else []
-    if learned_path is not None:  # its vy beside phase's, when the model writes one
-        learned_vector = read_vector_estimate(learned_path, "learned")
-        vectors += [learned_vector] if learned_vector is not None else []
-    planar = evaluate_planar(
-        vectors,
-        vector_truth,
-        trajectories=list(trajectories.items()),
-        truth_trajectory=sim.paths["groundtruth_tum"],
-    )
+    return trajectories, warnings
+
+
+def _turn_notes(scen: Any, seed: int, frames: int, learned: bool, warnings: list[str]) -> list[str]:
+    """The turning run's report lines under the title."""
     notes = [
         f"**Simulated data** (`mmphase demo`, scenario `{scen.name}`, seed {seed}, "
         f"{frames} frames): {scen.description}.",
@@ -461,7 +487,7 @@ def run_turn(
         "its still start), `truth-velocity` integrates the exact per-frame truth (the "
         "integration's own error).",
     ]
-    if learned_path is not None:
+    if learned:
         notes += [
             "",
             "`learned`: the shipped milliEgo-style model (range-azimuth heatmaps + "
@@ -469,20 +495,18 @@ def run_turn(
             "n/a) and no yaw rate (no trajectory of its own).",
         ]
     notes += [f"Note: {w}" for w in warnings]
-    options = RunOptions(
-        figures=figures,
-        align="none",
-        title=f"mmphase demo: turning run ({scen.name}), simulated",
-        notes=tuple(notes),
-    )
-    evaluation = evaluate_run(
-        tables, read_truth_csv(sim.paths["groundtruth"]), config, out_dir, options, planar=planar
-    )
+    return notes
+
+
+def _turn_summary(
+    scen: Any, frames: int, evaluation: Any, planar: Any, has_vector: bool
+) -> dict[str, Any]:
+    """The turning run's numbers in ``demo.json``."""
     summary = {
         "scenario": scen.name,
         "frames": frames,
         "forward_mae_mps": evaluation.metrics["mae_mps"],
-        "planar": bool(vector is not None),
+        "planar": has_vector,
         "axes_mae_mps": {  # per vector method (learned beside phase when it writes vy)
             name: {axis: m["axes"][axis]["mae_mps"] for axis in ("vx", "vy")}
             for name, m in planar.metrics.items()
@@ -498,7 +522,7 @@ def run_turn(
         },
         "report": str(evaluation.paths["report"]),
     }
-    return {"evaluation": evaluation, "summary": summary, "trajectories": trajectories}
+    return summary
 
 
 def append_turn_section(report: Path, turn: dict[str, Any], out_dir: Path) -> None:
