@@ -140,10 +140,9 @@ def estimate_chunk(
     }
     with open_run_capture(spec, config) as capture:
         stop = min(stop, len(capture))
-        estimates = estimate_frames(
-            capture, estimators, start=start, stop=stop, warm_start=warm_start
+        rows = estimate_frames(
+            capture, estimators, start=start, stop=stop, warm_start=warm_start, as_rows=True
         )
-    rows = {m: [r.row() for r in est] for m, est in estimates.items()}
     return {
         "rows": rows,
         "frames": stop - start,

@@ -117,6 +117,7 @@ def estimate_frames(
     stop: int | None = None,
     warm_start: int | None = None,
     progress: bool = False,
+    as_rows: bool = False,
 ) -> dict[str, list[Any]]:
     """Frames ``warm_start .. stop - 1`` of a capture through every estimator (each frame
     decoded once); the estimates of ``start .. stop - 1`` kept.
@@ -130,11 +131,13 @@ def estimate_frames(
         Default: every frame, no warm-up.
     progress : bool
         A progress bar on stderr.
+    as_rows : bool
+        Keep each estimate's table row (``.row()``, a dict) instead of the estimate.
 
     Returns
     -------
     dict of str to list
-        Method name -> its per-frame estimates (``FrameEstimate``).
+        Method name -> its per-frame estimates (``FrameEstimate``, or rows).
     """
     stop = len(capture) if stop is None else min(stop, len(capture))
     first = start if warm_start is None else warm_start
@@ -151,7 +154,7 @@ def estimate_frames(
         for m, est in estimators.items():
             r = est.process_raw(values, i) if raw else est.process(cube, i)
             if i >= start:
-                rows[m].append(r)
+                rows[m].append(r.row() if as_rows else r)
     return rows
 
 
