@@ -48,6 +48,17 @@ from pathlib import Path
 from typing import Any
 
 from mmphase.errors import ConfigError, MmphaseError
+from mmphase.evaluate.metrics import DEFAULT_BAND_EDGES_MPS
+from mmphase.files import atomic_path
+from mmphase.pipeline.results import AXES_FILE, CampaignResult, failed_record, read_campaign
+from mmphase.pipeline.run import (
+    ESTIMATES_DIR,
+    RunOptions,
+    estimate_frames,
+    evaluate_run,
+    write_baseline,
+    write_estimate_table,
+)
 from mmphase.pipeline.runs import (
     DEFAULT_METHODS,
     RADAR_RUN_METHODS,
@@ -55,18 +66,18 @@ from mmphase.pipeline.runs import (
     RUN_METHODS,
     CheckedRun,
     RunSpec,
-    _estimator_options,
-    _load_config,
-    _open,
     check_run,
     check_runs,
     discover_campaign,
+    estimator_options,
     fingerprint,
     frame_estimator,
     frame_options,
     is_complete,
+    load_run_config,
     method_name,
     motion_overrides,
+    open_run_capture,
     parse_methods,
     read_manifest,
     run_from_directory,
@@ -121,23 +132,17 @@ def estimate_chunk(
     """
     t0 = time.perf_counter()
     c0 = time.thread_time()  # the task's own thread (the worker's comms are others)
-    config = _load_config(spec)
+    config = load_run_config(spec)
     estimators = {
         method_name(m): frame_estimator(config, m, frame_options(spec, config, m))
         for m in methods
         if m not in RUN_METHODS
     }
-    rows: dict[str, list[dict[str, Any]]] = {m: [] for m in estimators}
-    with _open(spec, config) as capture:
+    with open_run_capture(spec, config) as capture:
         stop = min(stop, len(capture))
-        raw = hasattr(capture, "raw_frame")
-        for i in range(warm_start, stop):
-            values = capture.raw_frame(i) if raw else None
-            cube = None if raw else capture.frame(i)
-            for m, est in estimators.items():
-                r = est.process_raw(values, i) if raw else est.process(cube, i)
-                if i >= start:
-                    rows[m].append(r.row())
+        rows = estimate_frames(
+            capture, estimators, start=start, stop=stop, warm_start=warm_start, as_rows=True
+        )
     return {
         "rows": rows,
         "frames": stop - start,
@@ -158,13 +163,12 @@ def _stitch(chunks: Sequence[Mapping[str, Any]]) -> dict[str, list[dict[str, Any
 PLANAR_TRUTH_FILE = "truth_planar.csv"
 """A run's per-frame vx, vy, vz, yaw-rate truth from its TUM poses (``mmphase truth
 --motion planar`` of the run's truth against its reference estimate)."""
-AXES_FILE = "per_frame_axes.csv"  # campaign_report.AXES_FILE
-"""A run's per-frame per-axis truth, estimates and stds of its vector methods (the pooled
-per-axis metrics of the campaign are computed from these)."""
 ODOMETRY_DIR = "odometry"
 
 
-def _planar_truth(spec: RunSpec, config: Any, reference: Path, out: Path) -> tuple[Path, float]:
+def _planar_truth(
+    spec: RunSpec, config: Any, reference: Path, out: Path, options: RunOptions
+) -> tuple[Path, float]:
     """``mmphase truth TRUTH.tum --motion planar --config CFG --estimate REFERENCE`` into
     ``out/truth_planar.csv`` (clock aligned as that command aligns it: a known
     ``time_offset_s``, ``align = none``, else auto against the reference estimate).
@@ -175,18 +179,19 @@ def _planar_truth(spec: RunSpec, config: Any, reference: Path, out: Path) -> tup
     from mmphase.evaluate.vector import align_pose_truth
     from mmphase.truth.poses import poses_from_tum, vector_truth, write_vector_truth_csv
 
-    s = spec.settings
-    smooth = s.get("smooth_s", 0.3)
+    if spec.truth is None:
+        raise MmphaseError(f"run {spec.name}: no truth poses")
+    smooth = options.smooth_s
     poses = poses_from_tum(spec.truth)
     estimate = read_estimates_csv(reference)
-    if s.get("time_offset_s") is not None:
-        offset = float(s["time_offset_s"])
-    elif s.get("align") == "none":
+    if options.time_offset_s is not None:
+        offset = float(options.time_offset_s)
+    elif options.align == "none":
         offset = 0.0
     else:  # the speed vector's profile when the reference estimate has one
-        m = s.get("max_offset_s")
-        search = None if m is None else (-m, m)
-        alignment = align_pose_truth(poses, reference, config, smooth_s=smooth, search_s=search)
+        alignment = align_pose_truth(
+            poses, reference, config, smooth_s=smooth, search_s=options.search_s
+        )
         offset = alignment.time_offset_s
     truth = vector_truth(
         poses, config, frames=estimate.frame, time_offset_s=offset, smooth_s=smooth
@@ -283,7 +288,8 @@ def write_axes_table(planar: Any, path: Path) -> Path:
     lines = [",".join(header)]
     for k in range(len(planar.truth.frame)):
         lines.append(",".join([str(int(cols[0][k]))] + [cell(c[k]) for c in cols[1:]]))
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    with atomic_path(path) as tmp:
+        tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path
 
 
@@ -309,8 +315,7 @@ def finish_run(
     methods: Sequence[str],
     out_dir: str,
     inputs: Mapping[str, Any],
-    band_edges_mps: Sequence[float],
-    figures: bool,
+    options: RunOptions,
     *chunks: Mapping[str, Any],
 ) -> dict[str, Any]:
     """Write a run's outputs from its estimated chunks (a Dask task).
@@ -322,15 +327,7 @@ def finish_run(
     and ``run.json``: the record (status, metrics per method, timings, inputs, outputs).
     Written in a temporary directory moved into place when complete.
     """
-    from mmphase.evaluate.metrics import (
-        evaluate,
-        read_estimates_csv,
-        write_json,
-        write_velocity_csv,
-    )
-    from mmphase.io.tables import ESTIMATE_COLUMNS, TableWriter, estimate_columns
-    from mmphase.truth.motion_capture import load_truth
-    from mmphase.velocity.motion import MOTIONS
+    from mmphase.evaluate.outputs import write_json
 
     t0 = time.perf_counter()
     c0 = time.thread_time()
@@ -338,126 +335,24 @@ def finish_run(
     final = out / spec.name
     tmp = _tmp_dir(out, spec.name)
     try:
-        config = _load_config(spec)
-        rows = _stitch(chunks)
+        config = load_run_config(spec)
         n_frames = sum(int(c["frames"]) for c in chunks)
-        est_dir = tmp / "estimates"
-        est_dir.mkdir()
-        paths: dict[str, Path] = {}
         warnings: list[str] = []
-        for m in methods:
-            name = method_name(m)
-            paths[name] = est_dir / f"{name}.csv"
-            if m in RUN_METHODS:
-                try:  # a bad IMU log costs that baseline only, not the radar results
-                    series = RUN_METHODS[m](spec, config, n_frames)
-                except MmphaseError as exc:
-                    warnings.append(f"method {name} left out: {exc}")
-                    del paths[name]
-                    continue
-                if isinstance(series, list):  # estimate rows (learned)
-                    # a model with a lateral output writes vy (no std), as `estimate` does:
-                    # its table then joins the per-axis metrics of a planar run
-                    lateral = any("velocity_y_mps" in r for r in series)
-                    columns = estimate_columns("planar") if lateral else ESTIMATE_COLUMNS
-                    with TableWriter(paths[name], columns) as w:
-                        for r in series:
-                            w.write(r)
-                else:
-                    write_velocity_csv(
-                        paths[name], series.time_s, series.velocity_mps, series.frame
-                    )
-            else:
-                # a planar / 3-D motion model's columns too, as `estimate --motion` writes
-                motion = _estimator_options(spec, m).get("motion", "forward")
-                columns = estimate_columns(motion) if motion in MOTIONS else ESTIMATE_COLUMNS
-                with TableWriter(paths[name], columns) as w:
-                    for r in rows[name]:
-                        w.write(r)
+        paths = write_run_tables(spec, methods, config, _stitch(chunks), n_frames, tmp, warnings)
         t_est = time.perf_counter() - t0
         metrics: dict[str, Any] = {}
         planar_record: dict[str, Any] = {}
         if spec.truth is not None:
-            from mmphase.truth.motion_capture import detect_format
-
-            s = spec.settings
-            fmt = s.get("truth_format", "auto")
-            fmt = detect_format(spec.truth) if fmt == "auto" else fmt
-            vector = [method_name(m) for m in methods if vector_motion(spec, m)]
-            radar = [m for m in methods if m not in RUN_METHODS] or [
-                m for m in methods if m in RADAR_RUN_METHODS and method_name(m) in paths
-            ]
-            if not radar:
-                raise MmphaseError(f"no radar estimate to evaluate: {'; '.join(warnings)}")
-            reference = method_name(radar[0])
-            poses_truth = None  # the radar's TUM poses: trajectory errors of the odometry
-            forward_poses = None  # forward methods on a TUM of the radar: its vx, all axes aligned
-            if vector and truth_motion(spec, fmt, True) == "planar":
-                # as `mmphase truth TUM --motion planar --estimate <reference>` writes it
-                truth_csv, offset = _planar_truth(spec, config, paths[reference], tmp)
-                truth = load_truth(truth_csv)
-                planar_record["truth_time_offset_s"] = offset
-                poses_truth = spec.truth
-            elif s.get("truth_motion") == "planar":
-                from mmphase.truth.poses import poses_from_tum, radar_velocity_axes
-
-                forward_poses = poses_from_tum(spec.truth)
-                truth = radar_velocity_axes(forward_poses, s.get("smooth_s", 0.3))["vx"]
-            else:
-                truth = load_truth(
-                    spec.truth,
-                    format=s.get("truth_format", "auto"),
-                    forward_axis=s.get("forward_axis"),
-                    max_gap_s=s.get("max_gap_s", 0.1),
-                    smooth_s=s.get("smooth_s", 0.3),
-                    markers=s.get("markers"),
-                )
-            from mmphase.truth.motion_capture import FrameTruth
-
-            align = s.get("align") or ("none" if isinstance(truth, FrameTruth) else "auto")
-            alignment = None
-            if forward_poses is not None and align == "auto" and s.get("time_offset_s") is None:
-                from mmphase.evaluate.vector import align_pose_truth
-
-                m = s.get("max_offset_s")
-                alignment = align_pose_truth(
-                    forward_poses, paths[reference], config, name=reference,
-                    smooth_s=s.get("smooth_s", 0.3), search_s=None if m is None else (-m, m),
-                )  # fmt: skip
-            if poses_truth is not None:  # aligned already, as `evaluate --truth truth.csv`
-                align = "none"
-            planar = None
-            if vector:
-                truth_file = tmp / PLANAR_TRUTH_FILE if poses_truth is not None else spec.truth
-                planar = _planar_inputs(
-                    spec, config, paths, truth_file if fmt == "frames" or poses_truth else None,
-                    poses_truth, tmp, warnings,
-                )  # fmt: skip
-            result = evaluate(
-                [read_estimates_csv(p, n) for n, p in paths.items()],
-                truth,
-                config,
-                align=align,
-                time_offset_s=s.get("time_offset_s"),
-                band_edges_mps=band_edges_mps,
-                reference=reference,
-                max_offset_s=s.get("max_offset_s"),
-                out_dir=tmp,
-                figures=figures,
+            run_options = RunOptions.from_settings(
+                spec.settings,
+                band_edges_mps=options.band_edges_mps,
+                figures=options.figures,
                 title=f"mmphase evaluation: run {spec.name}",
-                alignment=alignment,
-                planar=planar,
             )
-            metrics = result.metrics["estimates"]
-            if planar is not None and planar.metrics:
-                planar_record["planar"] = planar.metrics
-                if planar.trajectories:
-                    planar_record["trajectory"] = {
-                        n: r.metrics for n, r in planar.trajectories.items()
-                    }
-                write_axes_table(planar, tmp / AXES_FILE)
+            metrics, planar_record = evaluate_run_truth(
+                spec, methods, config, paths, tmp, warnings, run_options
+            )
         files = sorted(str(p.relative_to(tmp)) for p in tmp.rglob("*") if p.is_file())
-        outputs = [*files, RUN_FILE]
         record = {
             "name": spec.name,
             "status": "ok",
@@ -467,17 +362,9 @@ def finish_run(
             "metrics": metrics,
             **planar_record,
             "warnings": warnings,
-            "timings": {
-                "estimate_s": sum(float(c["seconds"]) for c in chunks),
-                "estimate_cpu_s": sum(float(c["cpu_seconds"]) for c in chunks),
-                "write_s": t_est,
-                "evaluate_s": time.perf_counter() - t0 - t_est,
-                "finish_cpu_s": time.thread_time() - c0,
-                "chunks": len(chunks),
-                "workers": sorted({int(c["worker"]) for c in chunks}),
-            },
+            "timings": _timings(chunks, t_est, time.perf_counter() - t0 - t_est, c0),
             "inputs": inputs,
-            "outputs": outputs,
+            "outputs": [*files, RUN_FILE],
         }
         write_json(record, tmp / RUN_FILE)
         _replace_dir(tmp, final)
@@ -487,36 +374,163 @@ def finish_run(
         raise
 
 
-# ====================================================================== campaign
-@dataclass
-class CampaignResult:
-    """What :func:`run_campaign` did.
+def _timings(
+    chunks: Sequence[Mapping[str, Any]], write_s: float, evaluate_s: float, cpu0: float
+) -> dict[str, Any]:
+    """``run.json``'s ``timings``: of the estimate tasks, the writing and the evaluation."""
+    return {
+        "estimate_s": sum(float(c["seconds"]) for c in chunks),
+        "estimate_cpu_s": sum(float(c["cpu_seconds"]) for c in chunks),
+        "write_s": write_s,
+        "evaluate_s": evaluate_s,
+        "finish_cpu_s": time.thread_time() - cpu0,
+        "chunks": len(chunks),
+        "workers": sorted({int(c["worker"]) for c in chunks}),
+    }
 
-    Attributes
-    ----------
-    runs : list of dict
-        Per run: ``name``, ``status`` (``ok``/``failed``), ``error``, ``metrics``,
-        ``timings``, ``skipped`` (resumed from an earlier run).
-    pooled : dict
-        Method -> frame-weighted metrics over every scored run.
-    pooled_axes : dict
-        Vector method -> frame-weighted per-axis metrics (``campaign.json``'s
-        ``pooled_axes``; empty without a vector-motion run).
-    paths : dict
-        ``json``, ``report`` and figure paths.
+
+def write_run_tables(
+    spec: RunSpec,
+    methods: Sequence[str],
+    config: Any,
+    rows: Mapping[str, Sequence[Mapping[str, Any]]],
+    n_frames: int,
+    out: Path,
+    warnings: list[str],
+) -> dict[str, Path]:
+    """``out/estimates/<method>.csv`` of every method (frame methods from their stitched
+    rows, run methods computed here); a run method that fails is left out with a warning.
+
+    Returns method name -> table.
     """
+    est_dir = out / ESTIMATES_DIR
+    est_dir.mkdir()
+    paths: dict[str, Path] = {}
+    for m in methods:
+        name = method_name(m)
+        path = est_dir / f"{name}.csv"
+        if m not in RUN_METHODS:
+            # a planar / 3-D motion model's columns too, as `estimate --motion` writes
+            motion = estimator_options(spec, m).get("motion", "forward")
+            paths[name] = write_estimate_table(rows[name], path, motion)
+            continue
+        try:  # a bad IMU log costs that baseline only, not the radar results
+            series = RUN_METHODS[m](spec, config, n_frames)
+        except MmphaseError as exc:
+            warnings.append(f"method {name} left out: {exc}")
+            continue
+        if isinstance(series, list):  # estimate rows (learned)
+            # a model with a lateral output writes vy (no std), as `estimate` does:
+            # its table then joins the per-axis metrics of a planar run
+            lateral = any("velocity_y_mps" in r for r in series)
+            paths[name] = write_estimate_table(series, path, "planar" if lateral else "forward")
+        else:
+            paths[name] = write_baseline(series, path)
+    return paths
 
-    runs: list[dict[str, Any]]
-    pooled: dict[str, Any]
-    paths: dict[str, Path]
-    wall_s: float = 0.0
-    pooled_axes: dict[str, Any] = dataclasses.field(default_factory=dict)
 
-    @property
-    def n_failed(self) -> int:
-        return sum(r["status"] != "ok" for r in self.runs)
+def evaluate_run_truth(
+    spec: RunSpec,
+    methods: Sequence[str],
+    config: Any,
+    paths: Mapping[str, Path],
+    out: Path,
+    warnings: list[str],
+    options: RunOptions,
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The run's tables against its truth (:func:`mmphase.pipeline.run.evaluate_run`), with
+    per-axis and trajectory errors for its vector methods.
+
+    Returns the metrics per method and the record's planar keys (``truth_time_offset_s``,
+    ``planar``, ``trajectory``).
+    """
+    from mmphase.truth.motion_capture import detect_format
+
+    if spec.truth is None:
+        raise MmphaseError(f"run {spec.name}: no truth to evaluate against")
+    s = spec.settings
+    fmt = s.get("truth_format", "auto")
+    fmt = detect_format(spec.truth) if fmt == "auto" else fmt
+    vector = [method_name(m) for m in methods if vector_motion(spec, m)]
+    radar = [m for m in methods if m not in RUN_METHODS] or [
+        m for m in methods if m in RADAR_RUN_METHODS and method_name(m) in paths
+    ]
+    if not radar:
+        raise MmphaseError(f"no radar estimate to evaluate: {'; '.join(warnings)}")
+    reference = method_name(radar[0])
+    planar_record: dict[str, Any] = {}
+    truth, poses_truth, alignment = _run_truth(
+        spec, fmt, bool(vector), config, paths[reference], out, options, planar_record
+    )
+    if poses_truth is not None:  # aligned already, as `evaluate --truth truth.csv`
+        options = dataclasses.replace(options, align="none")
+    planar = None
+    if vector:
+        truth_file = out / PLANAR_TRUTH_FILE if poses_truth is not None else spec.truth
+        planar = _planar_inputs(
+            spec, config, paths, truth_file if fmt == "frames" or poses_truth else None,
+            poses_truth, out, warnings,
+        )  # fmt: skip
+    result = evaluate_run(
+        paths, truth, config, out, options, reference=reference, planar=planar,
+        alignment=alignment,
+    )  # fmt: skip
+    if planar is not None and planar.metrics:
+        planar_record["planar"] = planar.metrics
+        if planar.trajectories:
+            planar_record["trajectory"] = {n: r.metrics for n, r in planar.trajectories.items()}
+        write_axes_table(planar, out / AXES_FILE)
+    return result.metrics["estimates"], planar_record
 
 
+def _run_truth(
+    spec: RunSpec,
+    fmt: str,
+    vector: bool,
+    config: Any,
+    reference: Path,
+    out: Path,
+    options: RunOptions,
+    record: dict[str, Any],
+) -> tuple[Any, Path | None, Any]:
+    """The run's truth signal, the TUM poses of a planar truth (None otherwise) and a
+    clock alignment found on them (None: :func:`evaluate_run` aligns)."""
+    from mmphase.truth.motion_capture import load_truth
+
+    if spec.truth is None:
+        raise MmphaseError(f"run {spec.name}: no truth to evaluate against")
+    if vector and truth_motion(spec, fmt, True) == "planar":
+        # as `mmphase truth TUM --motion planar --estimate <reference>` writes it
+        truth_csv, offset = _planar_truth(spec, config, reference, out, options)
+        record["truth_time_offset_s"] = offset
+        return load_truth(truth_csv), spec.truth, None
+    if spec.settings.get("truth_motion") != "planar":
+        truth = load_truth(
+            spec.truth,
+            format=spec.settings.get("truth_format", "auto"),
+            forward_axis=spec.settings.get("forward_axis"),
+            max_gap_s=options.max_gap_s,
+            smooth_s=options.smooth_s,
+            markers=spec.settings.get("markers"),
+        )
+        return truth, None, None
+    from mmphase.truth.poses import poses_from_tum, radar_velocity_axes
+
+    # forward methods on a TUM of the radar: its vx, all axes aligned
+    forward_poses = poses_from_tum(spec.truth)
+    truth = radar_velocity_axes(forward_poses, options.smooth_s)["vx"]
+    alignment = None
+    if options.align_for(truth) == "auto" and options.time_offset_s is None:
+        from mmphase.evaluate.vector import align_pose_truth
+
+        alignment = align_pose_truth(
+            forward_poses, reference, config, name=reference.stem,
+            smooth_s=options.smooth_s, search_s=options.search_s,
+        )  # fmt: skip
+    return truth, None, alignment
+
+
+# ====================================================================== campaign
 def error_message(exc: BaseException) -> str:
     """The one line the CLI would print for an exception raised in a task."""
     if isinstance(exc, MmphaseError):
@@ -603,50 +617,85 @@ def require_dask():
     return dask, distributed
 
 
-def run_campaign(
-    checked: Sequence[CheckedRun],
-    out_dir: str | os.PathLike[str],
-    *,
-    client: Any = None,
-    workers: int | None = None,
-    scheduler: str | None = None,
-    force: bool = False,
-    chunk_frames: int = DEFAULT_CHUNK_FRAMES,
-    overlap_frames: int = DEFAULT_OVERLAP_FRAMES,
-    band_edges_mps: Sequence[float] = (0.1, 0.3),
-    figures: bool = True,
-    progress: bool = True,
-    command: str = "",
-) -> CampaignResult:
-    """Run every checked run on ``client`` and write ``campaign.json`` and ``campaign.md``.
+@dataclass(frozen=True)
+class CampaignOptions:
+    """How :func:`run_campaign` runs and writes a campaign.
 
-    Runs with problems are recorded as failed without work; runs whose outputs are complete
-    and whose inputs are unchanged are skipped unless ``force``. A task that fails (a bad
-    capture, a worker that dies) fails its run only.
-
-    Parameters
+    Attributes
     ----------
-    checked : sequence of CheckedRun
-        From :func:`check_runs`.
-    out_dir : path-like
-    client : dask.distributed.Client, optional
-        Default: :func:`make_client` of ``workers`` / ``scheduler``, made only when some
-        run needs work and closed at the end.
-    workers : int, optional
-        Worker processes of that local cluster (default 1).
-    scheduler : str, optional
+    workers : int or None
+        Worker processes of a local cluster (default 1).
+    scheduler : str or None
         Address of a running scheduler (``tcp://host:8786``) instead.
     force : bool
         Redo complete runs.
     chunk_frames, overlap_frames : int
         Split of long runs (:func:`plan_chunks`).
     band_edges_mps : (float, float)
+        Speed-band edges, m/s.
     figures : bool
         Per-run and campaign figures.
     progress : bool
         Progress bars on stderr (quiet when not a terminal).
     command : str
         The command line, for the report.
+    """
+
+    workers: int | None = None
+    scheduler: str | None = None
+    force: bool = False
+    chunk_frames: int = DEFAULT_CHUNK_FRAMES
+    overlap_frames: int = DEFAULT_OVERLAP_FRAMES
+    band_edges_mps: tuple[float, float] = DEFAULT_BAND_EDGES_MPS
+    figures: bool = True
+    progress: bool = True
+    command: str = ""
+
+    def __post_init__(self) -> None:
+        if self.workers is not None and self.workers < 1:
+            raise ConfigError(f"workers must be >= 1, got {self.workers}")
+        if self.chunk_frames < 1:
+            raise ConfigError(f"chunk_frames must be >= 1, got {self.chunk_frames}")
+        if self.overlap_frames < 0:
+            raise ConfigError(f"overlap_frames must be >= 0, got {self.overlap_frames}")
+        object.__setattr__(self, "band_edges_mps", self.run_options().band_edges_mps)
+
+    def run_options(self) -> RunOptions:
+        """The options every run is evaluated with (validates the band edges)."""
+        return RunOptions(band_edges_mps=self.band_edges_mps, figures=self.figures)
+
+    def settings(self) -> dict[str, Any]:
+        """What a run's outputs depend on beyond its inputs (its fingerprint's part)."""
+        return {
+            "chunk_frames": self.chunk_frames,
+            "overlap_frames": self.overlap_frames,
+            "band_edges_mps": list(self.band_edges_mps),
+            "figures": self.figures,
+        }
+
+
+def run_campaign(
+    checked: Sequence[CheckedRun],
+    out_dir: str | os.PathLike[str],
+    options: CampaignOptions = CampaignOptions(),
+    *,
+    client: Any = None,
+) -> CampaignResult:
+    """Run every checked run on ``client`` and write ``campaign.json`` and ``campaign.md``.
+
+    Runs with problems are recorded as failed without work; runs whose outputs are complete
+    and whose inputs are unchanged are skipped unless ``options.force``. A task that fails
+    (a bad capture, a worker that dies) fails its run only.
+
+    Parameters
+    ----------
+    checked : sequence of CheckedRun
+        From :func:`check_runs`.
+    out_dir : path-like
+    options : CampaignOptions
+    client : dask.distributed.Client, optional
+        Default: :func:`make_client` of ``options.workers`` / ``options.scheduler``, made
+        only when some run needs work and closed at the end.
 
     Returns
     -------
@@ -656,75 +705,100 @@ def run_campaign(
 
     t_start = time.perf_counter()
     out = Path(out_dir)
-    created = not out.exists()
-    out.mkdir(exist_ok=True)
-    for stale in out.glob(".*.tmp-*"):  # left by an interrupted run
-        shutil.rmtree(stale, ignore_errors=True)
-    settings = {
-        "chunk_frames": chunk_frames,
-        "overlap_frames": overlap_frames,
-        "band_edges_mps": list(band_edges_mps),
-        "figures": figures,
-    }
-    records: dict[str, dict[str, Any]] = {}
-    futures: dict[Any, tuple[CheckedRun, dict[str, Any], list[Any]]] = {}
-    frame_total = sum(c.n_frames for c in checked if c.ok)
-    skipped_frames = 0
-    todo: list[tuple[CheckedRun, dict[str, Any]]] = []
-    for c in checked:
-        if not c.ok:
-            records[c.spec.name] = _failed(c.spec.name, "; ".join(c.problems), {})
-            continue
-        inputs = fingerprint(c, settings)
-        if not force and is_complete(out / c.spec.name, inputs):
-            rec = json.loads((out / c.spec.name / RUN_FILE).read_text(encoding="utf-8"))
-            rec["skipped"] = True
-            records[c.spec.name] = rec
-            skipped_frames += c.n_frames
-            continue
-        todo.append((c, inputs))
-    bars = _Bars(len(checked), frame_total, progress)
+    created = prepare_output(out)
+    records, todo = plan_runs(checked, out, options)
+    bars = _Bars(len(checked), sum(c.n_frames for c in checked if c.ok), options.progress)
+    skipped_frames = sum(c.n_frames for c in checked if c.ok and c.spec.name in records)
     bars.update(
         runs=len(records),
         frames=skipped_frames,
         failed=sum(r["status"] != "ok" for r in records.values()),
     )
-    own = None
     try:
-        if todo and client is None:
-            client, cluster = make_client(workers=workers, scheduler=scheduler)
-            own = (client, cluster)
-        chunk_of: dict[Any, int] = {}
+        records.update(_run_tasks(todo, out, options, client, bars, created))
+    finally:
+        bars.close()
+    runs = [records[c.spec.name] for c in checked]
+    result = campaign_report.write_campaign(
+        runs, out, band_edges_mps=options.band_edges_mps, figures=options.figures,
+        command=options.command, wall_s=time.perf_counter() - t_start,
+    )  # fmt: skip
+    return result
 
-        def submit_run(c: CheckedRun, inputs: dict[str, Any]) -> Any:
-            spec = c.spec
-            chunk_futs = []
-            for k, (a, b, w) in enumerate(plan_chunks(c.n_frames, chunk_frames, overlap_frames)):
-                f = client.submit(
-                    estimate_chunk, spec, c.methods, a, b, w, pure=False,
-                    key=f"estimate-{spec.name}-{k}-{time.time_ns()}",
-                )  # fmt: skip
-                chunk_futs.append(f)
-                chunk_of[f] = b - a
-            fin = client.submit(
-                finish_run, spec, c.methods, str(out.resolve()), inputs, tuple(band_edges_mps),
-                figures, *chunk_futs, pure=False, key=f"finish-{spec.name}-{time.time_ns()}",
+
+def prepare_output(out: Path) -> bool:
+    """Make ``out`` and remove what an interrupted campaign left there; True when made."""
+    created = not out.exists()
+    out.mkdir(exist_ok=True)
+    for stale in out.glob(".*.tmp-*"):  # left by an interrupted run
+        shutil.rmtree(stale, ignore_errors=True)
+    return created
+
+
+def plan_runs(
+    checked: Sequence[CheckedRun], out: Path, options: CampaignOptions
+) -> tuple[dict[str, dict[str, Any]], list[tuple[CheckedRun, dict[str, Any]]]]:
+    """The records of the runs that need no work (problems; complete and unchanged unless
+    ``force``) and the runs to do, with their fingerprints."""
+    settings = options.settings()
+    records: dict[str, dict[str, Any]] = {}
+    todo: list[tuple[CheckedRun, dict[str, Any]]] = []
+    for c in checked:
+        if not c.ok:
+            records[c.spec.name] = failed_record(c.spec.name, "; ".join(c.problems), {})
+            continue
+        inputs = fingerprint(c, settings)
+        if not options.force and is_complete(out / c.spec.name, inputs):
+            rec = json.loads((out / c.spec.name / RUN_FILE).read_text(encoding="utf-8"))
+            rec["skipped"] = True
+            records[c.spec.name] = rec
+            continue
+        todo.append((c, inputs))
+    return records, todo
+
+
+class _Tasks:
+    """The Dask tasks of the runs to do: submitted, watched, a run retried once when its
+    worker dies."""
+
+    def __init__(self, client: Any, out: Path, options: CampaignOptions) -> None:
+        self.client = client
+        self.out = str(out.resolve())
+        self.options = options
+        self.run_options = options.run_options()
+        self.futures: dict[Any, tuple[CheckedRun, dict[str, Any], list[Any]]] = {}
+        self.chunk_of: dict[Any, int] = {}
+
+    def submit_run(self, c: CheckedRun, inputs: dict[str, Any]) -> Any:
+        spec, o, client = c.spec, self.options, self.client
+        chunk_futs = []
+        for k, (a, b, w) in enumerate(plan_chunks(c.n_frames, o.chunk_frames, o.overlap_frames)):
+            f = client.submit(
+                estimate_chunk, spec, c.methods, a, b, w, pure=False,
+                key=f"estimate-{spec.name}-{k}-{time.time_ns()}",
             )  # fmt: skip
-            futures[fin] = (c, inputs, chunk_futs)
-            return fin
+            chunk_futs.append(f)
+            self.chunk_of[f] = b - a
+        fin = client.submit(
+            finish_run, spec, c.methods, self.out, inputs, self.run_options,
+            *chunk_futs, pure=False, key=f"finish-{spec.name}-{time.time_ns()}",
+        )  # fmt: skip
+        self.futures[fin] = (c, inputs, chunk_futs)
+        return fin
 
-        for c, inputs in todo:
-            submit_run(c, inputs)
+    def collect(self, bars: _Bars) -> dict[str, dict[str, Any]]:
+        """Wait for every run; its record (a failed one for a task's error)."""
         _, distributed = require_dask()
-        watched = list(futures) + list(chunk_of)
+        watched = list(self.futures) + list(self.chunk_of)
         pending = distributed.as_completed(watched) if watched else ()
         retried: set[str] = set()
+        records: dict[str, dict[str, Any]] = {}
         for fut in pending:
-            if fut in chunk_of:
+            if fut in self.chunk_of:
                 if fut.status == "finished":
-                    bars.update(frames=chunk_of[fut])
+                    bars.update(frames=self.chunk_of[fut])
                 continue
-            c, inputs, chunk_futs = futures[fut]
+            c, inputs, chunk_futs = self.futures[fut]
             try:
                 rec = fut.result()
             except Exception as exc:  # a task's error, or a dead worker
@@ -732,39 +806,57 @@ def run_campaign(
                     # a dying worker also takes the tasks waiting on it: run this one
                     # again once; the run that kills its worker dies again and is reported
                     retried.add(c.spec.name)
-                    fin = submit_run(c, inputs)
-                    pending.update([fin, *futures[fin][2]])
+                    fin = self.submit_run(c, inputs)
+                    pending.update([fin, *self.futures[fin][2]])  # type: ignore[union-attr]
                     continue
-                rec = _failed(c.spec.name, error_message(exc), {})
-                done = sum(chunk_of[f] for f in chunk_futs if f.status == "finished")
+                rec = failed_record(c.spec.name, error_message(exc), {})
+                done = sum(self.chunk_of[f] for f in chunk_futs if f.status == "finished")
                 bars.update(frames=c.n_frames - done)
             rec["skipped"] = False
             records[c.spec.name] = rec
             bars.update(runs=1, failed=int(rec["status"] != "ok"))
+        return records
+
+    def cancel(self) -> None:
+        if self.futures:
+            with contextlib.suppress(Exception):
+                self.client.cancel(
+                    list(self.futures) + [f for *_, fs in self.futures.values() for f in fs]
+                )
+
+
+def _run_tasks(
+    todo: Sequence[tuple[CheckedRun, dict[str, Any]]],
+    out: Path,
+    options: CampaignOptions,
+    client: Any,
+    bars: _Bars,
+    created: bool,
+) -> dict[str, dict[str, Any]]:
+    """Run the runs to do on ``client`` (a local cluster of ``options`` made when None and
+    some run needs work, closed at the end); their records."""
+    own = None
+    tasks = None
+    try:
+        if todo and client is None:
+            client, cluster = make_client(workers=options.workers, scheduler=options.scheduler)
+            own = (client, cluster)
+        tasks = _Tasks(client, out, options)
+        for c, inputs in todo:
+            tasks.submit_run(c, inputs)
+        return tasks.collect(bars)
     except BaseException:
         if created and not any(out.iterdir()):  # e.g. no scheduler: leave no empty OUT
             out.rmdir()
-        if client is not None and futures:
-            with contextlib.suppress(Exception):
-                client.cancel(list(futures) + [f for *_, fs in futures.values() for f in fs])
+        if client is not None and tasks is not None:
+            tasks.cancel()
         raise
     finally:
-        bars.close()
         if own is not None:
             for closable in own:
                 if closable is not None:
                     with contextlib.suppress(Exception):
                         closable.close()
-    runs = [records[c.spec.name] for c in checked]
-    result = campaign_report.write_campaign(
-        runs, out, band_edges_mps=band_edges_mps, figures=figures, command=command,
-        wall_s=time.perf_counter() - t_start,
-    )  # fmt: skip
-    return result
-
-
-def _failed(name: str, error: str, timings: dict[str, Any]) -> dict[str, Any]:
-    return {"name": name, "status": "failed", "error": error, "metrics": {}, "timings": timings}
 
 
 class _Bars:
@@ -795,17 +887,13 @@ class _Bars:
                 bar.close()
 
 
-def read_campaign(out_dir: str | os.PathLike[str]) -> dict[str, Any]:
-    """``OUT/campaign.json`` as a dict."""
-    return json.loads((Path(out_dir) / "campaign.json").read_text(encoding="utf-8"))
-
-
 __all__ = [
     "DEFAULT_CHUNK_FRAMES",
     "DEFAULT_METHODS",
     "DEFAULT_OVERLAP_FRAMES",
     "RUN_METHODS",
     "SPLIT_TOLERANCE_MPS",
+    "CampaignOptions",
     "CampaignResult",
     "CheckedRun",
     "RunSpec",

@@ -29,7 +29,7 @@ import tomllib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from mmphase import __version__
 from mmphase.errors import ConfigError, MmphaseError
@@ -398,19 +398,11 @@ def discover_campaign(path: str | os.PathLike[str]) -> list[RunSpec]:
 # ====================================================================== methods
 def _imu_method(spec: RunSpec, config: Any, n_frames: int):
     """The IMU baseline of ``mmphase imu LOG --config CFG --frames N`` (a FrameTruth)."""
-    from mmphase.truth.motion_capture import per_frame_truth
-    from mmphase.velocity.imu import imu_forward_velocity, read_imu_csv
+    from mmphase.pipeline.run import imu_baseline
 
-    s = spec.settings
-    result = imu_forward_velocity(
-        read_imu_csv(spec.imu),
-        forward_axis=s.get("imu_forward_axis", "x"),
-        orientation=s.get("imu_orientation", "auto"),
-        zupt=bool(s.get("zupt", False)),
-    )
-    return per_frame_truth(
-        result.signal, config, frames=n_frames, time_offset_s=s.get("imu_time_offset_s", 0.0)
-    )
+    if spec.imu is None:
+        raise MmphaseError(f"run {spec.name}: the imu method needs an IMU log")
+    return imu_baseline(spec.imu, config, n_frames, spec.settings)
 
 
 LEARNED_OPTIONS = ("model",)
@@ -428,13 +420,11 @@ def _learned_method(spec: RunSpec, config: Any, n_frames: int) -> list[dict[str,
     from mmphase.learned import require_extra
 
     require_extra()
-    from mmphase.learned.infer import estimate_learned
-    from mmphase.velocity.imu import read_imu_csv
+    from mmphase.pipeline.run import learned_baseline
 
-    imu = read_imu_csv(spec.imu) if spec.imu is not None else None
-    with _open(spec, config) as capture:
-        rows, _info = estimate_learned(
-            capture, config, imu=imu, model_path=_learned_model(spec), stop=n_frames
+    with open_run_capture(spec, config) as capture:
+        rows, _info = learned_baseline(
+            capture, config, spec.imu, model=_learned_model(spec), stop=n_frames
         )
     return rows
 
@@ -485,7 +475,8 @@ def frame_estimator(config: Any, method: str, options: Mapping[str, Any]) -> Any
         raise ConfigError(f"method {method}: {exc}") from None
 
 
-def _estimator_options(spec: RunSpec, method: str) -> dict[str, Any]:
+def estimator_options(spec: RunSpec, method: str) -> dict[str, Any]:
+    """The estimator options of one method of a run (the run's, then the method's own)."""
     return {**spec.options, **spec.method_options.get(method_name(method), {})}
 
 
@@ -499,7 +490,7 @@ def frame_options(spec: RunSpec, config: Any, method: str) -> dict[str, Any]:
     ConfigError
         An unreadable calibration file, or one without a channel of the config.
     """
-    options = _estimator_options(spec, method)
+    options = estimator_options(spec, method)
     if method != "phase":
         return options
     from mmphase.cli.motion_args import calibration_options
@@ -512,7 +503,7 @@ def vector_motion(spec: RunSpec, method: str) -> bool:
     """True when a frame method of the run fits a velocity vector (``motion`` planar/3d)."""
     if method in RUN_METHODS:
         return False
-    return _estimator_options(spec, method).get("motion", "forward") != "forward"
+    return estimator_options(spec, method).get("motion", "forward") != "forward"
 
 
 def motion_overrides(specs: Sequence[RunSpec], motion: Mapping[str, Any]) -> list[str]:
@@ -520,7 +511,7 @@ def motion_overrides(specs: Sequence[RunSpec], motion: Mapping[str, Any]) -> lis
     command line's and is kept (see :func:`with_motion_defaults`)."""
     lines = []
     for spec in specs:
-        own = _estimator_options(spec, "phase")
+        own = estimator_options(spec, "phase")
         for key, value in motion.items():
             given = list(value) if isinstance(value, tuple) else value
             if key in own and own[key] != given:
@@ -603,24 +594,34 @@ class CheckedRun:
         return not self.problems
 
 
-def _headers(spec: RunSpec) -> bool | str:
+def _headers(spec: RunSpec) -> bool | Literal["auto"]:
     value = str(spec.settings.get("packet_headers", "no")).lower()
-    choices = {"auto": "auto", "yes": True, "true": True, "no": False, "false": False}
+    choices: dict[str, bool | Literal["auto"]] = {
+        "auto": "auto",
+        "yes": True,
+        "true": True,
+        "no": False,
+        "false": False,
+    }
     if value not in choices:
         raise ConfigError(f"packet_headers {value!r}: use auto, yes or no")
     return choices[value]
 
 
-def _open(spec: RunSpec, config: Any):
+def open_run_capture(spec: RunSpec, config: Any) -> Any:
+    """The run's capture (its files read back to back), opened."""
     from mmphase.radar.capture import open_capture
 
     paths = spec.capture if len(spec.capture) > 1 else spec.capture[0]
     return open_capture(paths, config, packet_headers=_headers(spec))
 
 
-def _load_config(spec: RunSpec):
+def load_run_config(spec: RunSpec) -> Any:
+    """The run's radar config."""
     from mmphase.radar.load import load_config
 
+    if spec.config is None:
+        raise ConfigError(f"run {spec.name}: no radar config")
     return load_config(spec.config, layout=spec.settings.get("layout"))
 
 
@@ -709,9 +710,9 @@ def check_run(spec: RunSpec, methods: Sequence[str]) -> CheckedRun:
     if out.problems:
         return out
     try:
-        config = _load_config(spec)
+        config = load_run_config(spec)
         out.config = config
-        with _open(spec, config) as capture:
+        with open_run_capture(spec, config) as capture:
             out.n_frames = len(capture)
             out.warnings.extend(capture.warnings)
         if out.n_frames < 1:
