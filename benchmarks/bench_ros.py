@@ -50,7 +50,8 @@ def _estimate(rec: Path):
 
 
 def _write_seconds(estimates, path: Path, fmt: str) -> float:
-    from mmphase.io.tables import ESTIMATE_COLUMNS, open_estimate_writer
+    from mmphase.io.tables import open_estimate_writer
+    from mmphase.velocity.columns import ESTIMATE_COLUMNS
 
     t0 = time.perf_counter()
     w = open_estimate_writer(path, fmt, ESTIMATE_COLUMNS)

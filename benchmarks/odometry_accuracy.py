@@ -27,6 +27,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from mmphase.io.imu_csv import read_imu_csv
 from mmphase.odometry.integrate import (
     FrameVelocities,
     end_point_error,
@@ -37,7 +38,6 @@ from mmphase.odometry.integrate import (
 )
 from mmphase.sim import get_scenario
 from mmphase.sim.recording import write_truth_files
-from mmphase.velocity.imu import read_imu_csv
 
 REPO = Path(__file__).resolve().parents[1]
 SCENARIOS = ("diff-drive-turn", "holonomic-slide", "rotate-in-place", "handheld-oblique")

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from mmphase.cli import main
-from mmphase.io.tables import estimate_columns, read_estimates
+from mmphase.io.tables import read_estimates
+from mmphase.velocity.columns import estimate_columns
 
 
 @pytest.fixture(scope="module")

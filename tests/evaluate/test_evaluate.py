@@ -23,7 +23,8 @@ from mmphase.evaluate.metrics import (
     write_velocity_csv,
 )
 from mmphase.radar.config import RadarConfig, example_config
-from mmphase.truth.motion_capture import ForwardVelocity, FrameTruth, per_frame_truth
+from mmphase.truth.motion_capture import FrameTruth, per_frame_truth
+from mmphase.velocity.results import ForwardVelocity
 
 PERIOD = 0.1
 

@@ -11,13 +11,13 @@ import pytest
 
 from mmphase.errors import DataError
 from mmphase.io.tables import (
-    ESTIMATE_COLUMNS,
     estimates_to_array,
     read_estimates,
     write_estimates,
     write_reflectors,
 )
 from mmphase.velocity import FrameEstimate, ReflectorEstimate
+from mmphase.velocity.columns import ESTIMATE_COLUMNS
 
 ROWS = [
     FrameEstimate(

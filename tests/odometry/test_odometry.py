@@ -10,6 +10,7 @@ import pytest
 
 from mmphase.cli import main
 from mmphase.errors import MmphaseError
+from mmphase.io.imu_csv import read_imu_csv
 from mmphase.odometry.integrate import (
     FrameVelocities,
     Mount,
@@ -34,7 +35,6 @@ from mmphase.sim.sensors import (
 )
 from mmphase.sim.synth import default_path_span
 from mmphase.velocity.covariance import correlation_matrices
-from mmphase.velocity.imu import read_imu_csv
 
 
 def truth_files(directory: Path, name: str) -> dict:

@@ -253,9 +253,9 @@ def test_calibration_reaches_the_phase_method_as_estimate_applies_it(camp, tmp_p
     """``--calibration`` (or a run's ``calibration``) gives the phase estimator the same
     keyword arguments as ``estimate --calibration``: the per-channel correction and, with a
     vector motion, the residual angle uncertainty; without it the config's compensation."""
+    from mmphase.io.calibration import load_calibration, save_calibration
     from mmphase.pipeline.runs import discover_campaign, frame_options, with_motion_defaults
     from mmphase.radar.config import load_config
-    from mmphase.velocity.calibration import load_calibration, save_calibration
 
     spec = next(s for s in discover_campaign(camp) if s.name == "holonomic-slide-01")
     config = load_config(spec.config)

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from mmphase.errors import ConfigError
+from mmphase.io.imu_csv import read_imu_csv
 from mmphase.io.tum import read_tum
 from mmphase.sim import (
     Motion,
@@ -33,7 +34,6 @@ from mmphase.sim.recording import write_truth_files
 from mmphase.sim.sensors import GRAVITY_MPS2
 from mmphase.truth.poses import read_vector_truth_csv
 from mmphase.velocity import make_estimator
-from mmphase.velocity.imu import read_imu_csv
 
 VERTICAL = ((0.0, 0.0), (0.5, 0.2), (1.2, 0.2), (1.8, -0.1), (3.5, -0.1))
 """Climb at 0.4 m/s^2 to 0.2 m/s, hold, descend at -0.5 m/s^2 to -0.1 m/s (starts at rest)."""

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
 
@@ -14,11 +12,8 @@ from mmphase.velocity.calibration import (
     CalibrationObservations,
     calibrate_capture,
     channel_factors,
-    load_angle_sigma,
-    load_calibration,
     motion_azimuth,
     residual_angle_sigma,
-    save_calibration,
     unobserved_elevation_sigma,
 )
 
@@ -76,23 +71,6 @@ def test_channel_factors_recover_board_phases():
     g = channel_factors(obs, pos)
     assert np.degrees(np.abs(np.angle(g * np.conj(g_true)))).max() < 0.5
     assert np.allclose(np.abs(g), np.abs(g_true), rtol=0.01)
-
-
-def test_calibration_file_round_trip_and_errors(tmp_path):
-    cfg = example_config()
-    n = cfg.n_tx * cfg.n_rx
-    g = np.exp(1j * np.linspace(0, 0.5, n)) * np.linspace(0.9, 1.1, n)
-    path = tmp_path / "calib.json"
-    save_calibration(path, g, cfg)
-    assert np.allclose(load_calibration(path, cfg), 1 / g, atol=1e-5)
-    doc = json.loads(path.read_text())
-    doc["channels"] = doc["channels"][:-1]
-    path.write_text(json.dumps(doc))
-    with pytest.raises(ConfigError, match="no calibration of TX"):
-        load_calibration(path, cfg)
-    path.write_text("{}")
-    with pytest.raises(ConfigError, match="not an mmphase calibration"):
-        load_calibration(path, cfg)
 
 
 def test_calibrate_on_a_simulated_straight_run_fixes_vy():
@@ -171,23 +149,6 @@ def test_residual_angle_sigma_is_zero_when_calibrated_and_grows_with_errors():
         bad.add(np.exp(-1j * np.pi * pos[:, 0] * u) * g, az, 0.0, 1.0)
     s = np.degrees(residual_angle_sigma(bad, g, pos))
     assert 0.3 < s < 0.6
-
-
-def test_angle_sigma_of_a_calibration_file(tmp_path):
-    cfg = example_config()
-    g = np.ones(cfg.n_tx * cfg.n_rx)
-    path = tmp_path / "calib.json"
-    save_calibration(path, g, cfg)
-    assert load_angle_sigma(path) == 0.0  # older files: no term
-    save_calibration(path, g, cfg, extra={"angle_sigma_deg": 0.2, "elevation_sigma_deg": 2})
-    assert load_angle_sigma(path) == pytest.approx(np.radians(0.2))
-    assert load_angle_sigma(path, "elevation_sigma_deg") == pytest.approx(np.radians(2))
-    for bad in (-1, "x", float("nan")):
-        doc = json.loads(path.read_text())
-        doc["angle_sigma_deg"] = bad
-        path.write_text(json.dumps(doc))
-        with pytest.raises(ConfigError, match="angle_sigma_deg"):
-            load_angle_sigma(path)
 
 
 def test_estimator_checks_the_common_angle_errors():

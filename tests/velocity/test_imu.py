@@ -10,6 +10,7 @@ import pytest
 from mmphase.cli import main
 from mmphase.errors import DataError
 from mmphase.evaluate.metrics import read_estimates_csv
+from mmphase.io.imu_csv import read_imu_csv
 from mmphase.radar.config import example_config
 from mmphase.velocity.imu import (
     ImuLog,
@@ -17,7 +18,6 @@ from mmphase.velocity.imu import (
     detect_still_end,
     imu_forward_velocity,
     parse_body_axis,
-    read_imu_csv,
 )
 
 G = 9.80665

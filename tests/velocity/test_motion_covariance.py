@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from mmphase.io.tables import (
+from mmphase.velocity.columns import (
     PLANAR_CORRELATION_COLUMNS,
     VERTICAL_CORRELATION_COLUMNS,
     estimate_columns,

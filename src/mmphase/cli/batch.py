@@ -223,7 +223,7 @@ def run(args: argparse.Namespace) -> int:
         f"--calibration {args.calibration}: not found (or not a file)",
     )
     if args.calibration is not None:  # its format now; its channels against each run's config
-        from mmphase.velocity.calibration import calibration_channels, load_angle_sigma
+        from mmphase.io.calibration import calibration_channels, load_angle_sigma
 
         calibration_channels(args.calibration)
         load_angle_sigma(args.calibration)

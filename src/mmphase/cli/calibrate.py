@@ -81,13 +81,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     single_threaded_blas()
     from mmphase.errors import CaptureError
+    from mmphase.io.calibration import read_truth_velocity, save_calibration
     from mmphase.radar.capture import open_capture
     from mmphase.radar.config import load_config
-    from mmphase.velocity.calibration import (
-        calibrate_capture,
-        read_truth_velocity,
-        save_calibration,
-    )
+    from mmphase.velocity.calibration import calibrate_capture
 
     paths, config_path = resolve_recording(args)
     check_outputs(

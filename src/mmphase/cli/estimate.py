@@ -19,7 +19,7 @@ from mmphase.cli.common import (
     resolve_recording,
     single_threaded_blas,
 )
-from mmphase.cli.motion_args import add_motion_arguments, calibration_options, motion_options
+from mmphase.cli.motion_args import add_motion_arguments, motion_options
 from mmphase.cli.stamp_args import (
     add_stamp_arguments,
     check_stamp_options,
@@ -335,12 +335,12 @@ def run(args: argparse.Namespace) -> int:
     single_threaded_blas()
     import numpy as np
 
+    from mmphase.io.calibration import calibration_options
     from mmphase.io.tables import (
         REFLECTOR_COLUMNS,
         ROS_FORMATS,
         TableWriter,
         csv_line,
-        estimate_columns,
         open_estimate_writer,
         reflector_rows,
     )
@@ -348,6 +348,7 @@ def run(args: argparse.Namespace) -> int:
     from mmphase.radar.capture import open_capture
     from mmphase.radar.config import load_config
     from mmphase.velocity import estimate_capture
+    from mmphase.velocity.columns import estimate_columns
 
     paths, config_path = resolve_recording(args)
     check_outputs(

@@ -81,8 +81,9 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from mmphase.evaluate.metrics import write_velocity_csv
+    from mmphase.io.imu_csv import read_imu_csv
     from mmphase.truth.motion_capture import per_frame_truth
-    from mmphase.velocity.imu import imu_forward_velocity, read_imu_csv
+    from mmphase.velocity.imu import imu_forward_velocity
 
     check_outputs(
         args,

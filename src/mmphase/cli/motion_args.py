@@ -140,38 +140,3 @@ def motion_options(args: argparse.Namespace) -> dict:
         out["max_accel_mps2"] = accel
     return out
 
-
-def calibration_options(path, config, motion: str = "forward") -> dict:
-    """Phase-estimator keyword arguments of a channel calibration, as ``estimate`` applies it.
-
-    Parameters
-    ----------
-    path : path-like or None
-        A ``mmphase calibrate`` JSON (``--calibration``); None: the config's
-        ``compRangeBiasAndRxChanPhase`` when it has one.
-    config : RadarConfig
-    motion : {"forward", "planar", "3d"}
-        A vector motion also takes the file's residual angle uncertainty.
-
-    Returns
-    -------
-    dict
-        ``channel_calibration`` (complex per-channel correction, shape ``(n_tx * n_rx,)``)
-        and, with a file and a vector motion, ``angle_bias_sigma`` and
-        ``elevation_bias_sigma`` (rad); empty when there is nothing to apply.
-
-    Raises
-    ------
-    ConfigError
-        Not a calibration file, or a channel of the config missing from it.
-    """
-    if path is None:
-        comp = config.channel_compensation
-        return {} if comp is None else {"channel_calibration": comp}
-    from mmphase.velocity.calibration import load_angle_sigma, load_calibration
-
-    out: dict = {"channel_calibration": load_calibration(path, config)}
-    if motion != "forward":
-        out["angle_bias_sigma"] = load_angle_sigma(path)
-        out["elevation_bias_sigma"] = load_angle_sigma(path, "elevation_sigma_deg")
-    return out

@@ -185,7 +185,7 @@ def run(args: argparse.Namespace) -> int:
     stamps = stamp_function(stamp_log, frame_period)
     gyro = None
     if args.imu is not None:
-        from mmphase.velocity.imu import read_imu_csv
+        from mmphase.io.imu_csv import read_imu_csv
 
         log = read_imu_csv(args.imu)
         still = args.imu_still

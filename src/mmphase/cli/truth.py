@@ -160,14 +160,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from mmphase.errors import DataError
     from mmphase.evaluate.metrics import Alignment, align_time_offset, read_estimates_csv
+    from mmphase.truth.motion_capture import forward_velocity as to_velocity
     from mmphase.truth.motion_capture import (
-        ForwardVelocity,
         per_frame_truth,
         read_trajectory,
         select_markers,
         write_truth_csv,
     )
-    from mmphase.truth.motion_capture import forward_velocity as to_velocity
+    from mmphase.velocity.results import ForwardVelocity
 
     check_outputs(
         args,

@@ -34,13 +34,13 @@ import numpy as np
 
 from mmphase.errors import DataError
 from mmphase.files import temp_path
+from mmphase.io.csv_rows import read_csv_rows
 from mmphase.truth.motion_capture import (
-    ForwardVelocity,
     FrameTruth,
     per_frame_truth,
-    read_csv_rows,
     write_truth_csv,
 )
+from mmphase.velocity.results import ForwardVelocity
 
 DEFAULT_BAND_EDGES_MPS = (0.1, 0.3)
 """Speed-band edges, m/s: low < 0.1 <= mid < 0.3 <= high (by |true velocity|)."""

@@ -78,7 +78,7 @@ def find_runs(campaign: str | Path) -> list[Path]:
 
 def read_groundtruth(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
     """``velocity_mps`` and (if present) ``velocity_y_mps`` of a ``groundtruth.csv``."""
-    from mmphase.truth.motion_capture import read_csv_rows
+    from mmphase.io.csv_rows import read_csv_rows
 
     rows = read_csv_rows(path, "ground truth")
     header = [c.strip().lower() for c in rows[0][1]]
@@ -145,9 +145,9 @@ def run_inputs(
 
 def load_run(run_dir: Path, spec, *, use_imu: bool = True) -> RunData:
     """A run directory as :class:`RunData` for a model of ``spec`` (a ModelSpec)."""
+    from mmphase.io.imu_csv import read_imu_csv
     from mmphase.radar.capture import open_capture
     from mmphase.radar.config import load_config
-    from mmphase.velocity.imu import read_imu_csv
 
     config = load_config(run_dir / "radar.cfg")
     vx, vy = read_groundtruth(run_dir / "groundtruth.csv")

@@ -27,8 +27,8 @@ def learned_rows(
     from mmphase.learned import require_extra
 
     require_extra()
+    from mmphase.io.imu_csv import read_imu_csv
     from mmphase.learned.infer import estimate_learned
-    from mmphase.velocity.imu import read_imu_csv
 
     if args.model is not None and not args.model.is_file():
         raise MmphaseError(f"{args.model}: model file not found")

@@ -135,8 +135,8 @@ def _cell(value: Any) -> str:
 
 def vector_columns(motion: str = "forward") -> tuple[str, ...]:
     """The estimate columns a motion model adds to :data:`CSV_COLUMNS` (none for
-    ``forward``; see :func:`mmphase.io.tables.estimate_columns`)."""
-    from mmphase.io.tables import ESTIMATE_COLUMNS, estimate_columns
+    ``forward``; see :func:`mmphase.velocity.columns.estimate_columns`)."""
+    from mmphase.velocity.columns import ESTIMATE_COLUMNS, estimate_columns
 
     return estimate_columns(motion)[len(ESTIMATE_COLUMNS) :]
 

@@ -208,7 +208,7 @@ def run_odometry(spec: RunSpec, config: Any, estimate: Path, out: Path) -> Any:
     velocities, _ = read_frame_velocities(estimate)
     gyro = None
     if not velocities.has_yaw_rate and spec.imu is not None:
-        from mmphase.velocity.imu import read_imu_csv
+        from mmphase.io.imu_csv import read_imu_csv
 
         offset = spec.settings.get("imu_time_offset_s", 0.0)
         gyro = gyro_heading(read_imu_csv(spec.imu), time_offset_s=offset)
@@ -328,8 +328,9 @@ def finish_run(
         write_json,
         write_velocity_csv,
     )
-    from mmphase.io.tables import ESTIMATE_COLUMNS, TableWriter, estimate_columns
+    from mmphase.io.tables import TableWriter
     from mmphase.truth.motion_capture import load_truth
+    from mmphase.velocity.columns import ESTIMATE_COLUMNS, estimate_columns
     from mmphase.velocity.motion import MOTIONS
 
     t0 = time.perf_counter()

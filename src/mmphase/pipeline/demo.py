@@ -178,12 +178,13 @@ def run_demo(
         write_json,
         write_velocity_csv,
     )
+    from mmphase.io.imu_csv import read_imu_csv
     from mmphase.io.tables import write_estimates
     from mmphase.radar.capture import open_capture
     from mmphase.sim import simulate
     from mmphase.truth.motion_capture import load_truth, per_frame_truth, read_truth_csv
     from mmphase.velocity import make_estimator
-    from mmphase.velocity.imu import imu_forward_velocity, read_imu_csv
+    from mmphase.velocity.imu import imu_forward_velocity
 
     t_start = time.perf_counter()
     missing = learned_extra_missing() if learned is not False else None
@@ -390,6 +391,7 @@ def run_turn(
     """
     from mmphase.evaluate.metrics import evaluate, read_estimates_csv
     from mmphase.evaluate.vector import evaluate_planar, read_vector_estimate
+    from mmphase.io.imu_csv import read_imu_csv
     from mmphase.io.tables import write_estimates
     from mmphase.odometry.integrate import gyro_heading, integrate, read_frame_velocities, write_tum
     from mmphase.radar.capture import open_capture
@@ -397,7 +399,6 @@ def run_turn(
     from mmphase.truth.motion_capture import read_truth_csv
     from mmphase.truth.poses import read_vector_truth_csv
     from mmphase.velocity import make_estimator
-    from mmphase.velocity.imu import read_imu_csv
 
     out_dir.mkdir(parents=True, exist_ok=True)
     scen = get_scenario(TURN_SCENARIO)

@@ -42,7 +42,7 @@ PLANAR_KEYS = ("planar", "trajectory", "truth_time_offset_s")
 def read_per_frame(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
     """``per_frame.csv`` (``frame,time_s,truth_mps,<name>_mps...``) as arrays: ``frame``,
     ``time_s``, ``truth_mps`` and one per method name (NaN where empty)."""
-    from mmphase.truth.motion_capture import read_csv_rows
+    from mmphase.io.csv_rows import read_csv_rows
 
     rows = read_csv_rows(Path(path), "per-frame table")
     header = [c.strip() for c in rows[0][1]]

@@ -398,8 +398,9 @@ def discover_campaign(path: str | os.PathLike[str]) -> list[RunSpec]:
 # ====================================================================== methods
 def _imu_method(spec: RunSpec, config: Any, n_frames: int):
     """The IMU baseline of ``mmphase imu LOG --config CFG --frames N`` (a FrameTruth)."""
+    from mmphase.io.imu_csv import read_imu_csv
     from mmphase.truth.motion_capture import per_frame_truth
-    from mmphase.velocity.imu import imu_forward_velocity, read_imu_csv
+    from mmphase.velocity.imu import imu_forward_velocity
 
     s = spec.settings
     result = imu_forward_velocity(
@@ -428,8 +429,8 @@ def _learned_method(spec: RunSpec, config: Any, n_frames: int) -> list[dict[str,
     from mmphase.learned import require_extra
 
     require_extra()
+    from mmphase.io.imu_csv import read_imu_csv
     from mmphase.learned.infer import estimate_learned
-    from mmphase.velocity.imu import read_imu_csv
 
     imu = read_imu_csv(spec.imu) if spec.imu is not None else None
     with _open(spec, config) as capture:
@@ -502,7 +503,7 @@ def frame_options(spec: RunSpec, config: Any, method: str) -> dict[str, Any]:
     options = _estimator_options(spec, method)
     if method != "phase":
         return options
-    from mmphase.cli.motion_args import calibration_options
+    from mmphase.io.calibration import calibration_options
 
     motion = str(options.get("motion", "forward"))
     return {**calibration_options(spec.calibration, config, motion), **options}

@@ -13,8 +13,9 @@ interpolated, markers of the rigid body are averaged (with their offsets, so a m
 drops out does not move the centroid), a Savitzky-Golay derivative smooths the positions,
 and the velocity is projected on the platform's forward axis. The forward axis is the
 principal direction of motion unless given; its sign makes the net motion positive.
-:meth:`ForwardVelocity.frame_means` averages the signal over each radar frame's active
-chirp window ``[t_k + offset, t_k + offset + config.active_frame_time_s]``.
+:meth:`~mmphase.velocity.results.ForwardVelocity.frame_means` averages the signal
+over each radar frame's active chirp window
+``[t_k + offset, t_k + offset + config.active_frame_time_s]``.
 
 Examples
 --------
@@ -28,18 +29,18 @@ Examples
 
 from __future__ import annotations
 
-import csv
-import io
 import math
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from mmphase.errors import DataError
 from mmphase.files import temp_path
+from mmphase.io.csv_rows import csv_lines, csv_rows, read_text
+from mmphase.velocity.results import ForwardVelocity
 
 DEFAULT_MAX_GAP_S = 0.1
 """Gaps up to this long (missing samples x sample period, s) are interpolated."""
@@ -99,90 +100,6 @@ class Trajectory:
 
 
 @dataclass(frozen=True, eq=False)
-class ForwardVelocity:
-    """Forward velocity of the platform on the motion-capture clock.
-
-    Parameters
-    ----------
-    time_s : ndarray, shape (sample,)
-        Uniform sample times, s (motion-capture clock).
-    velocity_mps : ndarray, shape (sample,)
-        Forward velocity, m/s; NaN where there is no truth (long gaps).
-    axis : ndarray, shape (3,)
-        Unit forward axis in world coordinates.
-    source : str
-        Where the trajectory came from.
-    warnings : tuple of str
-        Repairs made on the way.
-    """
-
-    time_s: np.ndarray
-    velocity_mps: np.ndarray
-    axis: np.ndarray
-    source: str = "<memory>"
-    warnings: tuple[str, ...] = ()
-    _cum: tuple[np.ndarray, np.ndarray] | None = field(
-        default=None, init=False, repr=False, compare=False
-    )
-
-    @property
-    def duration_s(self) -> float:
-        """Time span covered, s."""
-        return float(self.time_s[-1] - self.time_s[0]) if self.time_s.size else 0.0
-
-    def _cumulative(self) -> tuple[np.ndarray, np.ndarray]:
-        if self._cum is None:
-            v = self.velocity_mps
-            good = np.isfinite(v)
-            filled = np.where(good, v, 0.0)
-            dt = np.diff(self.time_s)
-            disp = np.concatenate([[0.0], np.cumsum(0.5 * (filled[1:] + filled[:-1]) * dt)])
-            bad_interval = ~(good[1:] & good[:-1])
-            bad = np.concatenate([[0.0], np.cumsum(bad_interval.astype(float))])
-            object.__setattr__(self, "_cum", (disp, bad))
-        assert self._cum is not None
-        return self._cum
-
-    def _displacement(self, at_s: np.ndarray) -> np.ndarray:
-        """Integral of the piecewise-linear velocity from the first sample to ``at_s``."""
-        t, v = self.time_s, np.where(np.isfinite(self.velocity_mps), self.velocity_mps, 0.0)
-        disp, _ = self._cumulative()
-        i = np.clip(np.searchsorted(t, at_s, side="right") - 1, 0, t.size - 2)
-        h = t[i + 1] - t[i]
-        u = np.clip(at_s - t[i], 0.0, h)
-        return disp[i] + v[i] * u + (v[i + 1] - v[i]) * u**2 / (2 * h)
-
-    def frame_means(self, start_s: np.ndarray, window_s: float) -> np.ndarray:
-        """Mean forward velocity over windows ``[start, start + window]``.
-
-        Parameters
-        ----------
-        start_s : ndarray, shape (frame,)
-            Window starts on the motion-capture clock, s.
-        window_s : float
-            Window length, s (a radar frame's active chirp time).
-
-        Returns
-        -------
-        ndarray, shape (frame,)
-            Mean velocity, m/s (the displacement along the axis over the window divided
-            by its length); NaN when the window leaves the covered time or touches a gap.
-        """
-        start = np.asarray(start_s, dtype=float)
-        stop = start + window_s
-        t = self.time_s
-        if t.size < 2:
-            return np.full(start.shape, np.nan)
-        _, bad = self._cumulative()
-        mean = (self._displacement(stop) - self._displacement(start)) / window_s
-        # bad = cumulative count of intervals with a missing end; linear interpolation
-        # makes any overlap with such an interval a positive difference
-        touched = np.interp(stop, t, bad) - np.interp(start, t, bad) > 1e-12
-        outside = (start < t[0] - 1e-9) | (stop > t[-1] + 1e-9)
-        return np.where(touched | outside, np.nan, mean)
-
-
-@dataclass(frozen=True, eq=False)
 class FrameTruth:
     """Per-frame truth on the radar clock (the ``frame,time_s,velocity_mps`` table).
 
@@ -220,58 +137,6 @@ class FrameTruth:
 
 
 # ====================================================================== readers
-def _read_text(path: Path) -> str:
-    try:
-        return path.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise DataError(f"{path}: file not found") from None
-    except UnicodeDecodeError:
-        raise DataError(f"{path}: not a text file") from None
-    except OSError as exc:
-        raise DataError(f"{path}: cannot read: {exc.strerror}") from None
-
-
-def _csv_lines(text: str, source: str) -> list[list[str]]:
-    """``csv.reader`` rows; a malformed row (a cell over 128 kB, a NUL byte) is a DataError
-    naming the line."""
-    reader = csv.reader(io.StringIO(text))
-    rows = []
-    try:
-        for row in reader:
-            rows.append(row)
-    except csv.Error as exc:
-        raise DataError(f"{source}:{reader.line_num}: malformed CSV: {exc}") from None
-    return rows
-
-
-def csv_rows(
-    text: str, *, comments: bool = True, source: str = "<text>"
-) -> list[tuple[int, list[str]]]:
-    """The rows of CSV ``text`` that have a non-blank cell, with their line numbers (from 1).
-
-    With ``comments``, rows whose first cell starts with ``#`` are left out too.
-    """
-    rows = [(n + 1, r) for n, r in enumerate(_csv_lines(text, source)) if any(c.strip() for c in r)]
-    if comments:
-        rows = [(n, r) for n, r in rows if not r[0].lstrip().startswith("#")]
-    return rows
-
-
-def read_csv_rows(path: Path, what: str) -> list[tuple[int, list[str]]]:
-    """:func:`csv_rows` of a data file (estimates, IMU log); DataError naming the file and
-    ``what`` it is when it is missing, unreadable or has no rows."""
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise DataError(f"{path}: {what} not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DataError(f"{path}: cannot read: {exc}") from None
-    rows = csv_rows(text, source=str(path))
-    if not rows:
-        raise DataError(f"{path}: empty {what}")
-    return rows
-
-
 def _number(cell: str, where: str) -> float:
     text = cell.strip()
     if not text:
@@ -328,7 +193,7 @@ def read_vicon_csv(path: str | os.PathLike[str]) -> Trajectory:
     """
     p = Path(path)
     src = str(p)
-    rows = _csv_lines(_read_text(p), src)
+    rows = csv_lines(read_text(p), src)
     start = None
     for i, row in enumerate(rows):
         cells = [c.strip() for c in row if c.strip()]
@@ -478,7 +343,7 @@ def read_xyz_csv(path: str | os.PathLike[str]) -> Trajectory:
     """
     p = Path(path)
     src = str(p)
-    lines = csv_rows(_read_text(p), source=str(p))
+    lines = csv_rows(read_text(p), source=str(p))
     if not lines:
         raise DataError(f"{src}: empty file")
     header_no, header_row = lines[0]
@@ -515,7 +380,7 @@ def read_tum(path: str | os.PathLike[str]) -> Trajectory:
     p = Path(path)
     src = str(p)
     times, pos, numbers = [], [], []
-    for n, line in enumerate(_read_text(p).splitlines(), start=1):
+    for n, line in enumerate(read_text(p).splitlines(), start=1):
         text = line.split("#", 1)[0].replace(",", " ").strip()
         if not text:
             continue
@@ -538,7 +403,7 @@ def read_tum(path: str | os.PathLike[str]) -> Trajectory:
 def detect_format(path: str | os.PathLike[str]) -> str:
     """``"vicon"``, ``"csv"``, ``"tum"`` or ``"frames"`` (a per-frame truth CSV), by content."""
     p = Path(path)
-    text = _read_text(p)
+    text = read_text(p)
     lines = [ln.strip() for ln in text.splitlines()[:50]]
     for ln in lines[:10]:
         first = ln.split(",")[0].strip().lower()
@@ -571,7 +436,7 @@ def read_truth_csv(path: str | os.PathLike[str]) -> FrameTruth:
     """Read a per-frame truth CSV ``frame,time_s,velocity_mps`` (empty velocity = none)."""
     p = Path(path)
     src = str(p)
-    rows = csv_rows(_read_text(p), comments=False, source=str(p))
+    rows = csv_rows(read_text(p), comments=False, source=str(p))
     if not rows:
         raise DataError(f"{src}: empty file")
     header = [c.strip().lower() for c in rows[0][1]]

@@ -41,11 +41,11 @@ from mmphase.truth.motion_capture import (
     DEFAULT_MAX_GAP_S,
     DEFAULT_POLYORDER,
     DEFAULT_SMOOTH_S,
-    ForwardVelocity,
     Trajectory,
     _runs,
     fill_gaps,
 )
+from mmphase.velocity.results import ForwardVelocity
 
 VECTOR_TRUTH_COLUMNS = (
     "frame",
@@ -343,7 +343,7 @@ def radar_velocity_axes(
     -------
     dict
         ``vx``, ``vy``, ``vz`` (m/s, radar frame) and ``yaw_rate`` (rad/s), each a
-        :class:`~mmphase.truth.motion_capture.ForwardVelocity` on the trajectory's clock (its
+        :class:`~mmphase.velocity.results.ForwardVelocity` on the trajectory's clock (its
         ``frame_means`` give per-frame means; ``axis`` is nominal).
     """
     t, body, yaw_rate = radar_velocity_signal(poses, smooth_s, polyorder)

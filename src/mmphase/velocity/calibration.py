@@ -19,23 +19,13 @@ estimated by the planar fit itself cannot serve: a phase that grows linearly acr
 array (a boresight offset, the main effect of uncalibrated channels on ``vy``) rotates the
 fitted velocity by the same angle and stays invisible.
 
-The file (JSON)::
-
-    {"format": "mmphase-calibration", "version": 1,
-     "channels": [{"tx": 0, "rx": 0, "phase_deg": 0.0, "gain": 1.0}, ...], ...}
-
-``phase_deg`` and ``gain`` describe the board (``measured = true * gain * exp(i phase)``);
-the estimator multiplies by the inverse.
+The file that holds the factors is read and written by :mod:`mmphase.io.calibration`.
 """
 
 from __future__ import annotations
 
-import json
 import math
-import os
-from collections.abc import Iterable
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -47,13 +37,10 @@ __all__ = [
     "CalibrationObservations",
     "calibrate_capture",
     "channel_factors",
-    "load_calibration",
     "motion_azimuth",
-    "read_truth_velocity",
-    "save_calibration",
+    "residual_angle_sigma",
+    "unobserved_elevation_sigma",
 ]
-
-FORMAT = "mmphase-calibration"
 
 
 def motion_azimuth(
@@ -197,140 +184,6 @@ def _with_ramp_of(g: np.ndarray, ref: np.ndarray, pos: np.ndarray) -> np.ndarray
     ph_new = ph - _ramp(ph, pos)
     out = np.abs(g) * np.exp(1j * (np.angle(ref) + ph_new))
     return out * np.exp(-1j * np.angle(out[0]))
-
-
-def save_calibration(
-    path: str | os.PathLike[str],
-    factors: np.ndarray,
-    config: RadarConfig,
-    extra: dict[str, Any] | None = None,
-) -> None:
-    """Write the factors (``config.tx_indices`` x ``config.rx_indices`` order) as JSON,
-    atomically (``PATH.tmp`` renamed)."""
-    g = np.asarray(factors, dtype=np.complex128).reshape(-1)
-    chans = []
-    i = 0
-    for t in config.tx_indices:
-        for rx in config.rx_indices:
-            chans.append(
-                {
-                    "tx": int(t),
-                    "rx": int(rx),
-                    "phase_deg": round(float(np.degrees(np.angle(g[i]))), 6),
-                    "gain": round(float(abs(g[i])), 6),
-                }
-            )
-            i += 1
-    doc = {"format": FORMAT, "version": 1, "channels": chans, **(extra or {})}
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        tmp.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-
-
-def calibration_channels(path: str | os.PathLike[str]) -> dict[tuple[int, int], complex]:
-    """The complex gain of every ``(tx, rx)`` channel of a calibration file (no config
-    needed: the check of ``batch --calibration`` before any run is read).
-
-    Raises
-    ------
-    ConfigError
-        Not a calibration file, or bad values.
-    """
-    path = Path(path)
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: calibration file not found") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ConfigError(f"{path}: not a calibration JSON file ({exc})") from None
-    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
-        raise ConfigError(f"{path}: not an mmphase calibration file (format {FORMAT!r})")
-    table: dict[tuple[int, int], complex] = {}
-    for ch in _channels(doc, path):
-        table[(ch[0], ch[1])] = ch[2]
-    return table
-
-
-def load_calibration(path: str | os.PathLike[str], config: RadarConfig) -> np.ndarray:
-    """The estimator's correction (``1 / g`` per virtual channel, ``config`` order).
-
-    Raises
-    ------
-    ConfigError
-        Not a calibration file, bad values, or a channel of the config missing.
-    """
-    path = Path(path)
-    table = calibration_channels(path)
-    out = []
-    for t in config.tx_indices:
-        for rx in config.rx_indices:
-            if (t, rx) not in table:
-                raise ConfigError(f"{path}: no calibration of TX{t} RX{rx}, which the config uses")
-            out.append(1.0 / table[(t, rx)])
-    return np.asarray(out, dtype=np.complex128)
-
-
-def load_angle_sigma(path: str | os.PathLike[str], key: str = "angle_sigma_deg") -> float:
-    """The calibration's residual azimuth uncertainty (``angle_sigma_deg``; or
-    ``elevation_sigma_deg`` as ``key``) in radians; 0 when the file does not give it
-    (older files, TI's compensation).
-
-    Raises
-    ------
-    ConfigError
-        Not readable JSON, or a value that is not a finite number >= 0.
-    """
-    path = Path(path)
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ConfigError(f"{path}: not a calibration JSON file ({exc})") from None
-    value = doc.get(key) if isinstance(doc, dict) else None
-    if value is None:
-        return 0.0
-    try:
-        sigma = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{path}: {key} must be a number") from None
-    if not (math.isfinite(sigma) and sigma >= 0):
-        raise ConfigError(f"{path}: {key} must be finite and >= 0, got {sigma}")
-    return math.radians(sigma)
-
-
-def _channels(doc: dict, path: Path) -> Iterable[tuple[int, int, complex]]:
-    chans = doc.get("channels")
-    if not isinstance(chans, list) or not chans:
-        raise ConfigError(f"{path}: no channels")
-    for ch in chans:
-        try:
-            t, rx = int(ch["tx"]), int(ch["rx"])
-            ph, gain = float(ch["phase_deg"]), float(ch["gain"])
-        except (KeyError, TypeError, ValueError):
-            raise ConfigError(f"{path}: a channel needs tx, rx, phase_deg and gain") from None
-        if not (math.isfinite(ph) and math.isfinite(gain) and gain > 0):
-            raise ConfigError(f"{path}: TX{t} RX{rx}: phase and a positive gain needed")
-        yield t, rx, gain * complex(math.cos(math.radians(ph)), math.sin(math.radians(ph)))
-
-
-def read_truth_velocity(path: str | os.PathLike[str]) -> dict[int, np.ndarray]:
-    """Per-frame radar velocity ``(vx, vy)`` of a truth table (``frame`` and
-    ``velocity_x_mps`` or ``velocity_mps``, and ``velocity_y_mps`` when present, else 0)."""
-    from mmphase.io.tables import read_estimates
-
-    t = read_estimates(path)
-    names = t.dtype.names or ()
-    vx = t["velocity_x_mps"] if "velocity_x_mps" in names else t["velocity_mps"]
-    vy = t["velocity_y_mps"] if "velocity_y_mps" in names else np.zeros(len(t))
-    return {
-        int(f): np.array([x, y])
-        for f, x, y in zip(t["frame"], vx, vy, strict=True)
-        if math.isfinite(x) and math.isfinite(y)
-    }
 
 
 def calibrate_capture(

@@ -1,9 +1,12 @@
-"""Per-frame and per-reflector results of the estimators, and the status strings."""
+"""Per-frame and per-reflector results of the estimators, the status strings, and a forward
+velocity signal on its own clock (the truth and the IMU baseline give one)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from typing import Any
+
+import numpy as np
 
 # status strings
 OK = "ok"
@@ -140,7 +143,7 @@ class FrameEstimate:
     def row(self) -> dict[str, Any]:
         """The CSV row: ``frame,time_s,velocity_mps,velocity_std_mps,n_reflectors,status``
         (and, for a planar or 3-D motion model, the columns of
-        :func:`mmphase.io.tables.estimate_columns`)."""
+        :func:`mmphase.velocity.columns.estimate_columns`)."""
         out = {
             "frame": self.frame,
             "time_s": self.time_s,
@@ -161,9 +164,93 @@ class FrameEstimate:
                 velocity_z_mps=self.velocity_z_mps, velocity_z_std_mps=self.velocity_z_std_mps
             )
         if self.motion != "forward":
-            from mmphase.io.tables import estimate_columns
+            from mmphase.velocity.columns import estimate_columns
             from mmphase.velocity.covariance import correlation_cells
 
             cells = correlation_cells(self.twist_covariance)
             out.update({k: cells[k] for k in estimate_columns(self.motion) if k in cells})
         return out
+
+
+@dataclass(frozen=True, eq=False)
+class ForwardVelocity:
+    """Forward velocity of the platform on the motion-capture clock.
+
+    Parameters
+    ----------
+    time_s : ndarray, shape (sample,)
+        Uniform sample times, s (motion-capture clock).
+    velocity_mps : ndarray, shape (sample,)
+        Forward velocity, m/s; NaN where there is no truth (long gaps).
+    axis : ndarray, shape (3,)
+        Unit forward axis in world coordinates.
+    source : str
+        Where the trajectory came from.
+    warnings : tuple of str
+        Repairs made on the way.
+    """
+
+    time_s: np.ndarray
+    velocity_mps: np.ndarray
+    axis: np.ndarray
+    source: str = "<memory>"
+    warnings: tuple[str, ...] = ()
+    _cum: tuple[np.ndarray, np.ndarray] | None = field(
+        default=None, init=False, repr=False, compare=False
+    )
+
+    @property
+    def duration_s(self) -> float:
+        """Time span covered, s."""
+        return float(self.time_s[-1] - self.time_s[0]) if self.time_s.size else 0.0
+
+    def _cumulative(self) -> tuple[np.ndarray, np.ndarray]:
+        if self._cum is None:
+            v = self.velocity_mps
+            good = np.isfinite(v)
+            filled = np.where(good, v, 0.0)
+            dt = np.diff(self.time_s)
+            disp = np.concatenate([[0.0], np.cumsum(0.5 * (filled[1:] + filled[:-1]) * dt)])
+            bad_interval = ~(good[1:] & good[:-1])
+            bad = np.concatenate([[0.0], np.cumsum(bad_interval.astype(float))])
+            object.__setattr__(self, "_cum", (disp, bad))
+        assert self._cum is not None
+        return self._cum
+
+    def _displacement(self, at_s: np.ndarray) -> np.ndarray:
+        """Integral of the piecewise-linear velocity from the first sample to ``at_s``."""
+        t, v = self.time_s, np.where(np.isfinite(self.velocity_mps), self.velocity_mps, 0.0)
+        disp, _ = self._cumulative()
+        i = np.clip(np.searchsorted(t, at_s, side="right") - 1, 0, t.size - 2)
+        h = t[i + 1] - t[i]
+        u = np.clip(at_s - t[i], 0.0, h)
+        return disp[i] + v[i] * u + (v[i + 1] - v[i]) * u**2 / (2 * h)
+
+    def frame_means(self, start_s: np.ndarray, window_s: float) -> np.ndarray:
+        """Mean forward velocity over windows ``[start, start + window]``.
+
+        Parameters
+        ----------
+        start_s : ndarray, shape (frame,)
+            Window starts on the motion-capture clock, s.
+        window_s : float
+            Window length, s (a radar frame's active chirp time).
+
+        Returns
+        -------
+        ndarray, shape (frame,)
+            Mean velocity, m/s (the displacement along the axis over the window divided
+            by its length); NaN when the window leaves the covered time or touches a gap.
+        """
+        start = np.asarray(start_s, dtype=float)
+        stop = start + window_s
+        t = self.time_s
+        if t.size < 2:
+            return np.full(start.shape, np.nan)
+        _, bad = self._cumulative()
+        mean = (self._displacement(stop) - self._displacement(start)) / window_s
+        # bad = cumulative count of intervals with a missing end; linear interpolation
+        # makes any overlap with such an interval a positive difference
+        touched = np.interp(stop, t, bad) - np.interp(start, t, bad) > 1e-12
+        outside = (start < t[0] - 1e-9) | (stop > t[-1] + 1e-9)
+        return np.where(touched | outside, np.nan, mean)

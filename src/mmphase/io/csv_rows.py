@@ -1,0 +1,65 @@
+"""CSV rows of a text file with their line numbers, and one-line errors naming the file."""
+
+from __future__ import annotations
+
+import csv
+import io
+from pathlib import Path
+
+from mmphase.errors import DataError
+
+__all__ = ["csv_lines", "csv_rows", "read_csv_rows", "read_text"]
+
+
+def read_text(path: Path) -> str:
+    """The text of a file (UTF-8, a BOM dropped); DataError naming the file when missing or
+    unreadable."""
+    try:
+        return path.read_text(encoding="utf-8-sig")
+    except FileNotFoundError:
+        raise DataError(f"{path}: file not found") from None
+    except UnicodeDecodeError:
+        raise DataError(f"{path}: not a text file") from None
+    except OSError as exc:
+        raise DataError(f"{path}: cannot read: {exc.strerror}") from None
+
+
+def csv_lines(text: str, source: str) -> list[list[str]]:
+    """``csv.reader`` rows; a malformed row (a cell over 128 kB, a NUL byte) is a DataError
+    naming the line."""
+    reader = csv.reader(io.StringIO(text))
+    rows = []
+    try:
+        for row in reader:
+            rows.append(row)
+    except csv.Error as exc:
+        raise DataError(f"{source}:{reader.line_num}: malformed CSV: {exc}") from None
+    return rows
+
+
+def csv_rows(
+    text: str, *, comments: bool = True, source: str = "<text>"
+) -> list[tuple[int, list[str]]]:
+    """The rows of CSV ``text`` that have a non-blank cell, with their line numbers (from 1).
+
+    With ``comments``, rows whose first cell starts with ``#`` are left out too.
+    """
+    rows = [(n + 1, r) for n, r in enumerate(csv_lines(text, source)) if any(c.strip() for c in r)]
+    if comments:
+        rows = [(n, r) for n, r in rows if not r[0].lstrip().startswith("#")]
+    return rows
+
+
+def read_csv_rows(path: Path, what: str) -> list[tuple[int, list[str]]]:
+    """:func:`csv_rows` of a data file (estimates, IMU log); DataError naming the file and
+    ``what`` it is when it is missing, unreadable or has no rows."""
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except FileNotFoundError:
+        raise DataError(f"{path}: {what} not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DataError(f"{path}: cannot read: {exc}") from None
+    rows = csv_rows(text, source=str(path))
+    if not rows:
+        raise DataError(f"{path}: empty {what}")
+    return rows
