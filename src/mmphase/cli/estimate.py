@@ -27,6 +27,7 @@ from mmphase.cli.stamp_args import (
     stamp_function,
 )
 from mmphase.errors import CaptureError, ConfigError
+from mmphase.velocity.names import METHODS
 
 DESCRIPTION = """\
 Estimate the platform's forward velocity in every frame of a raw ADC recording.
@@ -79,7 +80,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument(
         "--method",
-        choices=("phase", "doppler", "doppler-interp", "learned"),
+        choices=(*METHODS, "learned"),
         default="phase",
         help="estimator (default: phase)",
     )

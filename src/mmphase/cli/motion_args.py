@@ -7,9 +7,8 @@ import argparse
 import math
 
 from mmphase.cli.common import finite_float, input_path, mount
+from mmphase.velocity.names import MOTIONS, PLATFORMS
 
-MOTIONS = ("forward", "planar", "3d")
-PLATFORMS = ("holonomic", "diff-drive")
 MAX_MOUNT_M = 100.0
 MAX_ELEVATION_SPREAD_DEG = 85.0  # the estimator takes below 1.5 rad (86 deg)
 MAX_ACCEL_MPS2 = 100.0  # ten g: beyond any ground platform or hand-held rig

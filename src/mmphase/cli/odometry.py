@@ -23,6 +23,7 @@ from mmphase.cli.stamp_args import (
     frame_time_log,
     stamp_function,
 )
+from mmphase.velocity.names import PLATFORMS
 
 TABLE_FORMATS = ("tum", "csv", "jsonl", "parquet", "mcap", "rosbag2")
 
@@ -90,7 +91,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument(
         "--platform",
-        choices=("holonomic", "diff-drive"),
+        choices=PLATFORMS,
         default="holonomic",
         help="diff-drive: without a yaw rate from the estimate or --imu, take it from the "
         "no-side-slip constraint (needs --mount); holonomic (default): leave it to them",

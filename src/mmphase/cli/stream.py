@@ -29,6 +29,7 @@ from mmphase.cli.estimate import add_method_arguments, method_options
 from mmphase.cli.motion_args import add_motion_arguments, motion_options
 from mmphase.cli.radar import add_radar_arguments
 from mmphase.cli.record import BenchSession, add_record_argument
+from mmphase.velocity.names import METHODS
 
 
 def _view_address(text: str) -> str:
@@ -81,7 +82,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument(
         "--method",
-        choices=("phase", "doppler", "doppler-interp"),
+        choices=METHODS,
         default="phase",
         help="estimator (default phase)",
     )

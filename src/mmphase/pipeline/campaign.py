@@ -331,7 +331,7 @@ def finish_run(
     from mmphase.io.tables import TableWriter
     from mmphase.truth.motion_capture import load_truth
     from mmphase.velocity.columns import ESTIMATE_COLUMNS, estimate_columns
-    from mmphase.velocity.motion import MOTIONS
+    from mmphase.velocity.names import MOTIONS
 
     t0 = time.perf_counter()
     c0 = time.thread_time()

@@ -40,7 +40,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-METHODS = ("phase", "doppler", "doppler-interp")
+from mmphase.velocity.names import METHODS
+
 LEARNED_MISSING = "learned row left out: it needs pip install 'mmphase[learned]'"
 QUICK_HOLD_S = 0.6
 

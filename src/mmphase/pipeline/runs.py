@@ -563,7 +563,7 @@ def parse_methods(text: str | Sequence[str], where: str = "--methods") -> tuple[
     for n in names:
         if not n or "/" in n or n.startswith("."):
             raise ConfigError(f"{where}: {n!r} cannot name an estimate file")
-    from mmphase.velocity import METHODS
+    from mmphase.velocity.names import METHODS
 
     known = (*METHODS, *RUN_METHODS)
     for m in methods:

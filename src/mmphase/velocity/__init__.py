@@ -39,20 +39,55 @@ the same TDM-compensated angle correction as the phase method.
 
 from __future__ import annotations
 
-from mmphase.velocity.api import METHODS, estimate_capture, estimate_frames, make_estimator
-from mmphase.velocity.base import Estimator
-from mmphase.velocity.detect import FrontEnd
-from mmphase.velocity.doppler import DopplerEstimator
-from mmphase.velocity.motion import fuse_velocities
-from mmphase.velocity.phase import PhaseEstimator
-from mmphase.velocity.results import (
-    BAD_FRAME,
-    NO_CONSENSUS,
-    NO_REFLECTORS,
-    OK,
-    FrameEstimate,
-    ReflectorEstimate,
-)
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # the names below load on first use: the CLI's parsers stay numpy-free
+    from mmphase.velocity.api import estimate_capture, estimate_frames, make_estimator
+    from mmphase.velocity.base import Estimator
+    from mmphase.velocity.detect import FrontEnd
+    from mmphase.velocity.doppler import DopplerEstimator
+    from mmphase.velocity.motion import fuse_velocities
+    from mmphase.velocity.names import METHODS
+    from mmphase.velocity.phase import PhaseEstimator
+    from mmphase.velocity.results import (
+        BAD_FRAME,
+        NO_CONSENSUS,
+        NO_REFLECTORS,
+        OK,
+        FrameEstimate,
+        ReflectorEstimate,
+    )
+
+_HOMES = {
+    "BAD_FRAME": "results",
+    "METHODS": "names",
+    "NO_CONSENSUS": "results",
+    "NO_REFLECTORS": "results",
+    "OK": "results",
+    "DopplerEstimator": "doppler",
+    "Estimator": "base",
+    "FrameEstimate": "results",
+    "FrontEnd": "detect",
+    "PhaseEstimator": "phase",
+    "ReflectorEstimate": "results",
+    "estimate_capture": "api",
+    "estimate_frames": "api",
+    "fuse_velocities": "motion",
+    "make_estimator": "api",
+}
+"""Public name -> the module of :mod:`mmphase.velocity` that defines it."""
+
+
+def __getattr__(name: str) -> Any:
+    """Load a public name from its module on first use (:data:`_HOMES`)."""
+    home = _HOMES.get(name)
+    if home is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{home}"), name)
+    globals()[name] = value
+    return value
+
 
 __all__ = [
     "BAD_FRAME",

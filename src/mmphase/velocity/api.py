@@ -12,10 +12,9 @@ from mmphase.errors import ConfigError
 from mmphase.radar.config import RadarConfig
 from mmphase.velocity.base import Estimator
 from mmphase.velocity.doppler import DopplerEstimator
+from mmphase.velocity.names import METHODS
 from mmphase.velocity.phase import PhaseEstimator
 from mmphase.velocity.results import FrameEstimate
-
-METHODS = ("phase", "doppler", "doppler-interp")
 
 
 def make_estimator(config: RadarConfig, method: str = "phase", **options: Any) -> Estimator:

@@ -184,11 +184,6 @@ def fuse_velocities(
 
 
 # ====================================================================== vector motion
-MOTIONS = ("forward", "planar", "3d")
-"""Motion models: forward speed along boresight, ``(vx, vy)`` in the horizontal plane,
-``(vx, vy, vz)``."""
-
-
 def line_of_sight(az_deg: np.ndarray, el_deg: np.ndarray, dims: int = 2) -> np.ndarray:
     """Unit line of sight of each reflector in the radar frame (REP 103).
 

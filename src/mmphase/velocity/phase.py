@@ -15,7 +15,6 @@ from mmphase.velocity.base import Estimator
 from mmphase.velocity.covariance import motion_covariance
 from mmphase.velocity.measure import angle_sigma, elevation_offset_sigma, origin_step_correction
 from mmphase.velocity.motion import (
-    MOTIONS,
     angle_velocity_sigma,
     common_angle_covariance,
     common_elevation_covariance,
@@ -26,6 +25,7 @@ from mmphase.velocity.motion import (
     line_of_sight,
     planar_elevation_covariance,
 )
+from mmphase.velocity.names import MOTIONS, PLATFORMS
 from mmphase.velocity.reflectors import ReflectorTracker
 from mmphase.velocity.results import (
     BAD_FRAME,
@@ -36,10 +36,6 @@ from mmphase.velocity.results import (
     ReflectorEstimate,
 )
 from mmphase.velocity.split import DirectionSplitter, TwoDirections, separate_cell
-
-PLATFORMS = ("holonomic", "diff-drive")
-"""Platform models of a vector motion: any direction (yaw rate from elsewhere, e.g. an
-IMU), or wheeled without side slip (yaw rate from the radar's lateral velocity)."""
 
 
 @dataclass
