@@ -1038,17 +1038,17 @@ def test_generated_values_of_every_number_option(ws, capsys, data, value):
     command=st.sampled_from(["odometry", "truth"]),
 )
 def test_generated_mount_values(ws, capsys, parts, command):
-    """Any --mount text: accepted only as 2 or 3 finite numbers with |yaw| <= 180, and then
-    read by Mount.parse to the same numbers; else one line naming --mount."""
+    """Any --mount text: accepted only as 2 or 3 finite numbers with |yaw| <= 180 and
+    |FWD|, |LEFT| <= 100, and then read to a Mount of the same numbers; else one line naming
+    --mount."""
     import math
-
-    from mmphase.radar.mount import Mount
 
     text = ",".join(parts)
     try:
         numbers = [float(p) for p in parts]
         ok = len(numbers) in (2, 3) and all(math.isfinite(x) for x in numbers)
         ok = ok and (len(numbers) == 2 or abs(numbers[2]) <= 180)
+        ok = ok and abs(numbers[0]) <= 100 and abs(numbers[1]) <= 100
     except ValueError:
         ok = False
     capsys.readouterr()
@@ -1060,7 +1060,7 @@ def test_generated_mount_values(ws, capsys, parts, command):
         assert len(err) == 1 and "argument --mount: " in err[0], err
         return
     assert ok, text
-    m = Mount.parse(args.mount)
+    m = args.mount
     assert (m.forward_m, m.left_m) == (numbers[0], numbers[1])
     assert m.yaw_deg == (numbers[2] if len(numbers) == 3 else 0.0)
 

@@ -28,6 +28,7 @@ from mmphase.io.foxglove import (
     parse_view_address,
     range_doppler_image,
 )
+from mmphase.radar.mount import Mount
 
 N_FRAMES = 8
 SUBPROTOCOL = "foxglove.sdk.v1"
@@ -129,7 +130,7 @@ def test_view_twist_carries_the_estimates_full_covariance():
     est.velocity_y_mps, est.velocity_y_std_mps = 0.09, 4e-3
     est.yaw_rate_rps, est.yaw_rate_std_rps = 0.3, 4e-3 / 0.3
     cov = np.array([[4e-6, -4.8e-6], [-4.8e-6, 1.6e-5]])  # rho -0.6
-    est.twist_covariance = motion_covariance(cov, diff_drive_map((0.3, 0.0, 0.0))[1])
+    est.twist_covariance = motion_covariance(cov, diff_drive_map(Mount(0.3))[1])
     sent: list[bytes] = []
 
     class Capture:

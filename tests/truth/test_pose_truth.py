@@ -10,6 +10,7 @@ import pytest
 
 from mmphase.cli import main
 from mmphase.radar.config_writers import to_sdk_cfg
+from mmphase.radar.mount import Mount
 from mmphase.sim import PlatformPath, get_scenario
 from mmphase.sim.sensors import (
     MARKERS_BODY_M,
@@ -77,7 +78,7 @@ def test_vicon_markers_with_their_layout(files):
     if files["s"].name != "diff-drive-turn":
         return
     centroid = np.mean([LAYOUT[k] for k in LAYOUT], axis=0)
-    mount = (-centroid[0], -centroid[1], files["s"].motion.mount.yaw_deg)
+    mount = Mount(-centroid[0], -centroid[1], files["s"].motion.mount.yaw_deg)
     auto = poses_from_markers(traj, mount=mount)
     va = vector_truth(auto, files["s"].config, frames=files["n"], time_offset_s=files["offset"])
     assert np.nanmean(np.abs(va.velocity[:, :2] - files["vec"][:, :2])) < 6e-3

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from mmphase.radar.mount import Mount
 from mmphase.velocity.motion import (
     angle_velocity_sigma,
     common_angle_covariance,
@@ -129,7 +130,7 @@ def test_diff_drive_yaw_rate(yaw_deg):
     yaw = math.radians(yaw_deg)
     c, s = math.cos(yaw), math.sin(yaw)
     radar = np.array([[c, s], [-s, c]]) @ body  # platform -> radar frame
-    got_s, got_w, cov = diff_drive_motion(radar, np.eye(2) * 1e-6, (fwd, left, yaw))
+    got_s, got_w, cov = diff_drive_motion(radar, np.eye(2) * 1e-6, Mount(fwd, left, yaw_deg))
     assert got_s == pytest.approx(speed) and got_w == pytest.approx(omega)
     assert math.sqrt(cov[1, 1]) == pytest.approx(1e-3 / fwd, rel=1e-6)
 

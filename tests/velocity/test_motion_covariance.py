@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from mmphase.radar.mount import Mount
 from mmphase.velocity.columns import (
     PLANAR_CORRELATION_COLUMNS,
     VERTICAL_CORRELATION_COLUMNS,
@@ -58,20 +59,20 @@ def test_diff_drive_forward_mount_yaw_rate_is_vy_over_fwd():
     corr(vx, omega) = corr(vx, vy), var(omega) = var(vy) / FWD^2."""
     fwd = 0.3
     cov = np.array([[4e-6, -2.4e-6], [-2.4e-6, 9e-6]])  # rho(vx, vy) = -0.4
-    c4 = motion_covariance(cov, diff_drive_map((fwd, 0.0, 0.0))[1])
+    c4 = motion_covariance(cov, diff_drive_map(Mount(fwd))[1])
     cells = correlation_cells(c4)
     assert cells["velocity_y_yaw_rate_corr"] == pytest.approx(1.0, abs=1e-12)
     assert cells["velocity_x_yaw_rate_corr"] == pytest.approx(-0.4, abs=1e-12)
     assert cells["velocity_xy_corr"] == pytest.approx(-0.4, abs=1e-12)
     assert c4[3, 3] == pytest.approx(9e-6 / fwd**2, rel=1e-12)
     # the yaw-rate variance is the one diff_drive_motion reports
-    _, _, c2 = diff_drive_motion(np.array([0.3, 0.1]), cov, (fwd, 0.0, 0.0))
+    _, _, c2 = diff_drive_motion(np.array([0.3, 0.1]), cov, Mount(fwd))
     assert c4[3, 3] == pytest.approx(c2[1, 1], rel=1e-12)
     assert all(math.isnan(cells[k]) for k in ("velocity_xz_corr", "velocity_z_yaw_rate_corr"))
 
 
 @pytest.mark.parametrize(
-    "mount", [(0.3, 0.1, 0.0), (0.25, -0.05, math.radians(90)), (-0.2, 0.0, 0.3)]
+    "mount", [Mount(0.3, 0.1, 0.0), Mount(0.25, -0.05, 90.0), Mount(-0.2, 0.0, math.degrees(0.3))]
 )
 def test_diff_drive_cross_covariance_matches_the_constraint_numerically(mount):
     """Any mount: Cov(v, omega) = C J^T with J the finite-difference gradient of
@@ -122,7 +123,7 @@ def test_frame_row_carries_the_correlations_of_its_model():
     cov = np.array([[4e-6, 1.2e-6], [1.2e-6, 9e-6]])
     est = FrameEstimate(0, 0.0, 0.3, 2e-3, 4, "ok", motion="planar")
     est.velocity_y_mps, est.velocity_y_std_mps = 0.1, 3e-3
-    est.twist_covariance = motion_covariance(cov, diff_drive_map((0.3, 0.0, 0.0))[1])
+    est.twist_covariance = motion_covariance(cov, diff_drive_map(Mount(0.3))[1])
     row = est.row()
     assert tuple(row) == estimate_columns("planar")
     assert row["velocity_xy_corr"] == pytest.approx(0.2)

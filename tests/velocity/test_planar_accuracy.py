@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from memory_capture import MemoryCapture
+from mmphase.radar.mount import Mount
 from mmphase.sim import Synthesizer, get_scenario
 from mmphase.velocity import make_estimator
 
@@ -79,7 +80,7 @@ def test_planar_families_meet_targets(family):
             cal = 1 / g
         opts = {"motion": "planar"}
         if family == "diff-drive":
-            opts.update(platform="diff-drive", mount=(ap.MOUNT_FWD_M, 0.0, 0.0))
+            opts.update(platform="diff-drive", mount=Mount(ap.MOUNT_FWD_M))
         r = _run(v.scenario, seed=v.seed, calibration=cal, **opts)
         t = ap.TARGETS[family]
         got = {"vx": np.abs(r["ex"]).mean(), "vy": np.abs(r["ey"]).mean()}

@@ -6,6 +6,10 @@ import argparse
 import os
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from mmphase.radar.mount import Mount
 
 
 def add_config_argument(parser: argparse.ArgumentParser, required: bool = True) -> None:
@@ -300,29 +304,24 @@ def udp_url(text: str) -> str:
 udp_url.__name__ = "URL"
 
 
-def mount(text: str) -> str:
-    """A ``type=`` for ``FWD,LEFT[,YAW_DEG]``: two or three finite numbers (m, m, deg),
-    the yaw within +-180 deg (the text is kept; :meth:`mmphase.radar.mount.Mount.parse` reads it).
+def mount(text: str) -> Mount:
+    """A ``type=`` for ``FWD,LEFT[,YAW_DEG]``: :func:`mmphase.radar.mount.parse_mount` (two or
+    three finite numbers, m, m, deg, within its limits), its error worded for argparse.
 
     >>> mount("0.3,0,90")
-    '0.3,0,90'
+    Mount(forward_m=0.3, left_m=0.0, yaw_deg=90.0)
     >>> mount("0.3,nan")
     Traceback (most recent call last):
     ...
     argparse.ArgumentTypeError: must be FWD,LEFT[,YAW_DEG] (finite m, m, deg), got '0.3,nan'
     """
-    import math
+    from mmphase.errors import MmphaseError
+    from mmphase.radar.mount import parse_mount
 
-    what = f"must be FWD,LEFT[,YAW_DEG] (finite m, m, deg), got {text!r}"
     try:
-        parts = [float(x) for x in text.split(",")]
-    except ValueError:
-        raise argparse.ArgumentTypeError(what) from None
-    if len(parts) not in (2, 3) or not all(math.isfinite(x) for x in parts):
-        raise argparse.ArgumentTypeError(what)
-    if len(parts) == 3 and not -180 <= parts[2] <= 180:
-        raise argparse.ArgumentTypeError(f"YAW_DEG must be within -180..180, got {text!r}")
-    return text.strip()
+        return parse_mount(text)
+    except MmphaseError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("mount: ")) from None
 
 
 mount.__name__ = "mount"

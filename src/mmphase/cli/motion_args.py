@@ -9,33 +9,8 @@ import math
 from mmphase.cli.common import finite_float, input_path, mount
 from mmphase.velocity.names import MOTIONS, PLATFORMS
 
-MAX_MOUNT_M = 100.0
 MAX_ELEVATION_SPREAD_DEG = 85.0  # the estimator takes below 1.5 rad (86 deg)
 MAX_ACCEL_MPS2 = 100.0  # ten g: beyond any ground platform or hand-held rig
-
-
-def parse_mount(text: str) -> tuple[float, float, float]:
-    """``FWD,LEFT[,YAW_DEG]`` -> ``(fwd_m, left_m, yaw_deg)``.
-
-    Raises
-    ------
-    argparse.ArgumentTypeError
-        Not two or three finite numbers, a distance beyond 100 m, a yaw beyond +-180.
-
-    Examples
-    --------
-    >>> parse_mount("0.3,0")
-    (0.3, 0.0, 0.0)
-    >>> parse_mount("0.3,-0.1,90")
-    (0.3, -0.1, 90.0)
-    """
-    values = [float(p) for p in mount(str(text)).split(",")]  # the shared format check
-    if abs(values[0]) > MAX_MOUNT_M or abs(values[1]) > MAX_MOUNT_M:
-        raise argparse.ArgumentTypeError(
-            f"FWD and LEFT must be within +-{MAX_MOUNT_M:g} m, got {text!r}"
-        )
-    yaw = values[2] if len(values) == 3 else 0.0
-    return (values[0], values[1], yaw)
 
 
 def add_motion_arguments(parser: argparse.ArgumentParser, *, calibration: bool = True) -> None:
@@ -57,7 +32,7 @@ def add_motion_arguments(parser: argparse.ArgumentParser, *, calibration: bool =
     )
     g.add_argument(
         "--mount",
-        type=parse_mount,
+        type=mount,
         default=None,
         metavar="FWD,LEFT[,YAW_DEG]",
         help="the radar's position from the axle centre (m, forward, left) and boresight "

@@ -163,7 +163,6 @@ def run(args: argparse.Namespace) -> int:
     stamp_log = frame_time_log(args, args.estimate)
 
     from mmphase.odometry.integrate import (
-        Mount,
         gyro_heading,
         integrate,
         platform_trajectory,
@@ -172,7 +171,7 @@ def run(args: argparse.Namespace) -> int:
         write_tum,
     )
 
-    mount = Mount.parse(args.mount) if args.mount is not None else None
+    mount = args.mount
     velocities, warnings = read_frame_velocities(args.estimate)
     offset = 0.0
     frame_period = velocities.frame_period_s

@@ -231,15 +231,6 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _parse_mount(text: str | None) -> tuple[float, float, float] | None:
-    if text is None:
-        return None
-    from mmphase.radar.mount import Mount
-
-    m = Mount.parse(text)
-    return (m.forward_m, m.left_m, m.yaw_deg)
-
-
 def _run_planar(args: argparse.Namespace, config) -> int:
     """``--motion planar``: a pose trajectory to per-frame vx, vy, vz and yaw rate."""
     import math
@@ -257,7 +248,7 @@ def _run_planar(args: argparse.Namespace, config) -> int:
         write_vector_truth_csv,
     )
 
-    mount = _parse_mount(args.mount)  # ranges checked by the option's type, outputs by run()
+    mount = args.mount  # a Mount, checked by the option's type; outputs by run()
     fmt = detect_format(args.trajectory) if args.truth_format == "auto" else args.truth_format
     if fmt == "tum":
         if args.marker_layout is not None or args.mount is not None:

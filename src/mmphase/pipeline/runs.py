@@ -33,6 +33,7 @@ from typing import Any
 
 from mmphase import __version__
 from mmphase.errors import ConfigError, MmphaseError
+from mmphase.radar.mount import Mount
 
 DEFAULT_METHODS = ("phase", "doppler", "doppler-interp", "imu")
 
@@ -542,6 +543,7 @@ def with_motion_defaults(
     for spec in specs:
         phase = dict(spec.method_options.get("phase", {}))
         for key, value in motion.items():
+            value = value.as_tuple() if isinstance(value, Mount) else value
             if key not in spec.options and key not in phase:
                 phase[key] = list(value) if isinstance(value, tuple) else value
         settings = dict(spec.settings)

@@ -37,6 +37,7 @@ import numpy as np
 
 from mmphase.errors import DataError
 from mmphase.io.tum import quaternion_to_yaw, read_tum
+from mmphase.radar.mount import Mount
 from mmphase.truth.motion_capture import (
     DEFAULT_MAX_GAP_S,
     DEFAULT_POLYORDER,
@@ -176,7 +177,7 @@ def poses_from_markers(
     traj: Trajectory,
     *,
     layout: Mapping[str, tuple[float, float, float]] | None = None,
-    mount: tuple[float, float, float] | None = None,
+    mount: Mount | None = None,
     max_gap_s: float = DEFAULT_MAX_GAP_S,
 ) -> RadarPoses:
     """The radar's pose from three or more markers of a rigid body.
@@ -188,7 +189,7 @@ def poses_from_markers(
     layout : mapping, optional
         Marker name -> position in the radar frame (REP 103, m). The pose is then the
         least-squares rigid fit per sample (at least 3 markers seen).
-    mount : (forward_m, left_m, yaw_deg), optional
+    mount : Mount, optional
         Without a layout: the radar relative to the markers' body frame (z up, x along the
         initial direction of motion, origin at the markers' centroid). Default (0, 0, 0).
     max_gap_s : float
@@ -222,7 +223,7 @@ def poses_from_markers(
         c, s = math.cos(heading), math.sin(heading)
         to_body = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
         body_markers = (ref - centroid) @ to_body.T  # marker positions in the body frame
-        fwd, left, yaw_deg = mount if mount is not None else (0.0, 0.0, 0.0)
+        fwd, left, yaw_deg = (mount or Mount()).as_tuple()
         g = math.radians(yaw_deg)
         # marker positions in the radar frame: body -> radar (translate, then rotate by -g)
         cg, sg = math.cos(g), math.sin(g)

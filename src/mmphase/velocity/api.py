@@ -10,6 +10,7 @@ import numpy as np
 
 from mmphase.errors import ConfigError
 from mmphase.radar.config import RadarConfig
+from mmphase.radar.mount import Mount
 from mmphase.velocity.base import Estimator
 from mmphase.velocity.doppler import DopplerEstimator
 from mmphase.velocity.names import METHODS
@@ -42,6 +43,9 @@ def make_estimator(config: RadarConfig, method: str = "phase", **options: Any) -
     'phase'
     """
     if method == "phase":
+        mount = options.get("mount")
+        if mount is not None and not isinstance(mount, Mount):  # a manifest's [fwd, left, yaw]
+            options = {**options, "mount": Mount(*mount)}
         return PhaseEstimator(config, **options)
     if method in ("doppler", "doppler-interp"):
         return DopplerEstimator(config, interpolate=method == "doppler-interp", **options)

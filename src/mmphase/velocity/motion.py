@@ -9,6 +9,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mmphase.radar.mount import Mount
+
 
 def _median(x: np.ndarray) -> float:
     """``np.median`` of a small 1-D float array (the same value, without its overhead)."""
@@ -506,13 +508,13 @@ def fit_velocity_vector(
 
 
 def diff_drive_motion(
-    velocity: np.ndarray, covariance: np.ndarray, mount: tuple[float, float, float]
+    velocity: np.ndarray, covariance: np.ndarray, mount: Mount
 ) -> tuple[float, float, np.ndarray]:
     """Platform speed and yaw rate of a wheeled (no side slip) platform from the radar's
     planar velocity.
 
     The radar sits at ``(fwd, left)`` m from the axle centre, its boresight turned by
-    ``yaw`` rad (counter-clockwise) from the platform's forward axis. Its velocity in the
+    ``yaw`` (counter-clockwise) from the platform's forward axis. Its velocity in the
     platform frame is ``(V - omega left, omega fwd)`` (the axle centre moves along the
     forward axis only), and in the radar frame that rotated by ``-yaw``.
 
@@ -522,7 +524,7 @@ def diff_drive_motion(
         Radar velocity ``(vx, vy, ...)`` in the radar frame, m/s.
     covariance : ndarray, shape ``(2, 2)`` or more
         Its covariance (the ``(x, y)`` block is used).
-    mount : (fwd_m, left_m, yaw_rad)
+    mount : Mount
 
     Returns
     -------
@@ -535,7 +537,8 @@ def diff_drive_motion(
 
     Examples
     --------
-    >>> s, w, c = diff_drive_motion(np.array([0.3, 0.15]), np.eye(2) * 1e-6, (0.3, 0.0, 0.0))
+    >>> m = Mount(forward_m=0.3)
+    >>> s, w, c = diff_drive_motion(np.array([0.3, 0.15]), np.eye(2) * 1e-6, m)
     >>> round(s, 6), round(w, 6)
     (0.3, 0.5)
     """
@@ -545,12 +548,12 @@ def diff_drive_motion(
     return float(vw[0]), float(vw[1]), cov
 
 
-def diff_drive_map(mount: tuple[float, float, float]) -> np.ndarray:
+def diff_drive_map(mount: Mount) -> np.ndarray:
     """The linear map ``(vx, vy) -> (V, omega)`` of :func:`diff_drive_motion`.
 
     Parameters
     ----------
-    mount : (fwd_m, left_m, yaw_rad)
+    mount : Mount
 
     Returns
     -------
@@ -560,10 +563,10 @@ def diff_drive_map(mount: tuple[float, float, float]) -> np.ndarray:
 
     Examples
     --------
-    >>> diff_drive_map((0.25, 0.0, 0.0)).tolist()
+    >>> diff_drive_map(Mount(forward_m=0.25)).tolist()
     [[1.0, 0.0], [0.0, 4.0]]
     """
-    fwd, left, yaw = (float(x) for x in mount)
+    fwd, left, yaw = mount.forward_m, mount.left_m, mount.yaw_rad
     c, s = math.cos(yaw), math.sin(yaw)
     rot = np.array([[c, -s], [s, c]])  # radar frame -> platform frame
     # platform-frame radar velocity = m @ (V, omega)

@@ -10,6 +10,7 @@ import numpy as np
 
 from mmphase.errors import ConfigError
 from mmphase.radar.config import RadarConfig
+from mmphase.radar.mount import Mount
 from mmphase.velocity import dsp
 from mmphase.velocity.base import Estimator
 from mmphase.velocity.covariance import motion_covariance
@@ -110,7 +111,7 @@ class PhaseEstimator(Estimator):
     platform : {"holonomic", "diff-drive"}
         Platform model of a vector motion: ``diff-drive`` (no side slip) also gives the
         yaw rate and the axle centre's speed from ``mount``.
-    mount : (fwd_m, left_m, yaw_deg)
+    mount : Mount
         The radar's position (m, from the axle centre, x forward, y left) and boresight
         (degrees counter-clockwise from the platform's forward axis).
     channel_calibration : ndarray of complex, shape ``(n_tx * n_rx,)``, optional
@@ -183,7 +184,7 @@ class PhaseEstimator(Estimator):
         incoherence: bool = False,
         motion: str = "forward",
         platform: str = "holonomic",
-        mount: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        mount: Mount | None = None,
         channel_calibration: np.ndarray | None = None,
         angle_floor: float = 0.0015,
         angle_bias_sigma: float = 0.0,
@@ -202,17 +203,18 @@ class PhaseEstimator(Estimator):
         self.motion = motion
         self.platform = platform
         self.dims = {"forward": 1, "planar": 2, "3d": 3}[motion]
-        mount = tuple(float(x) for x in mount)
-        if len(mount) != 3 or not all(math.isfinite(x) for x in mount):
-            raise ConfigError(f"mount must be three finite numbers (fwd, left, yaw), got {mount}")
-        self.mount = (mount[0], mount[1], math.radians(mount[2]))
+        mount = Mount() if mount is None else mount
+        if not isinstance(mount, Mount):
+            raise ConfigError(f"mount must be a Mount, got {mount!r}")
+        self.mount = mount
         if platform == "diff-drive":
             if motion == "forward":
                 raise ConfigError("platform diff-drive needs a vector motion model (planar or 3d)")
-            if abs(mount[0]) < 0.01:
+            if abs(mount.forward_m) < 0.01:
                 raise ConfigError(
                     "platform diff-drive: the yaw rate is observed through the radar's "
-                    f"distance ahead of the axle; mount fwd {mount[0]} m is too small (>= 0.01)"
+                    f"distance ahead of the axle; mount fwd {mount.forward_m} m is too small "
+                    "(>= 0.01)"
                 )
         if motion != "forward" and not angle:
             raise ConfigError(f"motion {motion} needs the angle of arrival (no --no-angle)")
