@@ -205,11 +205,11 @@ def run_scene(scene: Scene, methods=METHODS, **options) -> dict[str, dict[str, f
     synth = Synthesizer(sc, seed=scene.seed)
     frames = sc.frames
     truth = synth.frame_velocity(np.arange(frames))
-    ests = {m: make_estimator(sc.config, m, **options) for m in methods}
+    ests = {m: make_estimator(sc.config, m, options) for m in methods}
     if "doppler-interp" in methods:
         # the interpolated baseline with the phase method's angle correction, for honesty
         ests["doppler-interp+angle"] = make_estimator(
-            sc.config, "doppler-interp", doppler_angle=True, **options
+            sc.config, "doppler-interp", {"doppler_angle": True, **options}
         )
     methods = tuple(ests)
     errs = {m: [] for m in methods}
@@ -244,7 +244,7 @@ def run_real_static(method: str = "phase", **options) -> np.ndarray | None:
         return None
     cfg = load_config(REAL_STATIC / "adc_data.cfg")
     with open_capture(REAL_STATIC / "adc_data.bin", cfg) as cap:
-        return np.array([e.velocity_mps for e in estimate_capture(cap, cfg, method, **options)])
+        return np.array([e.velocity_mps for e in estimate_capture(cap, cfg, method, options)])
 
 
 def builtin_table() -> int:

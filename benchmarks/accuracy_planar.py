@@ -488,7 +488,7 @@ def builtin_table() -> str:
         truth = sc.motion.mean_radar_velocity(t0, cfg.active_frame_time_s)
         yaw = sc.motion.mean_radar_yaw_rate(t0, cfg.active_frame_time_s)
         opts = {"motion": "planar", **opts}
-        est = make_estimator(cfg, "phase", **opts)
+        est = make_estimator(cfg, "phase", opts)
         rows = [est.process(synth.frame(f), f) for f in range(sc.frames)]
         ex = np.array([r.velocity_mps for r in rows]) - truth[:, 0]
         ey = np.array([r.velocity_y_mps for r in rows]) - truth[:, 1]
@@ -529,7 +529,7 @@ def straight_table() -> str:
             frames = [synth.frame(f) for f in range(n)]
             mae = {}
             for motion in ("forward", "planar"):
-                est = make_estimator(v.scenario.config, "phase", motion=motion)
+                est = make_estimator(v.scenario.config, "phase", {"motion": motion})
                 rows = [est.process(frames[f], f) for f in range(n)]
                 vy = np.array([r.velocity_y_mps for r in rows])
                 mae[motion] = (

@@ -222,7 +222,7 @@ def chains(cfg, cap) -> list[tuple[str, Chain]]:
 
     def estimator(method: str, **options) -> Chain:
         def make():
-            est = make_estimator(cfg, method, **options)
+            est = make_estimator(cfg, method, options)
             return lambda i: est.process_raw(cap.raw_frame(i), i)
 
         return make
@@ -231,7 +231,7 @@ def chains(cfg, cap) -> list[tuple[str, Chain]]:
     # the vector motion models of the phase method (docs/ego-motion.md)
     for motion in ("planar", "3d"):
         try:  # 3d needs the elevated TX (TX1)
-            make_estimator(cfg, "phase", motion=motion)
+            make_estimator(cfg, "phase", {"motion": motion})
         except ConfigError:
             continue
         out.append((f"mmphase phase --motion {motion}", estimator("phase", motion=motion)))

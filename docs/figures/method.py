@@ -39,7 +39,7 @@ def main(argv=None) -> int:
     synth = Synthesizer(sc, seed=0)
     n = sc.frames
     truth = synth.frame_velocity(np.arange(n))
-    ests = {m: make_estimator(cfg, m, keep_phase=(m == "phase")) for m in METHODS}
+    ests = {m: make_estimator(cfg, m, {"keep_phase": m == "phase"}) for m in METHODS}
     vel = {m: np.full(n, np.nan) for m in METHODS}
     phases = refl = None
     for f in range(n):

@@ -136,10 +136,10 @@ def test_cli_module_is_light_at_import():
 
 def test_cli_defaults_are_the_library_defaults():
     import argparse
-    import inspect
+    import dataclasses
 
     from mmphase.cli.estimate import add_method_arguments, method_options
-    from mmphase.velocity import Estimator, PhaseEstimator
+    from mmphase.velocity.options import FrontEndOptions, PhaseOptions
 
     parser = argparse.ArgumentParser()
     parser.add_argument("--method", default="phase")
@@ -152,8 +152,8 @@ def test_cli_defaults_are_the_library_defaults():
         "elevation": True,
     }
     lib = {
-        **{k: p.default for k, p in inspect.signature(Estimator).parameters.items()},
-        **{k: p.default for k, p in inspect.signature(PhaseEstimator).parameters.items()},
+        **dataclasses.asdict(FrontEndOptions()),
+        **{k: v for k, v in dataclasses.asdict(PhaseOptions()).items() if not isinstance(v, dict)},
     }
     helps = {a.dest: a.help for a in parser._actions}
     for dest, key in (

@@ -181,7 +181,7 @@ def test_3d_estimate_of_a_climb_against_truth_and_sigma():
     t0 = np.arange(n) * c.frame_period_s
     truth = s.motion.mean_radar_velocity(t0, c.active_frame_time_s)
     assert truth[:, 2].max() > 0.14  # it climbs during these frames
-    est = make_estimator(c, "phase", motion="3d")
+    est = make_estimator(c, "phase", {"motion": "3d"})
     rows = [est.process(synth.frame(f), f) for f in range(n)]
     v = np.array([[r.velocity_mps, r.velocity_y_mps, r.velocity_z_mps] for r in rows])
     sig = np.array([[r.velocity_std_mps, r.velocity_y_std_mps, r.velocity_z_std_mps]
@@ -193,7 +193,7 @@ def test_3d_estimate_of_a_climb_against_truth_and_sigma():
     assert np.all(np.abs(err) <= 3 * sig)
     assert np.all(sig[:, 2] < 3e-3)  # and the sigma is not inflated to cover anything
     # the planar model, blind to vz, is not as good on vx: the climb leaks into it
-    planar = make_estimator(c, "phase", motion="planar")
+    planar = make_estimator(c, "phase", {"motion": "planar"})
     rows_p = [planar.process(synth.frame(f), f) for f in range(n)]
     ex_p = np.array([r.velocity_mps for r in rows_p]) - truth[:, 0]
     assert np.abs(ex_p).mean() > 2 * np.abs(err[:, 0]).mean()

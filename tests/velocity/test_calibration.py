@@ -92,7 +92,7 @@ def test_calibrate_on_a_simulated_straight_run_fixes_vy():
     assert np.degrees(np.abs(rel[tx != 1])).max() < 1.0
     vy = {}
     for name, cal in (("raw", None), ("calibrated", 1 / g)):
-        est = make_estimator(sc.config, "phase", motion="planar", channel_calibration=cal)
+        est = make_estimator(sc.config, "phase", {"motion": "planar", "channel_calibration": cal})
         vy[name] = np.mean(
             [abs(est.process(f, i).velocity_y_mps) for i, f in enumerate(cap.frames)]
         )
@@ -158,4 +158,4 @@ def test_estimator_checks_the_common_angle_errors():
     for key in ("angle_bias_sigma", "elevation_bias_sigma"):
         for bad in (-0.1, float("nan"), float("inf")):
             with pytest.raises(ConfigError, match=key):
-                make_estimator(cfg, "phase", motion="planar", **{key: bad})
+                make_estimator(cfg, "phase", {"motion": "planar", **{key: bad}})

@@ -69,7 +69,9 @@ def test_reflectors_leaving_the_field_of_view_give_no_confident_wrong_velocity(w
     synth = Synthesizer(sc, seed=2)
     t0 = np.arange(sc.frames) * cfg.frame_period_s
     truth = sc.motion.mean_radar_velocity(t0, cfg.active_frame_time_s)
-    est = make_estimator(cfg, "phase", motion="planar", platform="diff-drive", mount=Mount(*MOUNT))
+    est = make_estimator(
+        cfg, "phase", {"motion": "planar", "platform": "diff-drive", "mount": Mount(*MOUNT)}
+    )
     out = [est.process(synth.frame(f), f) for f in range(sc.frames)]
     vx = np.array([r.velocity_mps for r in out])
     vy = np.array([r.velocity_y_mps for r in out])
@@ -163,4 +165,6 @@ def test_field_of_view_options_are_checked(option):
     from mmphase.errors import ConfigError
 
     with pytest.raises(ConfigError):
-        make_estimator(acc.WAVEFORMS["2tx10-256s-200l-200ms"], "phase", motion="planar", **option)
+        make_estimator(
+            acc.WAVEFORMS["2tx10-256s-200l-200ms"], "phase", {"motion": "planar", **option}
+        )

@@ -267,6 +267,6 @@ def test_estimator_checks_the_unseen_elevation_spread():
     cfg = example_config()
     for bad in (-0.1, float("nan"), float("inf"), 2.0):
         with pytest.raises(ConfigError, match="unseen_elevation_sigma"):
-            make_estimator(cfg, "phase", motion="planar", unseen_elevation_sigma=bad)
-    est = make_estimator(cfg, "phase", motion="planar", unseen_elevation_sigma=0.0)
+            make_estimator(cfg, "phase", {"motion": "planar", "unseen_elevation_sigma": bad})
+    est = make_estimator(cfg, "phase", {"motion": "planar", "unseen_elevation_sigma": 0.0})
     assert est.unseen_elevation_sigma == 0.0

@@ -28,7 +28,7 @@ def _run(scenario, seed=0, frames=None, calibration=None, **options):
     t0 = np.arange(n) * cfg.frame_period_s
     truth = scenario.motion.mean_radar_velocity(t0, cfg.active_frame_time_s)
     yaw = scenario.motion.mean_radar_yaw_rate(t0, cfg.active_frame_time_s)
-    est = make_estimator(cfg, "phase", channel_calibration=calibration, **options)
+    est = make_estimator(cfg, "phase", {"channel_calibration": calibration, **options})
     out = [est.process(synth.frame(f), f) for f in range(n)]
     get = lambda name: np.array([getattr(r, name) for r in out])  # noqa: E731
     return {

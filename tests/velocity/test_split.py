@@ -59,7 +59,7 @@ def _run(sc, **options):
     cfg = sc.config
     t0 = np.arange(sc.frames) * cfg.frame_period_s
     truth = sc.motion.mean_radar_velocity(t0, cfg.active_frame_time_s)
-    est = make_estimator(cfg, "phase", motion="planar", **options)
+    est = make_estimator(cfg, "phase", {"motion": "planar", **options})
     rows = [est.process(synth.frame(f), f) for f in range(sc.frames)]
     return rows, truth
 

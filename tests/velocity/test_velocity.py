@@ -148,7 +148,7 @@ def test_leakage_inside_min_range_is_blanked(cfg2):
     # a very strong zero-velocity return at 0.3 m and one weak static reflector
     v = 0.2
     scene = [(0.3, 0, 30.0, 0.0), (3.0, 0, 1.0)]
-    fe = make_estimator(cfg2, "phase", min_range_m=0.6).process(synth(cfg2, scene, v), 0)
+    fe = make_estimator(cfg2, "phase", {"min_range_m": 0.6}).process(synth(cfg2, scene, v), 0)
     assert fe.velocity_mps == pytest.approx(v, abs=2e-4)
     assert all(r.range_m > 0.6 for r in fe.reflectors)
 
@@ -232,7 +232,7 @@ def test_doppler_boresight_conversion_and_optional_angle(cfg2):
     v = 0.6
     scene = [(3.0, 30, 1.0)]
     plain = make_estimator(cfg2, "doppler-interp").process(synth(cfg2, scene, v), 0)
-    angled = make_estimator(cfg2, "doppler-interp", doppler_angle=True).process(
+    angled = make_estimator(cfg2, "doppler-interp", {"doppler_angle": True}).process(
         synth(cfg2, scene, v), 0
     )
     assert plain.velocity_mps == pytest.approx(v * math.cos(math.radians(30)), abs=0.02)
@@ -331,14 +331,14 @@ def test_trusted_tracks_are_kept_when_movers_crowd_the_strongest_peaks(cfg3):
     v = 0.3
     statics = [(2.0, 20, 1.0), (4.5, -25, 0.9)]
     movers = [(3.0, 3, 8.0, -(v + 1.0)), (5.6, -3, 8.0, -(v + 1.1))]  # two walkers
-    est = make_estimator(cfg3, "phase", peaks=2)
+    est = make_estimator(cfg3, "phase", {"peaks": 2})
     for f in range(3):  # the static scene alone: tracks are established
         fe = est.process(synth(cfg3, statics, v, frame=f, noise=0.02, seed=f), f)
         assert fe.velocity_mps == pytest.approx(v, abs=5e-4)
     fe = est.process(synth(cfg3, statics + movers, v, frame=3, noise=0.02, seed=3), 3)
     assert len(fe.reflectors) == 4  # 2 strongest (the walkers) + 2 kept tracks
     assert fe.velocity_mps == pytest.approx(v, abs=5e-4)
-    plain = make_estimator(cfg3, "phase", peaks=2, keep_tracks=False)
+    plain = make_estimator(cfg3, "phase", {"peaks": 2, "keep_tracks": False})
     for f in range(3):
         plain.process(synth(cfg3, statics, v, frame=f, noise=0.02, seed=f), f)
     bad = plain.process(synth(cfg3, statics + movers, v, frame=3, noise=0.02, seed=3), 3)
@@ -348,16 +348,16 @@ def test_trusted_tracks_are_kept_when_movers_crowd_the_strongest_peaks(cfg3):
 def test_cfar_detector_and_boresight_option(cfg3):
     v = 0.25
     cube = synth(cfg3, SCENE, v, noise=0.02)
-    fe = make_estimator(cfg3, "phase", detector="cfar").process(cube, 0)
+    fe = make_estimator(cfg3, "phase", {"detector": "cfar"}).process(cube, 0)
     assert fe.velocity_mps == pytest.approx(v, abs=3e-4)
     assert fe.n_reflectors >= 3
     # on boresight conversion, the oblique reflectors under-read by cos(theta): the
     # consensus is then the one reflector on boresight (6 m, 0 deg) or a mix, never v
-    fb = make_estimator(cfg3, "phase", angle=False).process(cube, 0)
+    fb = make_estimator(cfg3, "phase", {"angle": False}).process(cube, 0)
     assert all(r.cos_boresight == 1.0 for r in fb.reflectors)
     assert fb.velocity_mps <= v + 1e-4
     with pytest.raises(ConfigError, match="detector"):
-        make_estimator(cfg3, "phase", detector="music")
+        make_estimator(cfg3, "phase", {"detector": "music"})
 
 
 def test_fuse_two_agreeing_reflectors_beat_one_trusted_with_bonus():

@@ -85,6 +85,7 @@ def run(args: argparse.Namespace) -> int:
     from mmphase.radar.capture import open_capture
     from mmphase.radar.config import load_config
     from mmphase.velocity.calibration import calibrate_capture
+    from mmphase.velocity.options import phase_options
 
     paths, config_path = resolve_recording(args)
     check_outputs(
@@ -94,7 +95,9 @@ def run(args: argparse.Namespace) -> int:
     )
     config = load_config(config_path, layout=args.layout)
     truth = read_truth_velocity(args.truth) if args.truth is not None else None
-    options = {} if args.min_range is None else {"min_range_m": args.min_range}
+    options = phase_options({"split_directions": False})
+    if args.min_range is not None:
+        options = phase_options({"split_directions": False, "min_range_m": args.min_range})
     with open_capture(paths if len(paths) > 1 else paths[0], config) as capture:
         if args.start >= len(capture):
             raise CaptureError(f"--start {args.start}: the recording has {len(capture)} frames")
@@ -105,9 +108,8 @@ def run(args: argparse.Namespace) -> int:
             truth=truth,
             straight=args.straight,
             passes=args.passes,
-            start=args.start,
-            stop=stop,
-            **options,
+            frames=(args.start, stop),
+            options=options,
         )
     info["recording"] = str(paths[0])
     save_calibration(args.out, g, config, extra=info)

@@ -419,10 +419,10 @@ def run(args: argparse.Namespace) -> int:
                 capture,
                 config,
                 args.method,
+                options,
                 progress=not args.quiet,
                 start=args.start,
                 stop=stop,
-                **options,
             )
         out_writer = refl_writer = None
         to_stdout = args.out is None or str(args.out) == "-"

@@ -250,7 +250,7 @@ def run(args: argparse.Namespace) -> int:
         view_address = parse_view_address(args.foxglove)
     options = method_options(args)
     options.update(motion_options(args))
-    estimator = make_estimator(config, method=args.method, **options)
+    estimator = make_estimator(config, args.method, options)
     # a radar configured for N frames sends N frames: stop there unless told otherwise
     max_frames = args.frames if args.frames is not None else (config.num_frames or None)
     warm_up(estimator)

@@ -406,7 +406,7 @@ def run_turn(
     frames = TURN_QUICK_FRAMES if quick else scen.frames
     sim = simulate(scen, out_dir / "recording", frames=frames, seed=seed, progress=progress)
     config = sim.config
-    est = make_estimator(config, "phase", **TURN_ESTIMATOR_OPTIONS)
+    est = make_estimator(config, "phase", TURN_ESTIMATOR_OPTIONS)
     with open_capture(sim.paths["adc"], config) as capture:
         rows = [est.process_raw(capture.raw_frame(i), i) for i in range(len(capture))]
     est_path = out_dir / "phase.csv"

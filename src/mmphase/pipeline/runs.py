@@ -482,7 +482,7 @@ def frame_estimator(config: Any, method: str, options: Mapping[str, Any]) -> Any
     from mmphase.velocity import make_estimator
 
     try:
-        return make_estimator(config, method, **options)
+        return make_estimator(config, method, options)
     except TypeError as exc:
         raise ConfigError(f"method {method}: {exc}") from None
 

@@ -3,31 +3,38 @@
 from __future__ import annotations
 
 import sys
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Mapping
 from typing import Any
 
 import numpy as np
 
 from mmphase.errors import ConfigError
 from mmphase.radar.config import RadarConfig
-from mmphase.radar.mount import Mount
 from mmphase.velocity.base import Estimator
 from mmphase.velocity.doppler import DopplerEstimator
 from mmphase.velocity.names import METHODS
+from mmphase.velocity.options import DopplerOptions, PhaseOptions, estimator_options
 from mmphase.velocity.phase import PhaseEstimator
 from mmphase.velocity.results import FrameEstimate
 
+Options = PhaseOptions | DopplerOptions | Mapping[str, Any] | None
+"""What :func:`make_estimator` takes: the method's options, or a flat keyword mapping of them
+(:func:`mmphase.velocity.options.estimator_options`), or None for the defaults."""
 
-def make_estimator(config: RadarConfig, method: str = "phase", **options: Any) -> Estimator:
-    """A per-frame estimator carrying state across frames.
+
+def make_estimator(
+    config: RadarConfig, method: str = "phase", options: Options = None
+) -> Estimator:
+    """A per-frame estimator carrying state across frames: the one way to make one.
 
     Parameters
     ----------
     config : RadarConfig
     method : {"phase", "doppler", "doppler-interp"}
-    **options
-        Options of :class:`PhaseEstimator` / :class:`DopplerEstimator` (those that do not
-        apply to the chosen method are ignored by the Doppler baselines).
+    options : PhaseOptions, DopplerOptions or mapping, optional
+        The method's options; a mapping is read by
+        :func:`mmphase.velocity.options.estimator_options` (the Doppler baselines ignore
+        the phase method's keys).
 
     Returns
     -------
@@ -35,33 +42,41 @@ def make_estimator(config: RadarConfig, method: str = "phase", **options: Any) -
         ``.process(cube, frame_index)`` and ``.process_raw(values, frame_index)`` return a
         :class:`FrameEstimate`.
 
+    Raises
+    ------
+    ConfigError
+        An unknown method or option, a value out of range, options of another method.
+
     Examples
     --------
     >>> from mmphase.radar.config import example_config
-    >>> est = make_estimator(example_config(loops_per_frame=64), "phase", peaks=3)
+    >>> est = make_estimator(example_config(loops_per_frame=64), "phase", {"peaks": 3})
     >>> est.method
     'phase'
     """
+    if method not in METHODS:
+        raise ConfigError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+    if options is None or isinstance(options, Mapping):
+        options = estimator_options(method, options)
     if method == "phase":
-        mount = options.get("mount")
-        if mount is not None and not isinstance(mount, Mount):  # a manifest's [fwd, left, yaw]
-            options = {**options, "mount": Mount(*mount)}
-        return PhaseEstimator(config, **options)
-    if method in ("doppler", "doppler-interp"):
-        return DopplerEstimator(config, interpolate=method == "doppler-interp", **options)
-    raise ConfigError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+        if not isinstance(options, PhaseOptions):
+            raise ConfigError(f"method phase needs PhaseOptions, got {type(options).__name__}")
+        return PhaseEstimator(config, options)
+    if isinstance(options, PhaseOptions):  # the Doppler baselines share the front end only
+        options = DopplerOptions(front=options.front)
+    return DopplerEstimator(config, options, interpolate=method == "doppler-interp")
 
 
 def estimate_frames(
     frames: Iterable[np.ndarray],
     config: RadarConfig,
     method: str = "phase",
+    options: Options = None,
     *,
     start: int = 0,
-    **options: Any,
 ) -> Iterator[FrameEstimate]:
     """Estimate a sequence of complex cubes (frame indices from ``start``)."""
-    est = make_estimator(config, method, **options)
+    est = make_estimator(config, method, options)
     for i, cube in enumerate(frames, start):
         yield est.process(cube, i)
 
@@ -70,12 +85,12 @@ def estimate_capture(
     capture: Any,
     config: RadarConfig | None = None,
     method: str = "phase",
+    options: Options = None,
     *,
     progress: bool = False,
     start: int = 0,
     stop: int | None = None,
     estimator: Estimator | None = None,
-    **options: Any,
 ) -> Iterator[FrameEstimate]:
     """Estimate every frame of a capture, streaming (memory independent of its length).
 
@@ -88,21 +103,21 @@ def estimate_capture(
         Default ``capture.config``.
     method : str
         ``phase``, ``doppler`` or ``doppler-interp``.
+    options : PhaseOptions, DopplerOptions or mapping, optional
+        Of :func:`make_estimator`.
     progress : bool
         Progress bar on stderr (quiet when not a terminal).
     start, stop : int
         Frame range.
     estimator : Estimator, optional
         Use this estimator instead of making one.
-    **options
-        Options of :func:`make_estimator`.
 
     Yields
     ------
     FrameEstimate
     """
     config = config if config is not None else capture.config
-    est = estimator if estimator is not None else make_estimator(config, method, **options)
+    est = estimator if estimator is not None else make_estimator(config, method, options)
     n = len(capture)
     stop = n if stop is None else min(stop, n)
     indices = range(max(start, 0), stop)

@@ -10,6 +10,7 @@ from mmphase.errors import CaptureError, ConfigError
 from mmphase.radar.config import RadarConfig
 from mmphase.velocity import dsp
 from mmphase.velocity.detect import FrontEnd
+from mmphase.velocity.options import FrontEndOptions
 from mmphase.velocity.results import FrameEstimate
 
 
@@ -19,33 +20,15 @@ class Estimator:
     Parameters
     ----------
     config : RadarConfig
-    min_range_m : float
-        Near range blanked (leakage, the platform itself), m.
-    max_range_m : float, optional
-        Far limit, m (default: 95 % of the IF bandwidth's range).
-    window : str
-        Range window.
-    profile_loops : int
-        Loops used for the range profile.
-    min_snr_db : float
-        Peaks below this SNR over the profile's noise floor are ignored, dB.
-    workers : int, optional
-        FFT threads.
+    front : FrontEndOptions, optional
+        Range gate, window, profile loops, SNR threshold, FFT threads.
     """
 
     method = "base"
 
-    def __init__(
-        self,
-        config: RadarConfig,
-        *,
-        min_range_m: float = 0.5,
-        max_range_m: float | None = None,
-        window: str = "hann",
-        profile_loops: int = 32,
-        min_snr_db: float = 2.5,
-        workers: int | None = None,
-    ) -> None:
+    def __init__(self, config: RadarConfig, front: FrontEndOptions | None = None) -> None:
+        front = FrontEndOptions() if front is None else front
+        min_range_m, max_range_m = front.min_range_m, front.max_range_m
         if not config.is_complex:
             raise ConfigError(
                 f"{config.source}: real-only ADC output: the phase and Doppler methods need "
@@ -58,7 +41,10 @@ class Estimator:
             )
         self.config = config
         self.front = FrontEnd(
-            config, window_kind=window, profile_loops=profile_loops, workers=workers
+            config,
+            window_kind=front.window,
+            profile_loops=front.profile_loops,
+            workers=front.workers,
         )
         self.bin_m = config.range_resolution_m
         self.min_bin = max(1, math.ceil(min_range_m / self.bin_m))
@@ -69,7 +55,7 @@ class Estimator:
                 f"range gate {min_range_m} m .. {top:.2f} m holds no range bin "
                 f"(bin {self.bin_m:.4f} m)"
             )
-        self.min_snr_db = float(min_snr_db)
+        self.min_snr_db = front.min_snr_db
         # the detection map is computed over the range gate and one bin either side
         self.front.detection_bins = (self.min_bin - 1, min(self.max_bin + 2, config.n_range_bins))
         self.lam = config.wavelength_m

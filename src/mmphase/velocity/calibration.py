@@ -24,6 +24,7 @@ The file that holds the factors is read and written by :mod:`mmphase.io.calibrat
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -32,6 +33,8 @@ import numpy as np
 
 from mmphase.errors import ConfigError, DataError
 from mmphase.radar.config import RadarConfig
+from mmphase.velocity.options import PhaseOptions, VectorOptions
+from mmphase.velocity.results import FrameEstimate
 
 __all__ = [
     "CalibrationObservations",
@@ -193,32 +196,36 @@ def calibrate_capture(
     truth: dict[int, np.ndarray] | None = None,
     straight: bool = False,
     passes: int = 3,
-    start: int = 0,
-    stop: int | None = None,
+    frames: tuple[int, int | None] = (0, None),
     initial: np.ndarray | None = None,
-    **options: Any,
+    options: PhaseOptions | None = None,
 ) -> tuple[np.ndarray, dict[str, Any]]:
     """Per-channel factors of a board from the static reflectors of a recording.
 
     Parameters
     ----------
     capture : Capture
-        From :func:`mmphase.radar.capture.open_capture`.
+        From :func:`mmphase.radar.capture.open_capture` (``len()`` and ``frame(i)`` or
+        ``raw_frame(i)``).
     config : RadarConfig
     truth : dict of int to ndarray, optional
-        Radar velocity ``(vx, vy)`` per frame (REP 103) from a truth file.
+        Radar velocity ``(vx, vy)`` per frame (REP 103), e.g. from
+        :func:`mmphase.io.calibration.read_truth_velocity`.
     straight : bool
         Without ``truth``: the recording drives straight along boresight (``vy = 0``,
         ``vx`` estimated). One of the two is needed.
     passes : int
         Estimate-and-fit passes (each re-runs the planar estimator with the latest
         calibration).
-    start, stop : int
-        Frame range.
+    frames : (int, int or None)
+        Frame range ``start, stop`` (None: to the end).
     initial : ndarray of complex, shape ``(channel,)``, optional
         Starting factors (default: the config's compensation inverted, else ones).
-    **options
-        Options of :class:`mmphase.velocity.PhaseEstimator`.
+    options : PhaseOptions, optional
+        Of the estimator; its ``motion`` and ``channel_calibration`` are set by each pass.
+        Default: the defaults without splitting merged cells (a resolved direction's array
+        vector is fitted to a steering vector of the current calibration, which would pull
+        the fit to itself).
 
     Returns
     -------
@@ -226,7 +233,7 @@ def calibrate_capture(
         ``measured = true * factor``.
     info : dict
         ``observations``, ``frames_used``, ``motion`` (``truth`` or ``straight``),
-        ``passes``.
+        ``passes``, ``angle_sigma_deg``, ``elevation_sigma_deg``.
 
     Raises
     ------
@@ -235,7 +242,7 @@ def calibrate_capture(
     DataError
         Too few usable static-reflector observations.
     """
-    from mmphase.velocity import make_estimator
+    from mmphase.velocity.phase import PhaseEstimator
 
     n_chan = config.n_tx * config.n_rx
     if initial is None:
@@ -243,64 +250,30 @@ def calibrate_capture(
         initial = np.ones(n_chan, complex) if comp is None else 1.0 / comp
     g = np.asarray(initial, dtype=np.complex128)
     positions = config.virtual_positions.reshape(-1, 2)
+    start, stop = frames
     stop = len(capture) if stop is None else min(stop, len(capture))
     if truth is None and not straight:
         raise ConfigError(
             "calibration needs the motion: a truth file or the straight-run assumption"
         )
-    mode = "truth" if truth is not None else "straight"
-    raw = hasattr(capture, "raw_frame")
-    n_obs = n_frames = 0
+    if options is None:
+        options = PhaseOptions(vector=VectorOptions(split_directions=False))
+    obs = CalibrationObservations.empty()
+    n_frames = 0
     for _ in range(max(int(passes), 1)):
-        # no split of merged cells: a resolved direction's array vector is fitted to a
-        # steering vector of the current calibration, which would pull the fit to itself
-        est = make_estimator(
-            config,
-            "phase",
-            motion="planar",
-            channel_calibration=1.0 / g,
-            **{"split_directions": False, **options},
+        est = PhaseEstimator(
+            config, dataclasses.replace(options, motion="planar", channel_calibration=1.0 / g)
         )
         obs = CalibrationObservations.empty()
         n_frames = 0
         for i in range(max(start, 0), stop):
             fe = (
                 est.process_raw(capture.raw_frame(i), i)
-                if raw
+                if hasattr(capture, "raw_frame")
                 else est.process(capture.frame(i), i)
             )
-            # the direction of motion from the truth (or boresight), the speed from the fit:
-            # a 1 % error of the speed turns a reflector 30 deg off the motion by 1 deg, and
-            # the fitted speed does not depend on the array's boresight offset
-            v = None
-            if fe.status == "ok" and fe.n_reflectors >= 2:
-                speed_est = math.hypot(fe.velocity_mps, fe.velocity_y_mps)
-                if truth is None:
-                    v = np.array([speed_est, 0.0])
-                elif truth.get(i) is not None and np.hypot(*truth[i]) > 0:
-                    v = speed_est * truth[i] / np.hypot(*truth[i])
             vectors = est.last_channel_vectors
-            if v is None or vectors is None or not np.all(np.isfinite(v)):
-                continue
-            speed = math.hypot(v[0], v[1])
-            if speed < 0.02:
-                continue  # too slow: the radial velocity hardly fixes the angle
-            used = [j for j, r in enumerate(fe.reflectors) if r.used]
-            if len(used) < 2:
-                continue
-            vr = np.array([fe.reflectors[j].radial_velocity_mps for j in used])
-            s_vr = np.array([fe.reflectors[j].radial_velocity_std_mps for j in used])
-            az = np.array([fe.reflectors[j].angle_deg for j in used])
-            el = np.array([fe.reflectors[j].elevation_deg for j in used])
-            az_m = motion_azimuth(vr, v, az, el)
-            n_frames += 1
-            beta = math.atan2(-v[1], v[0])
-            for j, a_true, e, sv in zip(used, az_m, el, s_vr, strict=True):
-                if not math.isfinite(a_true):
-                    continue
-                sin_d = abs(math.sin(math.radians(a_true) - beta))
-                s_az = sv / (speed * max(sin_d, 1e-3))
-                obs.add(vectors[:, j], a_true, e, 1.0 / (s_az**2 + 1e-6))
+            n_frames += vectors is not None and _add_observations(obs, fe, vectors, truth)
         if len(obs) < 2 * n_chan:
             raise DataError(
                 f"calibration: {len(obs)} static-reflector observations (need >= {2 * n_chan}): "
@@ -308,11 +281,10 @@ def calibrate_capture(
                 "direction of motion"
             )
         g = channel_factors(obs, positions)
-        n_obs = len(obs)
     info = {
-        "observations": n_obs,
+        "observations": len(obs),
         "frames_used": n_frames,
-        "motion": mode,
+        "motion": "truth" if truth is not None else "straight",
         "passes": passes,
         "angle_sigma_deg": round(math.degrees(residual_angle_sigma(obs, g, positions)), 6),
         "elevation_sigma_deg": round(
@@ -320,6 +292,54 @@ def calibrate_capture(
         ),
     }
     return g, info
+
+
+def _motion_of(fe: FrameEstimate, truth: dict[int, np.ndarray] | None) -> np.ndarray | None:
+    """The radar velocity ``(vx, vy)`` of a frame for the calibration: the direction of
+    motion from the truth (or boresight), the speed from the fit (a 1 % error of the speed
+    turns a reflector 30 deg off the motion by 1 deg, and the fitted speed does not depend
+    on the array's boresight offset); None when the frame cannot serve."""
+    if fe.status != "ok" or fe.n_reflectors < 2:
+        return None
+    speed_est = math.hypot(fe.velocity_mps, fe.velocity_y_mps)
+    if truth is None:
+        return np.array([speed_est, 0.0])
+    t = truth.get(fe.frame)
+    if t is not None and np.hypot(*t) > 0:
+        return speed_est * t / np.hypot(*t)
+    return None
+
+
+def _add_observations(
+    obs: CalibrationObservations,
+    fe: FrameEstimate,
+    vectors: np.ndarray,
+    truth: dict[int, np.ndarray] | None,
+) -> bool:
+    """Add the used reflectors of one frame (array ``vectors``, shape ``(channel, k)``) with
+    the azimuths the motion gives them; True when the frame was usable."""
+    v = _motion_of(fe, truth)
+    if v is None or not np.all(np.isfinite(v)):
+        return False
+    speed = math.hypot(v[0], v[1])
+    if speed < 0.02:
+        return False  # too slow: the radial velocity hardly fixes the angle
+    used = [j for j, r in enumerate(fe.reflectors) if r.used]
+    if len(used) < 2:
+        return False
+    vr = np.array([fe.reflectors[j].radial_velocity_mps for j in used])
+    s_vr = np.array([fe.reflectors[j].radial_velocity_std_mps for j in used])
+    az = np.array([fe.reflectors[j].angle_deg for j in used])
+    el = np.array([fe.reflectors[j].elevation_deg for j in used])
+    az_m = motion_azimuth(vr, v, az, el)
+    beta = math.atan2(-v[1], v[0])
+    for j, a_true, e, sv in zip(used, az_m, el, s_vr, strict=True):
+        if not math.isfinite(a_true):
+            continue
+        sin_d = abs(math.sin(math.radians(a_true) - beta))
+        s_az = sv / (speed * max(sin_d, 1e-3))
+        obs.add(vectors[:, j], a_true, e, 1.0 / (s_az**2 + 1e-6))
+    return True
 
 
 def unobserved_elevation_sigma(

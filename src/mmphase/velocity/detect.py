@@ -158,7 +158,7 @@ class FrontEnd:
         raw = np.asarray(values).reshape(-1, n_block)
         out = self._raw_product(raw, mr)  # (loop*slot*rx, 2k)
         k = m.shape[1]
-        z = np.empty((out.shape[0], k), dtype=np.complex64)
+        z: np.ndarray = np.empty((out.shape[0], k), dtype=np.complex64)
         z.real, z.imag = out[:, :k], out[:, k:]
         z = z.reshape(cfg.loops_per_frame, cfg.chirps_per_loop, cfg.n_rx, k)
         if tuple(self._slot_of_tx) != tuple(range(cfg.n_tx)):

@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 
 from mmphase.radar.config import RadarConfig
 from mmphase.velocity import dsp
 from mmphase.velocity.base import Estimator
+from mmphase.velocity.options import DopplerOptions
 from mmphase.velocity.results import BAD_FRAME, NO_REFLECTORS, OK, FrameEstimate, ReflectorEstimate
 
 
@@ -22,25 +22,22 @@ class DopplerEstimator(Estimator):
     interpolate : bool
         Sub-bin parabolic interpolation of the Doppler peak (Hann window); False is the
         paper's baseline (rectangular window, peak bin).
-    doppler_angle : bool
-        Convert with the angle of arrival like the phase method; default False (the
-        paper's boresight conversion ``v = -v_r``).
-    **kwargs
-        Options of :class:`Estimator`.
+    options : DopplerOptions, optional
+        The front end and ``doppler_angle``.
     """
 
     def __init__(
         self,
         config: RadarConfig,
+        options: DopplerOptions | None = None,
         *,
         interpolate: bool = False,
-        doppler_angle: bool = False,
-        **kwargs: Any,
     ) -> None:
-        kwargs = {k: kw for k, kw in kwargs.items() if k in _BASE_OPTIONS}
-        super().__init__(config, **kwargs)
+        options = DopplerOptions() if options is None else options
+        super().__init__(config, options.front)
+        self.options = options
         self.interpolate = interpolate
-        self.doppler_angle = doppler_angle
+        self.doppler_angle = options.doppler_angle
         self.method = "doppler-interp" if interpolate else "doppler"
 
     def _estimate(self, profile, get_bins, frame_index) -> FrameEstimate:
@@ -87,5 +84,3 @@ class DopplerEstimator(Estimator):
             self.method,
         )
 
-
-_BASE_OPTIONS = {"min_range_m", "max_range_m", "window", "profile_loops", "min_snr_db", "workers"}

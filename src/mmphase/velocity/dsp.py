@@ -693,7 +693,7 @@ class AngleEstimator:
         return u, w, float(pf[ii, jj])
 
 
-def parabola_offset(values: np.ndarray, i: int) -> float:
+def parabola_offset(values: np.ndarray, i: int | np.integer) -> float:
     """Vertex offset (in samples, within +-0.5) of a parabola through ``values[i-1:i+2]``."""
     if i <= 0 or i >= len(values) - 1:
         return 0.0

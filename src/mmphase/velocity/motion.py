@@ -10,6 +10,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from mmphase.radar.mount import Mount
+from mmphase.velocity.options import FusionOptions
+
+FUSION_DEFAULTS = FusionOptions()
+"""The default options of :func:`fuse_velocities`."""
 
 
 def _median(x: np.ndarray) -> float:
@@ -73,13 +77,7 @@ def fuse_velocities(
     share: np.ndarray | None = None,
     stationary: np.ndarray | None = None,
     previous: float | None = None,
-    previous_gate_mps: float = 0.1,
-    previous_bonus: float = 0.2,
-    prior_bonus: float = 0.4,
-    abs_tol_mps: float = 0.003,
-    rel_tol: float = 0.01,
-    k_sigma: float = 4.0,
-    precision_mps: float = 0.05,
+    options: FusionOptions = FUSION_DEFAULTS,
 ) -> tuple[float, float, np.ndarray]:
     """Robust consensus of per-reflector forward velocities.
 
@@ -114,15 +112,8 @@ def fuse_velocities(
         Reflectors whose radial velocity is indistinguishable from zero.
     previous : float, optional
         Fused velocity of the previous frame, m/s.
-    previous_gate_mps, previous_bonus : float
-        Proposals within the gate of ``previous`` get the bonus (in votes).
-    prior_bonus : float
-        Votes added for a neighbourhood of fully trusted tracks.
-    abs_tol_mps, rel_tol, k_sigma : float
-        Reflector ``j`` supports the proposal of ``i`` when ``|v_j - v_i| <=
-        max(k_sigma * sqrt(s_j^2 + min(s_i, s_j)^2), abs_tol + rel_tol |v|)``.
-    precision_mps : float
-        A reflector's vote is divided by ``1 + (sigma / precision_mps)^2``.
+    options : FusionOptions
+        The gates, bonuses and tolerances of the vote.
 
     Returns
     -------
@@ -145,8 +136,9 @@ def fuse_velocities(
     if k == 0:
         return float("nan"), float("nan"), np.zeros(0, dtype=bool)
     prior, q = _reflector_weights(k, prior_weight, quality, share, stationary)
+    k_sigma, abs_tol_mps, rel_tol = options.k_sigma, options.abs_tol_mps, options.rel_tol
 
-    def tolerance(center: float, si: np.ndarray, sj: np.ndarray) -> np.ndarray:
+    def tolerance(center: float, si: np.ndarray, sj: np.ndarray | float) -> np.ndarray:
         return np.maximum(k_sigma * np.sqrt(si**2 + sj**2), abs_tol_mps + rel_tol * abs(center))
 
     # reflector j supports the proposal of reflector i within its own error (combined
@@ -155,11 +147,12 @@ def fuse_velocities(
     tol = tolerance(_median(v), s[None, :], np.minimum(s[:, None], s[None, :]))
     close = np.abs(v[:, None] - v[None, :]) <= tol
     # an imprecise reflector carries little information: its vote shrinks
-    q = q / (1.0 + (s / precision_mps) ** 2)
+    q = q / (1.0 + (s / options.precision_mps) ** 2)
     support = close.astype(float) @ q
-    support = support + prior_bonus * (close.astype(float) @ prior) / close.sum(axis=1)
+    support = support + options.prior_bonus * (close.astype(float) @ prior) / close.sum(axis=1)
     if previous is not None and np.isfinite(previous):
-        support = support + previous_bonus * (np.abs(v - previous) <= previous_gate_mps)
+        near = np.abs(v - previous) <= options.previous_gate_mps
+        support = support + options.previous_bonus * near
     # near-ties: the neighbourhood with the smaller scatter wins
     spread = (close * s[None, :]).sum(axis=1) / np.maximum(close.sum(axis=1), 1)
     best = int(np.argmax(support - 1e-3 * spread / spread.max()))

@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
 from mmphase.errors import ConfigError
 from mmphase.radar.config import RadarConfig
-from mmphase.radar.mount import Mount
 from mmphase.velocity import dsp
 from mmphase.velocity.base import Estimator
 from mmphase.velocity.covariance import motion_covariance
@@ -26,7 +25,7 @@ from mmphase.velocity.motion import (
     line_of_sight,
     planar_elevation_covariance,
 )
-from mmphase.velocity.names import MOTIONS, PLATFORMS
+from mmphase.velocity.options import PhaseOptions
 from mmphase.velocity.reflectors import ReflectorTracker
 from mmphase.velocity.results import (
     BAD_FRAME,
@@ -72,232 +71,152 @@ class _Cells:
             self.resolved = np.zeros(k, dtype=bool)
 
 
+@dataclass(frozen=True)
+class _Frame:
+    """A frame's index, start time (s) and the motion reference of recent frames (None when
+    older than five frames): forward speed, velocity vector, yaw rate."""
+
+    index: int
+    time_s: float
+    previous: float | None
+    previous_vector: np.ndarray | None
+    yaw_rate: float | None
+
+    def predicted(self, dims: int) -> float | np.ndarray | None:
+        """The motion the tracks move with: the vector when the model has one."""
+        return self.previous_vector if dims > 1 else self.previous
+
+
+@dataclass(frozen=True, eq=False)
+class _Measured:
+    """The measured cells of a frame (:class:`_Cells`, after any split) and, per cell
+    ``(k,)``, the radial velocity and its error (m/s), the slow-time incoherence; the
+    loops per frame, the noise variance of one sample and each cell's range (m). Derived:
+    azimuth, elevation (deg), cosine off boresight, coherence and forward speed ``v``."""
+
+    cells: _Cells
+    vr: np.ndarray
+    vr_sig: np.ndarray
+    incoherence: np.ndarray
+    n_loop: int
+    noise_var: float
+    ranges: np.ndarray
+    az: np.ndarray = field(init=False)
+    el: np.ndarray = field(init=False)
+    cos: np.ndarray = field(init=False)
+    coh: np.ndarray = field(init=False)
+    v: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        c, put = self.cells, object.__setattr__
+        put(self, "az", np.asarray(c.az, dtype=np.float64))
+        put(self, "el", np.asarray(c.el, dtype=np.float64))
+        put(self, "cos", np.asarray(c.cos, dtype=np.float64))
+        put(self, "coh", np.asarray(c.coh, dtype=np.float64))
+        cosb = self.cos
+        with np.errstate(divide="ignore", invalid="ignore"):
+            v = np.where(cosb > 1e-6, -self.vr / np.where(cosb > 1e-6, cosb, 1.0), np.nan)
+        put(self, "v", v)
+
+    def reflectors(self) -> list[ReflectorEstimate]:
+        """One :class:`ReflectorEstimate` per cell (tracks and use filled in later)."""
+        c = self.cells
+        return [
+            ReflectorEstimate(
+                range_m=float(self.ranges[i]),
+                range_bin=float(c.fbins[i]),
+                angle_deg=float(self.az[i]),
+                elevation_deg=float(self.el[i]),
+                cos_boresight=float(self.cos[i]),
+                radial_velocity_mps=float(self.vr[i]),
+                radial_velocity_std_mps=float(self.vr_sig[i]),
+                velocity_mps=float(self.v[i]),
+                snr_db=float(c.snr[i]),
+                coherence=float(self.coh[i]),
+                slow_time_incoherence=float(self.incoherence[i]),
+            )
+            for i in range(c.fbins.size)
+        ]
+
+
 class PhaseEstimator(Estimator):
     """The phase method (see the module docstring).
 
     Parameters
     ----------
     config : RadarConfig
-    peaks : int
-        Candidate reflectors per frame (strongest local maxima).
-    detector : {"peaks", "cfar"}
-        Candidates from local maxima, or CA-CFAR detections (strongest ``peaks`` of them).
-    gate_bins : float
-        Static-reflector consistency gate, range bins.
-    max_angle_deg : float
-        Reflectors further off boresight than this are not used.
-    angle : bool
-        Convert radial to forward speed with the angle of arrival (False: boresight).
-    elevation : bool
-        Estimate elevation too when the array has elevated channels.
-    min_separation_bins : int
-        Peaks at least this far apart.
-    fusion : dict, optional
-        Keyword arguments of :func:`fuse_velocities`.
-    keep_phase : bool
-        Keep the unwrapped slow-time phase of each reflector (``reflector_phases``) for
-        plotting.
-    keep_tracks : bool
-        Also evaluate trusted static tracks that are not among this frame's ``peaks``
-        strongest maxima (a walker's or a ghost's peaks cannot crowd them out).
-    incoherence : bool
-        Compute each reflector's ``slow_time_incoherence`` (a diagnostic, not used in
-        the fusion; NaN otherwise).
-    motion : {"forward", "planar", "3d"}
-        Motion model: the forward speed along boresight (one-reflector-one-vote
-        consensus of ``-v_r / cos``), or the radar's velocity vector ``(vx, vy)`` /
-        ``(vx, vy, vz)`` in the radar frame (:func:`fit_velocity_vector`; 3d needs
-        elevated channels, TX1 on the AWR1843BOOST).
-    platform : {"holonomic", "diff-drive"}
-        Platform model of a vector motion: ``diff-drive`` (no side slip) also gives the
-        yaw rate and the axle centre's speed from ``mount``.
-    mount : Mount
-        The radar's position (m, from the axle centre, x forward, y left) and boresight
-        (degrees counter-clockwise from the platform's forward axis).
-    channel_calibration : ndarray of complex, shape ``(n_tx * n_rx,)``, optional
-        Per-virtual-channel correction multiplied into the array vectors before the angle
-        fit (``config.tx_indices`` order times RX; see :mod:`mmphase.velocity.calibration`).
-    angle_floor : float
-        Direction-cosine error of the array's calibration assumed by the vector fit.
-    angle_bias_sigma : float
-        Standard error (radians) of an azimuth offset common to all reflectors of the
-        recording (a calibration's residual, ``angle_sigma_deg`` of its file): it turns
-        the fitted velocity by the same angle, ``dv = delta (-vy, vx)``, which no frame's
-        residuals see, so ``sigma^2 (-vy, vx) (-vy, vx)^T`` is added to the covariance.
-    elevation_bias_sigma : float
-        Standard error (radians) of an elevation offset common to all reflectors (the
-        raised row's phase, ``elevation_sigma_deg`` of a calibration file). Where the
-        array measures elevation, at least the calibration floor's own,
-        :func:`mmphase.velocity.measure.elevation_offset_sigma` of ``angle_floor``
-        (0.36 deg on the AWR1843BOOST), is carried: it tilts the fitted velocity
-        (``dvz ~ -vx delta``) alike in every frame (:func:`common_elevation_covariance`).
-    split_directions : bool
-        With a vector motion model, resolve the directions inside each detected
-        range-Doppler cell: a cell whose array vector two directions explain far better
-        than one (two static reflectors at nearly the same range and radial velocity,
-        e.g. symmetric about the direction of motion) becomes two reflectors, each
-        measured on its own beam-steered channel data (:mod:`mmphase.velocity.split`).
-    unseen_elevation_sigma : float
-        Spread (rms, radians) of the static reflectors' elevation about the radar's
-        horizontal plane where a planar fit cannot measure it (an array without elevated
-        channels, or ``elevation`` off). A planar fit takes such reflectors at zero
-        elevation; their true ``cos(el) <= 1`` shortens every radial velocity of the
-        frame alike, which moves the velocity along the direction of travel by about
-        ``-(sigma^2 / 2) v`` without showing in the residuals; the covariance carries it
-        (:func:`planar_elevation_covariance`, with the measured elevations' own
-        errors where the array measures them). The default, 3 deg, is reflectors within
-        about +-5 deg (a quarter metre of the radar's height at 3 m): set it for the scene.
-    check_angle_deg : float
-        With a vector motion model, returns between ``max_angle_deg`` and this azimuth
-        (``[0, 90)`` deg; at most ``max_angle_deg``: none) check the motion: they vote in
-        the consensus, so that returns moving with the radar (zero Doppler near
-        boresight) cannot outvote the static reflectors a turn carried out of view, and
-        they enter the fit only when fewer than two (three in 3-D) informative
-        reflectors in view support the winning motion.
-    max_accel_mps2 : float or None
-        Prediction gate of the vector models: a return whose radial velocity is further
-        from ``-u . v_ref`` than ``4 sigma + 0.03 m/s + radius_ref + max_accel * age``
-        (``v_ref`` the last velocity fitted to two or more reflectors, within five frames,
-        ``radius_ref`` its 2-sigma radius, ``age`` its age in s) is not taken for a static
-        reflector. A reference is replaced only by a fit that constrains the velocity
-        better (2-sigma radius below the aged one). None: no gate.
-    **kwargs
-        Options of :class:`Estimator`.
+    options : PhaseOptions, optional
+        Every option and tuning constant (:mod:`mmphase.velocity.options`).
     """
 
     method = "phase"
 
-    def __init__(
-        self,
-        config: RadarConfig,
-        *,
-        peaks: int = 5,
-        detector: str = "peaks",
-        gate_bins: float = 3.0,
-        max_angle_deg: float = 60.0,
-        angle: bool = True,
-        elevation: bool = True,
-        min_separation_bins: int = 2,
-        fusion: dict[str, Any] | None = None,
-        keep_phase: bool = False,
-        keep_tracks: bool = True,
-        incoherence: bool = False,
-        motion: str = "forward",
-        platform: str = "holonomic",
-        mount: Mount | None = None,
-        channel_calibration: np.ndarray | None = None,
-        angle_floor: float = 0.0015,
-        angle_bias_sigma: float = 0.0,
-        elevation_bias_sigma: float = 0.0,
-        split_directions: bool = True,
-        unseen_elevation_sigma: float = math.radians(3.0),
-        check_angle_deg: float = 80.0,
-        max_accel_mps2: float | None = 1.0,
-        **kwargs: Any,
-    ) -> None:
-        super().__init__(config, **kwargs)
-        if motion not in MOTIONS:
-            raise ConfigError(f"unknown motion model {motion!r}: use {', '.join(MOTIONS)}")
-        if platform not in PLATFORMS:
-            raise ConfigError(f"unknown platform {platform!r}: use {', '.join(PLATFORMS)}")
-        self.motion = motion
-        self.platform = platform
-        self.dims = {"forward": 1, "planar": 2, "3d": 3}[motion]
-        mount = Mount() if mount is None else mount
-        if not isinstance(mount, Mount):
-            raise ConfigError(f"mount must be a Mount, got {mount!r}")
-        self.mount = mount
-        if platform == "diff-drive":
-            if motion == "forward":
-                raise ConfigError("platform diff-drive needs a vector motion model (planar or 3d)")
-            if abs(mount.forward_m) < 0.01:
-                raise ConfigError(
-                    "platform diff-drive: the yaw rate is observed through the radar's "
-                    f"distance ahead of the axle; mount fwd {mount.forward_m} m is too small "
-                    "(>= 0.01)"
-                )
-        if motion != "forward" and not angle:
-            raise ConfigError(f"motion {motion} needs the angle of arrival (no --no-angle)")
-        if motion == "3d":
+    def __init__(self, config: RadarConfig, options: PhaseOptions | None = None) -> None:
+        o = PhaseOptions() if options is None else options
+        vec = o.vector
+        super().__init__(config, o.front)
+        self.options = o
+        self.motion = o.motion
+        self.platform = vec.platform
+        self.dims = o.dims
+        self.mount = vec.mount
+        if o.motion == "3d":
             z = self.positions[:, 1]
-            if not angle or not elevation or np.unique(z).size < 2:
+            if not o.angle or not o.elevation or np.unique(z).size < 2:
                 raise ConfigError(
                     "motion 3d needs elevation: a waveform with the elevated TX (TX1 on the "
                     "AWR1843BOOST), and angle and elevation estimation on"
                 )
         n_chan = config.n_tx * config.n_rx
-        if channel_calibration is not None:
-            cal = np.asarray(channel_calibration, dtype=np.complex128).reshape(-1)
-            if cal.size != n_chan or not np.all(np.isfinite(cal)) or np.any(cal == 0):
-                raise ConfigError(
-                    f"channel calibration: {n_chan} finite non-zero complex factors needed, "
-                    f"got {cal.size}"
-                )
-            self.channel_calibration: np.ndarray | None = cal
-        else:
-            self.channel_calibration = None
-        if not (math.isfinite(angle_floor) and angle_floor >= 0):
-            raise ConfigError(f"angle_floor must be finite and >= 0, got {angle_floor}")
-        self.angle_floor = float(angle_floor)
-        if not (math.isfinite(angle_bias_sigma) and angle_bias_sigma >= 0):
-            raise ConfigError(f"angle_bias_sigma must be finite and >= 0, got {angle_bias_sigma}")
-        self.angle_bias_sigma = float(angle_bias_sigma)
-        if not (math.isfinite(elevation_bias_sigma) and elevation_bias_sigma >= 0):
+        cal = o.channel_calibration
+        bad = cal is not None and (
+            cal.size != n_chan or not np.all(np.isfinite(cal)) or np.any(cal == 0)
+        )
+        if cal is not None and bad:
             raise ConfigError(
-                f"elevation_bias_sigma must be finite and >= 0, got {elevation_bias_sigma}"
+                f"channel calibration: {n_chan} finite non-zero complex factors needed, "
+                f"got {cal.size}"
             )
-        self.elevation_bias_sigma = float(elevation_bias_sigma)
+        self.channel_calibration: np.ndarray | None = cal
+        self.angle_floor = vec.angle_floor
+        self.angle_bias_sigma = vec.angle_bias_sigma
+        self.elevation_bias_sigma = vec.elevation_bias_sigma
         # the raised row's phase error as the calibration floor has it (0 without elevation)
         self.elevation_floor_sigma = (
             elevation_offset_sigma(self.positions, self.angle_floor)
-            if angle and elevation
+            if o.angle and o.elevation
             else 0.0
         )
-        self.split_directions = bool(split_directions)
+        self.split_directions = vec.split_directions
         self._splitter: DirectionSplitter | None = None
-        if not (math.isfinite(unseen_elevation_sigma) and 0 <= unseen_elevation_sigma < 1.5):
-            raise ConfigError(
-                "unseen_elevation_sigma must be finite, >= 0 and below 1.5 rad, got "
-                f"{unseen_elevation_sigma}"
-            )
-        self.unseen_elevation_sigma = float(unseen_elevation_sigma)
+        self.unseen_elevation_sigma = vec.unseen_elevation_sigma
         self.previous_vector: np.ndarray | None = None
         self.previous_yaw_rate: float | None = None
         self.last_channel_vectors: np.ndarray | None = None
-        if detector not in ("peaks", "cfar"):
-            raise ConfigError(f"unknown detector {detector!r}: use peaks or cfar")
-        self.n_peaks = int(peaks)
-        self.detector = detector
-        self.use_angle = angle
-        self.elevation = elevation
-        self.min_cos = math.cos(math.radians(max_angle_deg))
-        if not (math.isfinite(check_angle_deg) and 0 <= check_angle_deg < 90):
-            raise ConfigError(
-                f"check_angle_deg must be finite, >= 0 and below 90, got {check_angle_deg}"
-            )
+        self.n_peaks = int(o.peaks)
+        self.detector = o.detector
+        self.use_angle = o.angle
+        self.elevation = o.elevation
+        self.min_cos = math.cos(math.radians(o.max_angle_deg))
         # the prediction gate of the vector fit (None: off)
-        if max_accel_mps2 is not None and not (
-            math.isfinite(max_accel_mps2) and max_accel_mps2 > 0
-        ):
-            raise ConfigError(f"max_accel_mps2 must be finite and > 0, got {max_accel_mps2}")
-        self.max_accel_mps2 = None if max_accel_mps2 is None else float(max_accel_mps2)
-        self.gate_mps = 0.03
+        self.max_accel_mps2 = vec.max_accel_mps2
+        self.gate_mps = vec.gate_mps
         # 2-sigma radius of the reference velocity (the gate's centre), m/s
         self._reference_radius = 0.0
-        self.gate_k = 4.0
+        self.gate_k = vec.gate_k
         # returns between the field of view and this angle check the vector fit's motion
-        self.check_cos = min(self.min_cos, math.cos(math.radians(check_angle_deg)))
-        self.min_separation = int(min_separation_bins)
-        self.fusion = dict(fusion or {})
-        self.keep_phase = keep_phase
-        self.stationary_mps = 1e-3
-        self.keep_tracks = keep_tracks
-        self.incoherence = incoherence
-        self.incoherence_scale = 0.2
-        self.articulation_m = 0.6
-        self.articulation_mps = 0.1
+        self.check_cos = min(self.min_cos, math.cos(math.radians(vec.check_angle_deg)))
+        self.min_separation = int(o.min_separation_bins)
+        self.fusion = o.fusion
+        self.keep_phase = o.keep_phase
+        self.stationary_mps = o.stationary_mps
+        self.keep_tracks = o.keep_tracks
+        self.incoherence = o.incoherence
+        self.incoherence_scale = o.incoherence_scale
+        self.articulation_m = o.articulation_m
+        self.articulation_mps = o.articulation_mps
         self.reflector_phases: list[np.ndarray] = []
-        self.tracker = ReflectorTracker(self.bin_m, gate_bins=gate_bins)
+        self.tracker = ReflectorTracker(self.bin_m, gate_bins=o.gate_bins)
         self.previous: float | None = None
         self._previous_frame = -1
 
@@ -528,32 +447,85 @@ class PhaseEstimator(Estimator):
         )
 
     def _estimate(self, profile, get_bins, frame_index) -> FrameEstimate:
-        time_s = self._time(frame_index)
+        """One frame, in the stages of the module docstring: candidates and tracks
+        (:meth:`_detect`), the slow-time phase and the angle of each (:meth:`_measure`),
+        one vote per object (:meth:`_votes`), then the forward consensus
+        (:meth:`_fuse_forward`) or the vector fit (:meth:`_fuse_vector`).
+
+        Parameters
+        ----------
+        profile : ndarray, shape ``(doppler, range_bin)``
+            The detection map: power summed over channels.
+        get_bins : callable
+            Fractional range bins ``(k,)`` -> complex values ``(loop, tx, rx, k)``.
+        frame_index : int
+        """
         rd_map = profile  # (doppler, range_bin) power summed over channels
         if not np.all(np.isfinite(rd_map)):
             return self._empty(frame_index, BAD_FRAME)
+        recent = frame_index - self._previous_frame <= 5
+        prev_vec = self.previous_vector if recent else None
+        frame = _Frame(
+            frame_index,
+            self._time(frame_index),
+            self.previous if recent else None,
+            prev_vec,
+            self.previous_yaw_rate if recent else None,
+        )
+        found = self._detect(rd_map, frame)
+        if found is None:
+            return self._empty(frame_index, NO_REFLECTORS)
+        m = self._measure(rd_map, found, get_bins)
+        refl = m.reflectors()
+        dirs = line_of_sight(np.nan_to_num(m.az), np.nan_to_num(m.el), 3)
+        assoc = self.tracker.associate(
+            m.ranges,
+            frame.time_s,
+            frame.predicted(self.dims),
+            m.vr,
+            directions=dirs if self.dims > 1 and self.use_angle else None,
+            yaw_rate_rps=frame.yaw_rate,
+        )
+        for r, tid, c in zip(refl, assoc.track_ids, assoc.consistent, strict=True):
+            r.track_id, r.consistent = int(tid), bool(c)
+        quality, share, sig, eligible = self._votes(m)
+        if self.dims > 1:
+            return self._fuse_vector(frame, m, refl, assoc, quality, share)
+        return self._fuse_forward(frame, m, refl, assoc, (quality, share, sig, eligible))
+
+    def _detect(
+        self, rd_map: np.ndarray, frame: _Frame
+    ) -> tuple[np.ndarray, np.ndarray, float] | None:
+        """Stages 1-3: the candidates' range bins and Doppler bins (strongest first, then
+        trusted tracks' peaks) and the noise floor; None, with the tracks aged, when there
+        is no candidate."""
         power = rd_map.max(axis=0).astype(np.float64)  # peak over Doppler of each range bin
         floor = max(dsp.noise_floor(power, self.min_bin, self.max_bin + 1), 1e-30)
         peaks, peak_dop = self._candidates(rd_map, power, floor)
-        recent = frame_index - self._previous_frame <= 5
-        prev = self.previous if recent else None
-        prev_vec = self.previous_vector if recent else None
         # the tracks move with the platform: a vector velocity when there is one
-        pred_v = prev_vec if self.dims > 1 else prev
         n_detected = peaks.size
-        peaks = self._keep_tracked(power, floor, peaks, time_s, pred_v)
+        peaks = self._keep_tracked(power, floor, peaks, frame.time_s, frame.predicted(self.dims))
         if peaks.size == 0:
             self.tracker.update(
-                self.tracker.associate(np.zeros(0), time_s),
+                self.tracker.associate(np.zeros(0), frame.time_s),
                 np.zeros(0),
-                time_s,
+                frame.time_s,
                 np.zeros(0),
                 np.zeros(0),
                 None,
             )
-            return self._empty(frame_index, NO_REFLECTORS)
+            return None
         dop = rd_map.argmax(axis=0)[peaks]
         dop[:n_detected] = peak_dop
+        return peaks, dop, floor
+
+    def _measure(
+        self, rd_map: np.ndarray, found: tuple[np.ndarray, np.ndarray, float], get_bins: Any
+    ) -> _Measured:
+        """Stages 4-5: each candidate's fractional bin, SNR, radial velocity (slow-time
+        phase slope) and direction (calibrated, TDM-compensated array vector; cells of two
+        directions resolved with a vector motion)."""
+        peaks, dop, floor = found
         fbins = np.array(
             [dsp.refine_peak(rd_map[d], int(b)) for b, d in zip(peaks, dop, strict=True)]
         )
@@ -562,7 +534,6 @@ class PhaseEstimator(Estimator):
         n_loop = z.shape[0]
         zk = z.reshape(n_loop, -1, z.shape[-1])
         scale = self.lam / (4 * math.pi * self.tr)
-        refl: list[ReflectorEstimate] = []
         self.reflector_phases = []
         step0 = self._initial_steps(zk, dop, rd_map.shape[0])
         steps, steps_std, avec, phases = dsp.fit_phase_slope(
@@ -582,68 +553,45 @@ class PhaseEstimator(Estimator):
         )
         if self.dims > 1 and self.use_angle and self.split_directions:
             cells = self._resolve_directions(cells, noise_var, n_loop)
-        zk, fbins, snr, steps, steps_std = cells.z, cells.fbins, cells.snr, cells.steps, cells.std
-        avec, phases = cells.avec, cells.phases
-        ranges = fbins * self.bin_m
+        zk, steps, steps_std = cells.z, cells.steps, cells.std
         if self.incoherence:
-            incoh = dsp.rank_one_excess(zk, self.times, steps, avec, noise_var)
+            incoh = dsp.rank_one_excess(zk, self.times, steps, cells.avec, noise_var)
         else:
-            incoh = np.full(fbins.size, np.nan)
-        if self.keep_phase:
-            self.reflector_phases = [phases[:, i] for i in range(fbins.size)]
-        k = fbins.size
+            incoh = np.full(cells.fbins.size, np.nan)
+        if self.keep_phase and cells.phases is not None:
+            self.reflector_phases = [cells.phases[:, i] for i in range(cells.fbins.size)]
         if self.dims > 1:
             # a turning radar: the range rate of the origin, not of the phase centre
             d_step, d_std = origin_step_correction(zk, self.times, steps, self.positions[:, 0])
             steps = steps + d_step
             steps_std = np.hypot(steps_std, d_std)
-        vr_all = np.asarray(steps, dtype=np.float64) * scale
-        vr_sig = np.asarray(steps_std, dtype=np.float64) * scale
         # the array vectors as measured (``mmphase calibrate`` fits the channels to them)
-        self.last_channel_vectors = avec
-        avec = cells.cal_vec
-        az_a, el_a = np.asarray(cells.az, dtype=np.float64), np.asarray(cells.el, dtype=np.float64)
-        cosb = np.asarray(cells.cos, dtype=np.float64)
-        coh_a = np.asarray(cells.coh, dtype=np.float64)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            v = np.where(cosb > 1e-6, -vr_all / np.where(cosb > 1e-6, cosb, 1.0), np.nan)
-        for i in range(k):
-            refl.append(
-                ReflectorEstimate(
-                    range_m=float(ranges[i]),
-                    range_bin=float(fbins[i]),
-                    angle_deg=float(az_a[i]),
-                    elevation_deg=float(el_a[i]),
-                    cos_boresight=float(cosb[i]),
-                    radial_velocity_mps=float(vr_all[i]),
-                    radial_velocity_std_mps=float(vr_sig[i]),
-                    velocity_mps=float(v[i]),
-                    snr_db=float(snr[i]),
-                    coherence=float(coh_a[i]),
-                    slow_time_incoherence=float(incoh[i]),
-                )
-            )
-        dirs = line_of_sight(np.nan_to_num(az_a), np.nan_to_num(el_a), 3)
-        assoc = self.tracker.associate(
-            ranges,
-            time_s,
-            pred_v,
-            vr_all,
-            directions=dirs if self.dims > 1 and self.use_angle else None,
-            yaw_rate_rps=self.previous_yaw_rate if recent else None,
+        self.last_channel_vectors = cells.avec
+        return _Measured(
+            cells,
+            np.asarray(steps, dtype=np.float64) * scale,
+            np.asarray(steps_std, dtype=np.float64) * scale,
+            incoh,
+            n_loop,
+            noise_var,
+            cells.fbins * self.bin_m,
         )
+
+    def _votes(self, m: _Measured) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Stage 6's weights: each reflector's ``quality`` (array coherence, micro-Doppler
+        of an articulated mover), ``share`` (peaks of one object share a vote), forward
+        speed error ``sig`` and whether it is ``eligible`` (in the field of view)."""
+        v, vr_all, vr_sig, cosb, fbins = m.v, m.vr, m.vr_sig, m.cos, m.cells.fbins
         # a range bin shared by scatterers in several directions (low array coherence)
         # has a biased angle: its forward speed gets an uncertainty that grows with the
         # incoherence, and less say in the consensus
-        coh = np.clip(np.where(np.isfinite(coh_a), coh_a, 1.0), 0.0, 1.0)
+        coh = np.clip(np.where(np.isfinite(m.coh), m.coh, 1.0), 0.0, 1.0)
         sig = vr_sig / np.maximum(cosb, 1e-6)
         sig = np.hypot(sig, self.incoherence_scale * np.abs(v) * (1.0 - coh))
-        for r, tid, c in zip(refl, assoc.track_ids, assoc.consistent, strict=True):
-            r.track_id, r.consistent = int(tid), bool(c)
         eligible = np.isfinite(v) & np.isfinite(sig) & (cosb >= self.min_cos)
         # one vote per object: peaks of the same object (adjacent bins, same radial
         # velocity and direction: a walker's torso over two bins, a wall) share a vote
-        az_all = np.nan_to_num(az_a, nan=0.0)
+        az_all = np.nan_to_num(m.az, nan=0.0)
         d_vr = vr_all[None, :] - vr_all[:, None]  # [i, j]: v_r of j minus v_r of i
         tol_vr = np.maximum(
             4 * np.hypot(vr_sig[:, None], vr_sig[None, :]), 0.003 + 0.01 * np.abs(vr_all)[:, None]
@@ -664,35 +612,27 @@ class PhaseEstimator(Estimator):
         # close in range and direction move alike. Such a return is part of (or right
         # beside) a moving object: its velocity is suspect
         beside = (
-            (np.abs(ranges[:, None] - ranges[None, :]) <= self.articulation_m)
+            (np.abs(m.ranges[:, None] - m.ranges[None, :]) <= self.articulation_m)
             & ~(np.abs(az_all[:, None] - az_all[None, :]) > 15.0)
             & np.isfinite(d_vr)
         )
         dv_min = np.maximum(tol_vr, self.articulation_mps)
         articulated = (beside & (np.abs(d_vr) > dv_min)).any(axis=1)
         quality = coh**2 * np.where(articulated, 0.25, 1.0)
-        if self.dims > 1:
-            return self._fuse_vector(
-                frame_index,
-                time_s,
-                refl,
-                assoc,
-                ranges,
-                vr_all,
-                vr_sig,
-                az_a,
-                el_a,
-                cosb,
-                coh_a,
-                avec,
-                quality,
-                share,
-                rd_map,
-                prev_vec,
-                n_loop,
-                noise_var,
-                cells,
-            )
+        return quality, share, sig, eligible
+
+    def _fuse_forward(
+        self,
+        frame: _Frame,
+        m: _Measured,
+        refl: list[ReflectorEstimate],
+        assoc: Any,
+        votes: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    ) -> FrameEstimate:
+        """Stage 6 of the forward model: the one-reflector-one-vote consensus of
+        ``-v_r / cos`` (:func:`fuse_velocities`), and the tracks' trust."""
+        quality, share, sig, eligible = votes
+        v, vr_all, vr_sig = m.v, m.vr, m.vr_sig
         status = OK
         velocity = std = float("nan")
         n_used = 0
@@ -707,8 +647,8 @@ class PhaseEstimator(Estimator):
                 quality=quality[idx],
                 share=share[idx],
                 stationary=still,
-                previous=prev,
-                **self.fusion,
+                previous=frame.previous,
+                options=self.fusion,
             )
             n_used = int(inl.sum())
             for j in idx[inl]:
@@ -724,37 +664,30 @@ class PhaseEstimator(Estimator):
                 inlier_all = None
             # the next frame's tie-break bonus only for a consensus of two or more
             self.previous = velocity if n_used >= 2 else None
-            self._previous_frame = frame_index
+            self._previous_frame = frame.index
         else:
             status = NO_REFLECTORS
         self.tracker.update(
-            assoc, ranges, time_s, vr_all, cosb, None if inlier_all is None else inlier_all
+            assoc, m.ranges, frame.time_s, vr_all, m.cos, None if inlier_all is None else inlier_all
         )
-        return FrameEstimate(frame_index, time_s, velocity, std, n_used, status, refl, self.method)
+        return FrameEstimate(
+            frame.index, frame.time_s, velocity, std, n_used, status, refl, self.method
+        )
 
     def _fuse_vector(
         self,
-        frame_index: int,
-        time_s: float,
+        frame: _Frame,
+        m: _Measured,
         refl: list[ReflectorEstimate],
         assoc: Any,
-        ranges: np.ndarray,
-        vr_all: np.ndarray,
-        vr_sig: np.ndarray,
-        az_a: np.ndarray,
-        el_a: np.ndarray,
-        cosb: np.ndarray,
-        coh_a: np.ndarray,
-        avec: np.ndarray,
         quality: np.ndarray,
         share: np.ndarray,
-        rd_map: np.ndarray,
-        prev_vec: np.ndarray | None,
-        n_loop: int,
-        noise_var: float,
-        cells: _Cells,
     ) -> FrameEstimate:
         """The velocity-vector fit of one frame (``motion`` planar or 3d)."""
+        frame_index, time_s, prev_vec = frame.index, frame.time_s, frame.previous_vector
+        cells, ranges, vr_all, vr_sig = m.cells, m.ranges, m.vr, m.vr_sig
+        az_a, el_a, cosb, coh_a, avec = m.az, m.el, m.cos, m.coh, cells.cal_vec
+        n_loop, noise_var = m.n_loop, m.noise_var
         p = self.dims
         k = vr_all.size
         el_use = el_a if p == 3 or self.elevation else np.zeros(k)

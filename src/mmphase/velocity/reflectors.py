@@ -42,6 +42,8 @@ class Track:
         Consecutive frames without a match.
     agreement : float
         Running mean (0..1) of "this reflector was a consensus inlier"; starts at 0.5.
+    direction : (float, float, float), optional
+        Last unit line of sight (radar frame), when measured.
     """
 
     track_id: int
@@ -52,6 +54,7 @@ class Track:
     hits: int = 1
     misses: int = 0
     agreement: float = 0.5
+    direction: tuple[float, ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -218,7 +221,7 @@ class ReflectorTracker:
             vec = np.asarray(ego_velocity_mps, dtype=np.float64).reshape(-1)
             if not np.all(np.isfinite(vec)):
                 vec = None
-        if vec is not None:
+        if vec is not None and directions is not None:
             dir_ok = np.all(np.isfinite(directions), axis=1).tolist()
             expected: dict[int, np.ndarray] = {}  # each track's predicted direction, once
         used_tracks: set[int] = set()
@@ -237,7 +240,12 @@ class ReflectorTracker:
                 )
                 if abs(vr[i] - tr.radial_velocity_mps) > lim:
                     continue
-            if vec is not None and tr.direction is not None and dir_ok[i]:
+            if (
+                vec is not None
+                and directions is not None
+                and tr.direction is not None
+                and dir_ok[i]
+            ):
                 dt = abs(time_s - tr.time_s)
                 expect = expected.get(tid)
                 if expect is None:

@@ -123,7 +123,7 @@ class DirectionSplitter:
         self._spread = float(((self.x - self.x.mean()) ** 2).sum())
         self._n = n
 
-    def steering(self, u: np.ndarray, w: np.ndarray) -> np.ndarray:
+    def steering(self, u: np.ndarray | float, w: np.ndarray | float) -> np.ndarray:
         """Steering vectors ``exp(-i pi (x u + z w))``, shape ``(len(u), channel)``."""
         u = np.atleast_1d(np.asarray(u, dtype=np.float64))
         w = np.atleast_1d(np.asarray(w, dtype=np.float64))
