@@ -20,7 +20,7 @@ import pytest
 
 from mmphase.sim import Motion, Mount, Reflector, SpeedProfile, Synthesizer
 from mmphase.velocity import make_estimator
-from mmphase.velocity.motion import fit_velocity_vector, line_of_sight
+from mmphase.velocity.motion import Returns, Votes, fit_velocity_vector, line_of_sight
 from mmphase.velocity.results import OK
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
@@ -118,31 +118,24 @@ def test_returns_beyond_the_view_vote_but_are_fitted_only_when_needed():
     sig = np.full(az.size, 1e-3)
     s_az = np.full(az.size, np.radians(0.5))
     beyond = np.abs(az) > 60
-    kw = {"stationary": np.abs(vr) < 4e-3, "vote_only": beyond}
-    f = fit_velocity_vector(vr, sig, az, np.zeros(az.size), s_az, **kw)
+    still = np.abs(vr) < 4e-3
+    obs = Returns(vr, sig, az, np.zeros(az.size), s_az)
+    f = fit_velocity_vector(obs, votes=Votes(stationary=still), vote_only=beyond)
     assert np.allclose(f.velocity, v, atol=2e-3)
     assert f.inlier.tolist() == [False, False, False, True, True, False, False]
     # without the beyond-view votes the zero-Doppler returns win: a radar "at rest"
-    g = fit_velocity_vector(vr, sig, az, np.zeros(az.size), s_az, stationary=kw["stationary"])
+    g = fit_velocity_vector(obs, votes=Votes(stationary=still))
     g_in = fit_velocity_vector(
-        vr[~beyond],
-        sig[~beyond],
-        az[~beyond],
-        np.zeros(5),
-        s_az[~beyond],
-        stationary=kw["stationary"][~beyond],
+        Returns(vr[~beyond], sig[~beyond], az[~beyond], np.zeros(5), s_az[~beyond]),
+        votes=Votes(stationary=still[~beyond]),
     )
     assert abs(g_in.velocity[0]) < 0.01  # in view alone: confidently wrong
     assert np.allclose(g.velocity, v, atol=2e-3)  # all fitted alike: right (the control)
     # one static reflector in view: the beyond-view supporters enter the fit
     keep = np.array([True, True, True, True, False, True, True])
     h = fit_velocity_vector(
-        vr[keep],
-        sig[keep],
-        az[keep],
-        np.zeros(6),
-        s_az[keep],
-        stationary=kw["stationary"][keep],
+        Returns(vr[keep], sig[keep], az[keep], np.zeros(6), s_az[keep]),
+        votes=Votes(stationary=still[keep]),
         vote_only=beyond[keep],
     )
     assert np.allclose(h.velocity, v, atol=2e-3)

@@ -128,7 +128,8 @@ def test_vz_sigma_is_honest_under_a_recording_wide_channel_phase_error(errors):
     from mmphase.velocity.dsp import AngleEstimator
     from mmphase.velocity.measure import elevation_offset_sigma
     from mmphase.velocity.motion import (
-        common_elevation_covariance,
+    Returns,
+    common_elevation_covariance,
         fit_velocity_vector,
         line_of_sight,
     )
@@ -166,7 +167,7 @@ def test_vz_sigma_is_honest_under_a_recording_wide_channel_phase_error(errors):
         v = np.array([rng.uniform(0.2, 0.4), rng.uniform(-0.03, 0.03), rng.uniform(-0.25, 0.25)])
         s_vr = np.full(k, 2e-4)
         vr = -line_of_sight(az, el, 3) @ v + s_vr * rng.standard_normal(k)
-        fit = fit_velocity_vector(vr, s_vr, az_hat, el_hat, s_az, s_el, dims=3)
+        fit = fit_velocity_vector(Returns(vr, s_vr, az_hat, el_hat, s_az, s_el), dims=3)
         assert fit.inlier.all()
         err = abs(fit.velocity[2] - v[2])
         cov = common_elevation_covariance(fit, az_hat, el_hat, s_common)

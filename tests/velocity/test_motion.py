@@ -9,6 +9,7 @@ import pytest
 
 from mmphase.radar.mount import Mount
 from mmphase.velocity.motion import (
+    Returns,
     angle_velocity_sigma,
     common_angle_covariance,
     common_elevation_covariance,
@@ -47,7 +48,7 @@ def test_planar_recovers_velocity_and_rejects_outliers():
     vr, az, el = _scene(rng, v_true, k=8)
     vr[2] = 0.9  # a walker
     vr[5] = vr[5] + 0.05  # a ghost
-    f = fit_velocity_vector(vr, np.full(8, 1e-3), az, el, np.full(8, np.radians(0.3)))
+    f = fit_velocity_vector(Returns(vr, np.full(8, 1e-3), az, el, np.full(8, np.radians(0.3))))
     assert not f.inlier[2] and not f.inlier[5]
     assert f.inlier.sum() == 6 and f.observable
     err = f.velocity - v_true
@@ -62,7 +63,7 @@ def test_planar_outliers_are_a_minority_even_when_coherent():
     vr, az, el = _scene(rng, v_true, k=8)
     mover = np.array([0, 3, 6])
     vr[mover] = -line_of_sight(az[mover], el[mover]) @ np.array([-1.0, 0.5])
-    f = fit_velocity_vector(vr, np.full(8, 1e-3), az, el, np.full(8, np.radians(0.3)))
+    f = fit_velocity_vector(Returns(vr, np.full(8, 1e-3), az, el, np.full(8, np.radians(0.3))))
     assert not f.inlier[mover].any()
     assert np.allclose(f.velocity, v_true, atol=0.01)
 
@@ -78,7 +79,7 @@ def test_covariance_is_honest_monte_carlo():
         az = rng.uniform(-55, 55, k)
         vr = -line_of_sight(az, np.zeros(k)) @ v_true + sig_vr * rng.standard_normal(k)
         az_m = az + np.degrees(sig_az) * rng.standard_normal(k)
-        f = fit_velocity_vector(vr, sig_vr, az_m, np.zeros(k), sig_az)
+        f = fit_velocity_vector(Returns(vr, sig_vr, az_m, np.zeros(k), sig_az))
         z.append((f.velocity - v_true) / np.sqrt(np.diag(f.covariance)))
     z = np.abs(np.array(z))
     within1 = (z <= 1).mean(axis=0)
@@ -94,7 +95,7 @@ def test_angle_error_weighs_in():
     v_true = np.array([1.0, 0.3])
     vr, az, el = _scene(rng, v_true, k=6, sig_az_deg=0.05)
     az[0] += 5.0
-    f = fit_velocity_vector(vr, np.full(6, 1e-3), az, el, np.full(6, np.radians(0.05)))
+    f = fit_velocity_vector(Returns(vr, np.full(6, 1e-3), az, el, np.full(6, np.radians(0.05))))
     assert not f.inlier[0]
     assert np.allclose(f.velocity, v_true, atol=0.005)
     s = angle_velocity_sigma(v_true, np.array([0.0]), np.array([0.0]), np.array([0.01]))
@@ -107,19 +108,18 @@ def test_3d_recovers_vz():
     v_true = np.array([0.3, 0.05, -0.04])
     vr, az, el = _scene(rng, v_true, k=10, sig_az_deg=0.2, el_max=25.0)
     s = np.full(10, np.radians(0.2))
-    f = fit_velocity_vector(vr, np.full(10, 1e-3), az, el, s, s, dims=3)
+    f = fit_velocity_vector(Returns(vr, np.full(10, 1e-3), az, el, s, s), dims=3)
     assert f.velocity.shape == (3,) and f.covariance.shape == (3, 3)
     assert np.all(np.abs(f.velocity - v_true) <= 4 * np.sqrt(np.diag(f.covariance)) + 1e-4)
 
 
 def test_one_reflector_is_not_observable_and_says_so():
-    f = fit_velocity_vector(
-        np.array([-0.3]), np.array([1e-3]), np.array([0.0]), np.array([0.0]), np.array([0.01])
-    )
+    one = np.array([0.0])
+    f = fit_velocity_vector(Returns(np.array([-0.3]), np.array([1e-3]), one, one, np.array([0.01])))
     assert not f.observable
     assert f.velocity[0] == pytest.approx(0.3, abs=1e-3)
     assert math.sqrt(f.covariance[1, 1]) > 0.5  # the prior's: vy is unknown
-    empty = fit_velocity_vector(*(np.zeros(0),) * 5)
+    empty = fit_velocity_vector(Returns(*(np.zeros(0),) * 5))
     assert np.all(np.isnan(empty.velocity))
 
 
@@ -166,7 +166,7 @@ def test_common_angle_offset_is_in_the_covariance_monte_carlo(common):
             az_m += delta
         else:
             el_m += delta
-        f = fit_velocity_vector(vr, np.full(k, 2e-4), az_m, el_m, np.full(k, 1e-3))
+        f = fit_velocity_vector(Returns(vr, np.full(k, 2e-4), az_m, el_m, np.full(k, 1e-3)))
         if common == "azimuth":
             cov = common_angle_covariance(f.velocity, f.covariance, sigma)
         else:
@@ -214,9 +214,8 @@ def _d2_shares(el_spread_deg: float, measured_el_sigma_deg: float | None, trials
         else:
             el_m = el + measured_el_sigma_deg * rng.standard_normal(k)
             s_el = np.full(k, math.radians(measured_el_sigma_deg))
-        fit = fit_velocity_vector(
-            vr, np.full(k, 1e-4), az_m, el_m, np.full(k, math.radians(0.05)), s_el
-        )
+        s_az = np.full(k, math.radians(0.05))
+        fit = fit_velocity_vector(Returns(vr, np.full(k, 1e-4), az_m, el_m, s_az, s_el))
         e = fit.velocity - v_true
         cov = planar_elevation_covariance(fit, az_m, el_m, s_el)
         inside_fit += e @ np.linalg.solve(fit.covariance, e) <= 4.0
@@ -249,7 +248,7 @@ def test_measured_elevation_error_is_in_the_planar_covariance():
 def test_elevation_shortening_is_zero_without_spread():
     az = np.array([-30.0, 0.0, 30.0])
     vr = -line_of_sight(az, np.zeros(3)) @ np.array([0.3, 0.0])
-    fit = fit_velocity_vector(vr, np.full(3, 1e-4), az, np.zeros(3), np.full(3, 1e-4))
+    fit = fit_velocity_vector(Returns(vr, np.full(3, 1e-4), az, np.zeros(3), np.full(3, 1e-4)))
     cov = planar_elevation_covariance(fit, az, np.zeros(3), np.zeros(3))
     assert np.array_equal(cov, fit.covariance)
     # one sigma of 3 deg: (1 - exp(-s^2/2)) |v| along the motion, nothing across it

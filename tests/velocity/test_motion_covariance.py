@@ -24,6 +24,7 @@ from mmphase.velocity.covariance import (
     nearest_correlation,
 )
 from mmphase.velocity.motion import (
+    Returns,
     diff_drive_map,
     diff_drive_motion,
     fit_velocity_vector,
@@ -110,7 +111,7 @@ def test_planar_fit_correlation_has_the_closed_form_of_its_geometry():
         u = line_of_sight(az, np.zeros(3))
         v = np.array([0.3, 0.05])
         vr = -u @ v
-        fit = fit_velocity_vector(vr, np.full(3, s), az, np.zeros(3), np.zeros(3))
+        fit = fit_velocity_vector(Returns(vr, np.full(3, s), az, np.zeros(3), np.zeros(3)))
         info = u.T @ u / s**2 + np.eye(2)  # the fit's weak 1 m/s prior
         expect = np.linalg.inv(info)
         assert np.allclose(fit.covariance, expect, rtol=1e-6)

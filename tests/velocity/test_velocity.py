@@ -22,6 +22,7 @@ from mmphase.velocity import (
     fuse_velocities,
     make_estimator,
 )
+from mmphase.velocity.motion import Votes
 
 CFG_3TX = """
 channelCfg 15 7 0
@@ -256,10 +257,10 @@ def test_fuse_velocities_majority_prior_and_stationary():
     assert v == pytest.approx(0.3, abs=5e-4)
     assert inl.tolist() == [True, True, True, False, False]
     # one against one: the stationary (platform) return loses
-    v, _, inl = fuse_velocities([0.0, 0.42], [1e-4, 2e-4], stationary=[True, False])
+    v, _, inl = fuse_velocities([0.0, 0.42], [1e-4, 2e-4], votes=Votes(stationary=[True, False]))
     assert v == pytest.approx(0.42)
     # every reflector stationary: the platform is at rest
-    v, _, _ = fuse_velocities([0.0, 1e-5, -1e-5], [1e-4] * 3, stationary=[True] * 3)
+    v, _, _ = fuse_velocities([0.0, 1e-5, -1e-5], [1e-4] * 3, votes=Votes(stationary=[True] * 3))
     assert v == pytest.approx(0.0, abs=1e-5)
     # the previous frame breaks a tie
     v, _, _ = fuse_velocities([0.2, 0.9], [1e-3, 1e-3], previous=0.88)
@@ -366,7 +367,7 @@ def test_fuse_two_agreeing_reflectors_beat_one_trusted_with_bonus():
     v, _, inl = fuse_velocities(
         [1.7096, 0.6789, 0.6866],
         [1e-3, 2e-3, 2e-3],
-        prior_weight=[1.0, 0.0, 0.0],
+        votes=Votes(prior_weight=[1.0, 0.0, 0.0]),
         previous=1.70,
     )
     assert abs(v - 0.683) < 0.005
@@ -375,5 +376,5 @@ def test_fuse_two_agreeing_reflectors_beat_one_trusted_with_bonus():
     v, _, inl = fuse_velocities([1.3566, 0.0961, 1.195], [0.009, 0.005, 0.12])
     assert inl[0] != inl[1]
     # one against one: history decides
-    v, _, _ = fuse_velocities([1.65, 0.39], [0.01, 0.008], prior_weight=[0.1, 0.9])
+    v, _, _ = fuse_velocities([1.65, 0.39], [0.01, 0.008], votes=Votes(prior_weight=[0.1, 0.9]))
     assert abs(v - 0.39) < 1e-6

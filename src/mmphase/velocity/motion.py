@@ -10,10 +10,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from mmphase.radar.mount import Mount
-from mmphase.velocity.options import FusionOptions
+from mmphase.velocity.options import FusionOptions, VectorFitOptions
 
 FUSION_DEFAULTS = FusionOptions()
 """The default options of :func:`fuse_velocities`."""
+
+VECTOR_FIT_DEFAULTS = VectorFitOptions()
+"""The default options of :func:`fit_velocity_vector`."""
 
 
 def _median(x: np.ndarray) -> float:
@@ -27,6 +30,62 @@ def _median(x: np.ndarray) -> float:
         return float("nan")
     m = n // 2
     return float(srt[m]) if n % 2 else float((srt[m - 1] + srt[m]) / 2)
+
+
+@dataclass(frozen=True, eq=False)
+class Votes:
+    """How much say each reflector has in a consensus (every array ``(k,)``, optional).
+
+    Attributes
+    ----------
+    prior_weight : ndarray
+        Trust from its history (0..1), e.g. a track's past agreement; default 1. Breaks
+        ties only.
+    quality : ndarray
+        Trust from this frame's data (0..1, e.g. array and slow-time coherence); default 1.
+    share : ndarray
+        Peaks that belong to the same object (adjacent bins, same radial velocity and
+        direction): they share one vote.
+    stationary : ndarray of bool
+        Radial velocity indistinguishable from zero (half a vote).
+    """
+
+    prior_weight: np.ndarray | None = None
+    quality: np.ndarray | None = None
+    share: np.ndarray | None = None
+    stationary: np.ndarray | None = None
+
+    def weights(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(prior, vote)`` of ``k`` reflectors (:func:`_reflector_weights`)."""
+        return _reflector_weights(k, self.prior_weight, self.quality, self.share, self.stationary)
+
+
+NO_VOTES = Votes()
+"""Every reflector with a full vote."""
+
+
+@dataclass(frozen=True, eq=False)
+class Returns:
+    """Per-reflector measurements of a vector fit (every array ``(k,)``).
+
+    Attributes
+    ----------
+    radial_velocity, radial_sigma : ndarray
+        Radial velocities (positive receding) and their standard errors, m/s.
+    az_deg, el_deg : ndarray
+        Azimuth (positive right, as the angle estimator reports it) and elevation, deg.
+    az_sigma_rad : ndarray
+        Standard error of the azimuth, radians.
+    el_sigma_rad : ndarray, optional
+        Standard error of the elevation, radians (None: not measured).
+    """
+
+    radial_velocity: np.ndarray
+    radial_sigma: np.ndarray
+    az_deg: np.ndarray
+    el_deg: np.ndarray
+    az_sigma_rad: np.ndarray
+    el_sigma_rad: np.ndarray | None = None
 
 
 def _reflector_weights(
@@ -72,10 +131,7 @@ def fuse_velocities(
     v: np.ndarray,
     sigma: np.ndarray,
     *,
-    prior_weight: np.ndarray | None = None,
-    quality: np.ndarray | None = None,
-    share: np.ndarray | None = None,
-    stationary: np.ndarray | None = None,
+    votes: Votes = NO_VOTES,
     previous: float | None = None,
     options: FusionOptions = FUSION_DEFAULTS,
 ) -> tuple[float, float, np.ndarray]:
@@ -99,17 +155,8 @@ def fuse_velocities(
     ----------
     v, sigma : ndarray, shape ``(k,)``
         Velocities and their standard errors, m/s.
-    prior_weight : ndarray, shape ``(k,)``, optional
-        Trust in each reflector from its history (0..1), e.g. a track's past agreement;
-        default 1. Breaks ties only.
-    quality : ndarray, shape ``(k,)``, optional
-        Trust in each reflector from this frame's data (0..1, e.g. array and slow-time
-        coherence); default 1.
-    share : ndarray, shape ``(k,)``, optional
-        Number of peaks that belong to the same object as each reflector (adjacent
-        bins, same radial velocity and direction): they share one vote.
-    stationary : ndarray of bool, shape ``(k,)``, optional
-        Reflectors whose radial velocity is indistinguishable from zero.
+    votes : Votes
+        Each reflector's say (history, quality, shared object, stationary).
     previous : float, optional
         Fused velocity of the previous frame, m/s.
     options : FusionOptions
@@ -135,7 +182,7 @@ def fuse_velocities(
     k = v.size
     if k == 0:
         return float("nan"), float("nan"), np.zeros(0, dtype=bool)
-    prior, q = _reflector_weights(k, prior_weight, quality, share, stationary)
+    prior, q = votes.weights(k)
     k_sigma, abs_tol_mps, rel_tol = options.k_sigma, options.abs_tol_mps, options.rel_tol
 
     def tolerance(center: float, si: np.ndarray, sj: np.ndarray | float) -> np.ndarray:
@@ -328,29 +375,13 @@ def _hypotheses(a: np.ndarray, b: np.ndarray, v0: np.ndarray) -> np.ndarray:
 
 
 def fit_velocity_vector(
-    radial_velocity: np.ndarray,
-    radial_sigma: np.ndarray,
-    az_deg: np.ndarray,
-    el_deg: np.ndarray,
-    az_sigma_rad: np.ndarray,
-    el_sigma_rad: np.ndarray | None = None,
+    returns: Returns,
     *,
     dims: int = 2,
-    quality: np.ndarray | None = None,
-    share: np.ndarray | None = None,
-    stationary: np.ndarray | None = None,
-    prior_weight: np.ndarray | None = None,
+    votes: Votes = NO_VOTES,
     previous: np.ndarray | None = None,
-    prior_sigma_mps: float = 1.0,
-    previous_gate_mps: float = 0.1,
-    previous_bonus: float = 0.2,
-    prior_bonus: float = 0.4,
-    abs_tol_mps: float = 0.003,
-    rel_tol: float = 0.01,
-    k_sigma: float = 4.0,
-    precision_mps: float = 0.05,
-    uninformative_mps: float = 0.1,
     vote_only: np.ndarray | None = None,
+    options: VectorFitOptions = VECTOR_FIT_DEFAULTS,
 ) -> VectorFit:
     """Robust weighted least-squares velocity vector of the radar from static reflectors.
 
@@ -369,31 +400,23 @@ def fit_velocity_vector(
 
     Parameters
     ----------
-    radial_velocity, radial_sigma : ndarray, shape ``(k,)``
-        Radial velocities (positive receding) and their standard errors, m/s.
-    az_deg, el_deg : ndarray, shape ``(k,)``
-        Azimuth (positive right, as the angle estimator reports it) and elevation, deg.
-    az_sigma_rad, el_sigma_rad : ndarray, shape ``(k,)``
-        Their standard errors, radians.
+    returns : Returns
+        The ``k`` reflectors' radial velocities, directions and their errors.
     dims : {2, 3}
         ``(vx, vy)`` or ``(vx, vy, vz)``.
-    quality, share, stationary, prior_weight : ndarray, shape ``(k,)``, optional
+    votes : Votes
         As in :func:`fuse_velocities`.
     previous : ndarray, shape ``(dims,)``, optional
         Previous frame's velocity (tie-break bonus and prior centre).
-    prior_sigma_mps : float
-        Standard deviation of the weak prior, m/s per axis.
-    previous_gate_mps, previous_bonus, prior_bonus, abs_tol_mps, rel_tol, k_sigma,
-    precision_mps : float
-        As in :func:`fuse_velocities` (tolerances on the radial-velocity residual).
-    uninformative_mps : float
-        Supporters with a larger radial-velocity error are left out of the fit (and of
-        ``inlier``) when at least two others remain.
     vote_only : ndarray of bool, shape ``(k,)``, optional
         Reflectors that take part in the consensus (propose and support velocities) but
         enter the least-squares fit (and ``inlier``) only when fewer than ``dims`` other
         informative reflectors (error below ``uninformative_mps``) support the winning
         proposal: returns beyond the field of view that check the motion.
+    options : VectorFitOptions
+        The consensus tolerances (:class:`FusionOptions`), the weak prior's
+        ``prior_sigma_mps`` and ``uninformative_mps`` (supporters with a larger
+        radial-velocity error are left out of the fit while two others remain).
 
     Returns
     -------
@@ -405,81 +428,128 @@ def fit_velocity_vector(
     >>> u = line_of_sight(az, np.zeros(5))
     >>> vr = -u @ np.array([0.3, 0.1])
     >>> vr[4] = 0.8  # a walker
-    >>> f = fit_velocity_vector(vr, np.full(5, 1e-3), az, np.zeros(5), np.full(5, 1e-3))
+    >>> obs = Returns(vr, np.full(5, 1e-3), az, np.zeros(5), np.full(5, 1e-3))
+    >>> f = fit_velocity_vector(obs)
     >>> f.velocity.round(4).tolist(), f.inlier.tolist()
     ([0.3, 0.1], [True, True, True, True, False])
     """
-    vr = np.asarray(radial_velocity, dtype=np.float64).reshape(-1)
+    vr = np.asarray(returns.radial_velocity, dtype=np.float64).reshape(-1)
     k = vr.size
     p = int(dims)
-
-    def no_fit() -> VectorFit:
-        return VectorFit(np.full(p, np.nan), np.full((p, p), np.nan), np.zeros(k, bool), False)
-
     if k == 0:
-        return no_fit()
-    s_vr = np.maximum(np.asarray(radial_sigma, dtype=np.float64), 1e-6)
-    az = np.asarray(az_deg, dtype=np.float64)
-    el = np.asarray(el_deg, dtype=np.float64)
-    s_az = np.asarray(az_sigma_rad, dtype=np.float64)
-    s_el = None if el_sigma_rad is None else np.asarray(el_sigma_rad, dtype=np.float64)
-    a = -line_of_sight(az, el, p)  # v_r = a . v
-    prior, q = _reflector_weights(k, prior_weight, quality, share, stationary)
+        return _no_fit(p, k)
+    model = _RadialModel(returns, vr, p)
+    prior, q = votes.weights(k)
     prev = None
     if previous is not None and np.all(np.isfinite(previous)):
         prev = np.asarray(previous, dtype=np.float64).reshape(p)
-    v0 = prev if prev is not None else np.zeros(p)
-
-    angle_sens = _AngleSensitivity(az, el, s_az, s_el)
-    s_vr2 = s_vr**2
-
-    def sigma_at(v: np.ndarray) -> np.ndarray:
-        """``(h, k)`` radial-velocity errors at the proposals ``v`` ``(h, p)``."""
-        return np.sqrt(s_vr2[None, :] + angle_sens(v) ** 2)
-
-    def tolerance(v: np.ndarray, sig: np.ndarray) -> np.ndarray:
-        speed = np.linalg.norm(v, axis=-1)[:, None]
-        return np.maximum(k_sigma * sig, abs_tol_mps + rel_tol * speed)
-
     fit_rows = (
         np.ones(k, dtype=bool) if vote_only is None else ~np.asarray(vote_only, dtype=bool)
     )
+    found = _consensus(model, (prior, q), prev, fit_rows, options)
+    if found is None:
+        return _no_fit(p, k)
+    return _least_squares(model, q, prev, found, options)
+
+
+def _no_fit(p: int, k: int) -> VectorFit:
+    return VectorFit(np.full(p, np.nan), np.full((p, p), np.nan), np.zeros(k, bool), False)
+
+
+class _RadialModel:
+    """``v_r = a . v`` of the reflectors of one fit: the design rows ``a`` ``(k, p)``, the
+    radial velocities and their errors at any velocity (radial error and the angle error
+    mapped to radial velocity)."""
+
+    def __init__(self, returns: Returns, vr: np.ndarray, p: int) -> None:
+        self.p = p
+        self.vr = vr
+        s_vr = np.maximum(np.asarray(returns.radial_sigma, dtype=np.float64), 1e-6)
+        az = np.asarray(returns.az_deg, dtype=np.float64)
+        el = np.asarray(returns.el_deg, dtype=np.float64)
+        s_az = np.asarray(returns.az_sigma_rad, dtype=np.float64)
+        s_el = (
+            None if returns.el_sigma_rad is None
+            else np.asarray(returns.el_sigma_rad, dtype=np.float64)
+        )
+        self.a = -line_of_sight(az, el, p)  # v_r = a . v
+        self._angle_sens = _AngleSensitivity(az, el, s_az, s_el)
+        self._s_vr2 = s_vr**2
+
+    def sigma_at(self, v: np.ndarray) -> np.ndarray:
+        """``(h, k)`` radial-velocity errors at the proposals ``v`` ``(h, p)``."""
+        return np.sqrt(self._s_vr2[None, :] + self._angle_sens(v) ** 2)
+
+
+def _tolerance(v: np.ndarray, sig: np.ndarray, options: FusionOptions) -> np.ndarray:
+    speed = np.linalg.norm(v, axis=-1)[:, None]
+    return np.maximum(options.k_sigma * sig, options.abs_tol_mps + options.rel_tol * speed)
+
+
+def _consensus(
+    model: _RadialModel,
+    weights: tuple[np.ndarray, np.ndarray],
+    prev: np.ndarray | None,
+    fit_rows: np.ndarray,
+    options: VectorFitOptions,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+    """Stage one: the best supported exact solution; its velocity, the errors there, its
+    supporters to fit and the rows that may enter the fit (None: no supporter)."""
+    prior, q = weights
+    f = options.fusion
+    a, vr, p = model.a, model.vr, model.p
+    v0 = prev if prev is not None else np.zeros(p)
     hyp = _hypotheses(a, vr, v0)
     hyp = hyp[np.all(np.isfinite(hyp), axis=1) & (np.linalg.norm(hyp, axis=1) < 50.0)]
-    sig_h = sigma_at(hyp)
+    sig_h = model.sigma_at(hyp)
     resid = np.abs(hyp @ a.T - vr[None, :])  # (h, k)
-    close = resid <= tolerance(hyp, sig_h)
-    weight = q[None, :] / (1.0 + (sig_h / precision_mps) ** 2)
+    close = resid <= _tolerance(hyp, sig_h, f)
+    weight = q[None, :] / (1.0 + (sig_h / f.precision_mps) ** 2)
     n_close = np.maximum(close.sum(axis=1), 1)
-    support = (close * weight).sum(axis=1) + prior_bonus * (close @ prior) / n_close
+    support = (close * weight).sum(axis=1) + f.prior_bonus * (close @ prior) / n_close
     if prev is not None:
-        support = support + previous_bonus * (
-            np.linalg.norm(hyp - prev[None, :], axis=1) <= previous_gate_mps
+        support = support + f.previous_bonus * (
+            np.linalg.norm(hyp - prev[None, :], axis=1) <= f.previous_gate_mps
         )
     spread = (close * resid).sum(axis=1) / n_close
     best = int(np.argmax(support - 1e-3 * spread / max(float(spread.max()), 1e-12)))
-    if (close[best] & fit_rows & (sig_h[best] <= uninformative_mps)).sum() < p:
+    if (close[best] & fit_rows & (sig_h[best] <= options.uninformative_mps)).sum() < p:
         # the reflectors in view cannot fix the motion alone: the returns beyond the
         # field of view that support it enter the fit (else the weak prior would)
         fit_rows = fit_rows | close[best]
     inlier = close[best] & fit_rows
     if not inlier.any():
-        return no_fit()
-    v = hyp[best]
-    info0 = np.eye(p) / prior_sigma_mps**2
-    sig = sig_h[best]  # the errors at ``v``, kept up to date with it
+        return None
+    return hyp[best], sig_h[best], inlier, fit_rows
+
+
+def _least_squares(
+    model: _RadialModel,
+    q: np.ndarray,
+    prev: np.ndarray | None,
+    found: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    options: VectorFitOptions,
+) -> VectorFit:
+    """Stage two: weighted least squares of the supporters with the weak prior, inliers
+    re-selected at each new velocity (three passes); covariance scaled by the residuals'
+    chi-square."""
+    v, sig, inlier, fit_rows = found  # ``sig``: the errors at ``v``, kept up to date with it
+    a, vr, p = model.a, model.vr, model.p
+    v0 = prev if prev is not None else np.zeros(p)
+    info0 = np.eye(p) / options.prior_sigma_mps**2
     for _ in range(3):
         w = q * inlier / sig**2
         aw = (a * w[:, None]).T
         v = np.linalg.solve(info0 + aw @ a, info0 @ v0 + aw @ vr)
-        sig = sigma_at(v[None, :])[0]
-        new = (np.abs(a @ v - vr) <= tolerance(v[None, :], sig[None, :])[0]) & fit_rows
+        sig = model.sigma_at(v[None, :])[0]
+        tol = _tolerance(v[None, :], sig[None, :], options.fusion)[0]
+        new = (np.abs(a @ v - vr) <= tol) & fit_rows
         if not new.any():
             break
         inlier = new
     # a reflector whose error is beyond ``uninformative_mps`` (a noise peak) carries no
     # weight at this precision: not counted as used while two informative ones remain
-    informative = sig <= uninformative_mps
+    informative = sig <= options.uninformative_mps
     if (inlier & informative).sum() >= 2:
         inlier = inlier & informative
     w = inlier / sig**2
@@ -495,7 +565,7 @@ def fit_velocity_vector(
         scale = max(1.0, float((w * (a @ v - vr) ** 2).sum()) / (n - p))
     cov = np.linalg.inv(info0 + info_data / scale)
     eig = np.linalg.eigvalsh(info_data) if n else np.zeros(p)
-    observable = bool(eig.min() > 1.0 / prior_sigma_mps**2 * 100.0)
+    observable = bool(eig.min() > 1.0 / options.prior_sigma_mps**2 * 100.0)
     sensitivity = np.linalg.solve(info, (a * w[:, None]).T)
     return VectorFit(v, cov, inlier, observable, sensitivity)
 
@@ -642,7 +712,7 @@ def planar_elevation_covariance(
     --------
     >>> az = np.array([-30.0, 0.0, 30.0])
     >>> vr = -line_of_sight(az, np.zeros(3)) @ np.array([0.3, 0.0])
-    >>> f = fit_velocity_vector(vr, np.full(3, 1e-4), az, np.zeros(3), np.full(3, 1e-4))
+    >>> f = fit_velocity_vector(Returns(vr, np.full(3, 1e-4), az, np.zeros(3), np.full(3, 1e-4)))
     >>> c = planar_elevation_covariance(f, az, np.zeros(3), np.full(3, np.radians(3.0)))
     >>> round(float(np.sqrt(c[0, 0] - f.covariance[0, 0])) * 1e3, 3)  # mm/s
     0.411
@@ -692,8 +762,8 @@ def common_elevation_covariance(
     --------
     >>> az, el = np.array([-30.0, 0.0, 30.0, 10.0]), np.array([-10.0, 10.0, 0.0, 20.0])
     >>> vr = -line_of_sight(az, el, 3) @ np.array([0.3, 0.0, 0.1])
-    >>> f = fit_velocity_vector(vr, np.full(4, 1e-4), az, el, np.full(4, 1e-4),
-    ...                         np.full(4, 1e-4), dims=3)
+    >>> obs = Returns(vr, np.full(4, 1e-4), az, el, np.full(4, 1e-4), np.full(4, 1e-4))
+    >>> f = fit_velocity_vector(obs, dims=3)
     >>> c = common_elevation_covariance(f, az, el, 0.0063)
     >>> round(float(np.sqrt(c[2, 2] - f.covariance[2, 2])) * 1e3, 1)  # mm/s, ~ vx sigma
     2.1

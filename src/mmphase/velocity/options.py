@@ -38,6 +38,7 @@ __all__ = [
     "FrontEndOptions",
     "FusionOptions",
     "PhaseOptions",
+    "VectorFitOptions",
     "VectorOptions",
     "check_range",
     "doppler_options",
@@ -168,6 +169,32 @@ class FusionOptions:
 
 
 @dataclass(frozen=True)
+class VectorFitOptions:
+    """The robust fit of a velocity vector (:func:`mmphase.velocity.motion.fit_velocity_vector`).
+
+    Attributes
+    ----------
+    fusion : FusionOptions
+        Tolerances and bonuses of the consensus, on the radial-velocity residuals.
+    prior_sigma_mps : float
+        Standard deviation of the weak prior about the previous velocity (else zero) that
+        keeps unobserved directions defined, m/s per axis.
+    uninformative_mps : float
+        Supporters with a larger radial-velocity error are left out of the fit (and of its
+        inliers) while at least two others remain, m/s.
+    """
+
+    fusion: FusionOptions = field(default_factory=FusionOptions)
+    prior_sigma_mps: float = 1.0
+    uninformative_mps: float = 0.1
+
+    def __post_init__(self) -> None:
+        for name in ("prior_sigma_mps", "uninformative_mps"):
+            value = check_range(name, getattr(self, name), low=0, low_open=True)
+            object.__setattr__(self, name, value)
+
+
+@dataclass(frozen=True)
 class VectorOptions:
     """The planar and 3-D velocity fit of the phase method.
 
@@ -209,6 +236,8 @@ class VectorOptions:
         The gate's fixed margin, m/s.
     gate_k : float
         The gate's width in standard errors of the radial velocity.
+    fit : VectorFitOptions
+        The robust fit's tolerances and prior.
     """
 
     platform: str = "holonomic"
@@ -222,6 +251,7 @@ class VectorOptions:
     max_accel_mps2: float | None = 1.0
     gate_mps: float = 0.03
     gate_k: float = 4.0
+    fit: VectorFitOptions = field(default_factory=VectorFitOptions)
 
     def __post_init__(self) -> None:
         if self.platform not in PLATFORMS:

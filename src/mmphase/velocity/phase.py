@@ -15,6 +15,8 @@ from mmphase.velocity.base import Estimator
 from mmphase.velocity.covariance import motion_covariance
 from mmphase.velocity.measure import angle_sigma, elevation_offset_sigma, origin_step_correction
 from mmphase.velocity.motion import (
+    Returns,
+    Votes,
     angle_velocity_sigma,
     common_angle_covariance,
     common_elevation_covariance,
@@ -643,10 +645,7 @@ class PhaseEstimator(Estimator):
             velocity, std, inl = fuse_velocities(
                 v[idx],
                 sig[idx],
-                prior_weight=assoc.agreement[idx],
-                quality=quality[idx],
-                share=share[idx],
-                stationary=still,
+                votes=Votes(assoc.agreement[idx], quality[idx], share[idx], still),
                 previous=frame.previous,
                 options=self.fusion,
             )
@@ -753,19 +752,19 @@ class PhaseEstimator(Estimator):
             el_measured = np.isfinite(s_el) & (el_use == el_a)
             s_el_fit = np.where(el_measured, s_el, self.unseen_elevation_sigma)
             fit = fit_velocity_vector(
-                vr_all[idx],
-                vr_sig[idx],
-                az_a[idx],
-                el_use[idx],
-                s_az[idx],
-                s_el[idx] if p == 3 else None,
+                Returns(
+                    vr_all[idx],
+                    vr_sig[idx],
+                    az_a[idx],
+                    el_use[idx],
+                    s_az[idx],
+                    s_el[idx] if p == 3 else None,
+                ),
                 dims=p,
-                quality=quality[idx],
-                share=share[idx],
-                stationary=still,
-                prior_weight=assoc.agreement[idx],
+                votes=Votes(assoc.agreement[idx], quality[idx], share[idx], still),
                 previous=prev_vec,
                 vote_only=check[idx],
+                options=self.options.vector.fit,
             )
             if np.all(np.isfinite(fit.velocity)):
                 v = fit.velocity
