@@ -22,7 +22,8 @@ from mmphase.evaluate.metrics import (
 from mmphase.evaluate.outputs import write_outputs
 from mmphase.radar.config import RadarConfig, example_config
 from mmphase.truth.alignment import align_time_offset
-from mmphase.truth.motion_capture import ForwardVelocity, per_frame_truth
+from mmphase.truth.motion_capture import per_frame_truth
+from mmphase.velocity.results import ForwardVelocity
 
 PERIOD = 0.1
 

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from mmphase.errors import ConfigError
+from mmphase.io.imu_csv import read_imu_csv
 from mmphase.io.tum import read_tum
 from mmphase.sim import (
     Motion,
@@ -33,7 +34,6 @@ from mmphase.sim.recording import write_truth_files
 from mmphase.sim.sensors import GRAVITY_MPS2
 from mmphase.truth.poses import read_vector_truth_csv
 from mmphase.velocity import make_estimator
-from mmphase.velocity.imu import read_imu_csv
 
 VERTICAL = ((0.0, 0.0), (0.5, 0.2), (1.2, 0.2), (1.8, -0.1), (3.5, -0.1))
 """Climb at 0.4 m/s^2 to 0.2 m/s, hold, descend at -0.5 m/s^2 to -0.1 m/s (starts at rest)."""
@@ -181,7 +181,7 @@ def test_3d_estimate_of_a_climb_against_truth_and_sigma():
     t0 = np.arange(n) * c.frame_period_s
     truth = s.motion.mean_radar_velocity(t0, c.active_frame_time_s)
     assert truth[:, 2].max() > 0.14  # it climbs during these frames
-    est = make_estimator(c, "phase", motion="3d")
+    est = make_estimator(c, "phase", {"motion": "3d"})
     rows = [est.process(synth.frame(f), f) for f in range(n)]
     v = np.array([[r.velocity_mps, r.velocity_y_mps, r.velocity_z_mps] for r in rows])
     sig = np.array([[r.velocity_std_mps, r.velocity_y_std_mps, r.velocity_z_std_mps]
@@ -193,7 +193,7 @@ def test_3d_estimate_of_a_climb_against_truth_and_sigma():
     assert np.all(np.abs(err) <= 3 * sig)
     assert np.all(sig[:, 2] < 3e-3)  # and the sigma is not inflated to cover anything
     # the planar model, blind to vz, is not as good on vx: the climb leaks into it
-    planar = make_estimator(c, "phase", motion="planar")
+    planar = make_estimator(c, "phase", {"motion": "planar"})
     rows_p = [planar.process(synth.frame(f), f) for f in range(n)]
     ex_p = np.array([r.velocity_mps for r in rows_p]) - truth[:, 0]
     assert np.abs(ex_p).mean() > 2 * np.abs(err[:, 0]).mean()

@@ -24,6 +24,7 @@ from mmphase.velocity import (
     fuse_velocities,
     make_estimator,
 )
+from mmphase.velocity.motion import Votes
 
 CFG_3TX = """
 channelCfg 15 7 0
@@ -150,7 +151,7 @@ def test_leakage_inside_min_range_is_blanked(cfg2):
     # a very strong zero-velocity return at 0.3 m and one weak static reflector
     v = 0.2
     scene = [(0.3, 0, 30.0, 0.0), (3.0, 0, 1.0)]
-    fe = make_estimator(cfg2, "phase", min_range_m=0.6).process(synth(cfg2, scene, v), 0)
+    fe = make_estimator(cfg2, "phase", {"min_range_m": 0.6}).process(synth(cfg2, scene, v), 0)
     assert fe.velocity_mps == pytest.approx(v, abs=2e-4)
     assert all(r.range_m > 0.6 for r in fe.reflectors)
 
@@ -234,7 +235,7 @@ def test_doppler_boresight_conversion_and_optional_angle(cfg2):
     v = 0.6
     scene = [(3.0, 30, 1.0)]
     plain = make_estimator(cfg2, "doppler-interp").process(synth(cfg2, scene, v), 0)
-    angled = make_estimator(cfg2, "doppler-interp", doppler_angle=True).process(
+    angled = make_estimator(cfg2, "doppler-interp", {"doppler_angle": True}).process(
         synth(cfg2, scene, v), 0
     )
     assert plain.velocity_mps == pytest.approx(v * math.cos(math.radians(30)), abs=0.02)
@@ -258,10 +259,10 @@ def test_fuse_velocities_majority_prior_and_stationary():
     assert v == pytest.approx(0.3, abs=5e-4)
     assert inl.tolist() == [True, True, True, False, False]
     # one against one: the stationary (platform) return loses
-    v, _, inl = fuse_velocities([0.0, 0.42], [1e-4, 2e-4], stationary=[True, False])
+    v, _, inl = fuse_velocities([0.0, 0.42], [1e-4, 2e-4], votes=Votes(stationary=[True, False]))
     assert v == pytest.approx(0.42)
     # every reflector stationary: the platform is at rest
-    v, _, _ = fuse_velocities([0.0, 1e-5, -1e-5], [1e-4] * 3, stationary=[True] * 3)
+    v, _, _ = fuse_velocities([0.0, 1e-5, -1e-5], [1e-4] * 3, votes=Votes(stationary=[True] * 3))
     assert v == pytest.approx(0.0, abs=1e-5)
     # the previous frame breaks a tie
     v, _, _ = fuse_velocities([0.2, 0.9], [1e-3, 1e-3], previous=0.88)
@@ -333,14 +334,14 @@ def test_trusted_tracks_are_kept_when_movers_crowd_the_strongest_peaks(cfg3):
     v = 0.3
     statics = [(2.0, 20, 1.0), (4.5, -25, 0.9)]
     movers = [(3.0, 3, 8.0, -(v + 1.0)), (5.6, -3, 8.0, -(v + 1.1))]  # two walkers
-    est = make_estimator(cfg3, "phase", peaks=2)
+    est = make_estimator(cfg3, "phase", {"peaks": 2})
     for f in range(3):  # the static scene alone: tracks are established
         fe = est.process(synth(cfg3, statics, v, frame=f, noise=0.02, seed=f), f)
         assert fe.velocity_mps == pytest.approx(v, abs=5e-4)
     fe = est.process(synth(cfg3, statics + movers, v, frame=3, noise=0.02, seed=3), 3)
     assert len(fe.reflectors) == 4  # 2 strongest (the walkers) + 2 kept tracks
     assert fe.velocity_mps == pytest.approx(v, abs=5e-4)
-    plain = make_estimator(cfg3, "phase", peaks=2, keep_tracks=False)
+    plain = make_estimator(cfg3, "phase", {"peaks": 2, "keep_tracks": False})
     for f in range(3):
         plain.process(synth(cfg3, statics, v, frame=f, noise=0.02, seed=f), f)
     bad = plain.process(synth(cfg3, statics + movers, v, frame=3, noise=0.02, seed=3), 3)
@@ -350,16 +351,16 @@ def test_trusted_tracks_are_kept_when_movers_crowd_the_strongest_peaks(cfg3):
 def test_cfar_detector_and_boresight_option(cfg3):
     v = 0.25
     cube = synth(cfg3, SCENE, v, noise=0.02)
-    fe = make_estimator(cfg3, "phase", detector="cfar").process(cube, 0)
+    fe = make_estimator(cfg3, "phase", {"detector": "cfar"}).process(cube, 0)
     assert fe.velocity_mps == pytest.approx(v, abs=3e-4)
     assert fe.n_reflectors >= 3
     # on boresight conversion, the oblique reflectors under-read by cos(theta): the
     # consensus is then the one reflector on boresight (6 m, 0 deg) or a mix, never v
-    fb = make_estimator(cfg3, "phase", angle=False).process(cube, 0)
+    fb = make_estimator(cfg3, "phase", {"angle": False}).process(cube, 0)
     assert all(r.cos_boresight == 1.0 for r in fb.reflectors)
     assert fb.velocity_mps <= v + 1e-4
     with pytest.raises(ConfigError, match="detector"):
-        make_estimator(cfg3, "phase", detector="music")
+        make_estimator(cfg3, "phase", {"detector": "music"})
 
 
 def test_fuse_two_agreeing_reflectors_beat_one_trusted_with_bonus():
@@ -368,7 +369,7 @@ def test_fuse_two_agreeing_reflectors_beat_one_trusted_with_bonus():
     v, _, inl = fuse_velocities(
         [1.7096, 0.6789, 0.6866],
         [1e-3, 2e-3, 2e-3],
-        prior_weight=[1.0, 0.0, 0.0],
+        votes=Votes(prior_weight=[1.0, 0.0, 0.0]),
         previous=1.70,
     )
     assert abs(v - 0.683) < 0.005
@@ -377,5 +378,5 @@ def test_fuse_two_agreeing_reflectors_beat_one_trusted_with_bonus():
     v, _, inl = fuse_velocities([1.3566, 0.0961, 1.195], [0.009, 0.005, 0.12])
     assert inl[0] != inl[1]
     # one against one: history decides
-    v, _, _ = fuse_velocities([1.65, 0.39], [0.01, 0.008], prior_weight=[0.1, 0.9])
+    v, _, _ = fuse_velocities([1.65, 0.39], [0.01, 0.008], votes=Votes(prior_weight=[0.1, 0.9]))
     assert abs(v - 0.39) < 1e-6

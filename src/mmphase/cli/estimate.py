@@ -22,7 +22,7 @@ from mmphase.cli.common import (
     resolve_recording,
     single_threaded_blas,
 )
-from mmphase.cli.motion_args import add_motion_arguments, calibration_options, motion_options
+from mmphase.cli.motion_args import add_motion_arguments, motion_options
 from mmphase.cli.stamp_args import (
     add_stamp_arguments,
     check_stamp_options,
@@ -30,6 +30,7 @@ from mmphase.cli.stamp_args import (
     stamp_function,
 )
 from mmphase.errors import CaptureError, ConfigError
+from mmphase.velocity.names import METHODS
 
 DESCRIPTION = """\
 Estimate the platform's forward velocity in every frame of a raw ADC recording.
@@ -82,7 +83,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument(
         "--method",
-        choices=("phase", "doppler", "doppler-interp", "learned"),
+        choices=(*METHODS, "learned"),
         default="phase",
         help="estimator (default: phase)",
     )
@@ -337,12 +338,11 @@ def _with_arrival(row: dict, arrivals: dict) -> dict:
 def run(args: argparse.Namespace) -> int:
     single_threaded_blas()
 
-    from mmphase.io.tables import (
-        estimate_columns,
-    )
+    from mmphase.io.calibration import calibration_options
     from mmphase.radar.capture import open_capture
     from mmphase.radar.load import load_config
     from mmphase.velocity import estimate_capture
+    from mmphase.velocity.columns import estimate_columns
 
     paths, config_path = resolve_recording(args)
     check_outputs(
@@ -409,10 +409,10 @@ def run(args: argparse.Namespace) -> int:
                 capture,
                 config,
                 args.method,
+                options,
                 progress=not args.quiet,
                 start=args.start,
                 stop=stop,
-                **options,
             )
         to_stdout = args.out is None or str(args.out) == "-"
         tally = _write_rows(args, rows, columns, out_format, arrivals, ros_options)

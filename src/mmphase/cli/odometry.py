@@ -23,6 +23,7 @@ from mmphase.cli.stamp_args import (
     frame_time_log,
     stamp_function,
 )
+from mmphase.velocity.names import PLATFORMS
 
 TABLE_FORMATS = ("tum", "csv", "jsonl", "parquet", "mcap", "rosbag2")
 
@@ -88,7 +89,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument(
         "--platform",
-        choices=("holonomic", "diff-drive"),
+        choices=PLATFORMS,
         default="holonomic",
         help="diff-drive: without a yaw rate from the estimate or --imu, take it from the "
         "no-side-slip constraint (needs --mount); holonomic (default): leave it to them",
@@ -158,13 +159,12 @@ def run(args: argparse.Namespace) -> int:
     stamp_log = frame_time_log(args, args.estimate)
 
     from mmphase.odometry.integrate import (
-        Mount,
         integrate,
         platform_trajectory,
         read_frame_velocities,
     )
 
-    mount = Mount.parse(args.mount) if args.mount is not None else None
+    mount = args.mount
     velocities, warnings = read_frame_velocities(args.estimate)
     offset = 0.0
     frame_period = velocities.frame_period_s
@@ -200,8 +200,8 @@ def _gyro(args: argparse.Namespace):
     if args.imu is None:
         return None
     from mmphase.errors import MmphaseError
+    from mmphase.io.imu_csv import read_imu_csv
     from mmphase.odometry.integrate import gyro_heading
-    from mmphase.velocity.imu import read_imu_csv
 
     log = read_imu_csv(args.imu)
     still = args.imu_still

@@ -33,6 +33,7 @@ from mmphase.cli.live_args import (
 )
 from mmphase.cli.motion_args import add_motion_arguments, motion_options
 from mmphase.cli.radar import add_radar_arguments
+from mmphase.velocity.names import METHODS
 
 
 def _view_address(text: str) -> str:
@@ -88,7 +89,7 @@ def _add_output_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--method",
-        choices=("phase", "doppler", "doppler-interp"),
+        choices=METHODS,
         default="phase",
         help="estimator (default phase)",
     )
@@ -185,7 +186,7 @@ def run(args: argparse.Namespace) -> int:
     live = live_options(args)
     options = method_options(args)
     options.update(motion_options(args))
-    estimator = make_estimator(config, method=args.method, **options)
+    estimator = make_estimator(config, args.method, options)
     session = LiveSession(config, args.config, live, estimator=estimator)
     summary = session.run()
     stats = summary.stats

@@ -213,7 +213,7 @@ def run_odometry(spec: RunSpec, config: Any, estimate: Path, out: Path) -> Any:
     velocities, _ = read_frame_velocities(estimate)
     gyro = None
     if not velocities.has_yaw_rate and spec.imu is not None:
-        from mmphase.velocity.imu import read_imu_csv
+        from mmphase.io.imu_csv import read_imu_csv
 
         offset = spec.settings.get("imu_time_offset_s", 0.0)
         gyro = gyro_heading(read_imu_csv(spec.imu), time_offset_s=offset)

@@ -42,8 +42,8 @@ from typing import Any
 
 from mmphase.errors import ConfigError
 from mmphase.files import atomic_path
+from mmphase.velocity.names import METHODS
 
-METHODS = ("phase", "doppler", "doppler-interp")
 LEARNED_MISSING = "learned row left out: it needs pip install 'mmphase[learned]'"
 QUICK_HOLD_S = 0.6
 
@@ -407,7 +407,7 @@ def run_turn(
     frames = TURN_QUICK_FRAMES if quick else scen.frames
     sim = simulate(scen, out_dir / "recording", frames=frames, seed=seed, progress=progress)
     config = sim.config
-    est = make_estimator(config, "phase", **TURN_ESTIMATOR_OPTIONS)
+    est = make_estimator(config, "phase", TURN_ESTIMATOR_OPTIONS)
     with open_capture(sim.paths["adc"], config) as capture:
         rows = estimate_frames(capture, {"phase": est})["phase"]
     est_path = write_estimate_table(
@@ -455,8 +455,8 @@ def _turn_odometry(sim: Any, est_path: Path, out_dir: Path) -> tuple[dict[str, P
     """The turning run's trajectories (name -> TUM): the estimate with its own yaw rate
     (when it has one), with the IMU's gyro heading, and the exact per-frame truth
     integrated; with the warnings of the estimate's odometry."""
+    from mmphase.io.imu_csv import read_imu_csv
     from mmphase.odometry.integrate import gyro_heading, integrate, read_frame_velocities, write_tum
-    from mmphase.velocity.imu import read_imu_csv
 
     config = sim.config
     velocities, warnings = read_frame_velocities(est_path)

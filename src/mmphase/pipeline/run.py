@@ -170,8 +170,9 @@ def imu_baseline(
     ``settings``: ``imu_forward_axis``, ``imu_orientation``, ``zupt``, ``imu_time_offset_s``
     (a campaign run's; each left out keeps ``mmphase imu``'s default).
     """
+    from mmphase.io.imu_csv import read_imu_csv
     from mmphase.truth.motion_capture import per_frame_truth
-    from mmphase.velocity.imu import imu_forward_velocity, read_imu_csv
+    from mmphase.velocity.imu import imu_forward_velocity
 
     s = settings or {}
     result = imu_forward_velocity(
@@ -196,8 +197,8 @@ def learned_baseline(
 ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """The learned baseline of ``mmphase estimate --method learned`` (the shipped model, or
     ``model``) with the run's IMU log when it has one: estimate rows and the model's info."""
+    from mmphase.io.imu_csv import read_imu_csv
     from mmphase.learned.infer import estimate_learned
-    from mmphase.velocity.imu import read_imu_csv
 
     log = read_imu_csv(imu) if imu is not None else None
     return estimate_learned(
@@ -207,7 +208,7 @@ def learned_baseline(
 
 def table_motion(motion: str) -> str:
     """The table columns of a motion model (an unknown model writes the forward ones)."""
-    from mmphase.velocity.motion import MOTIONS
+    from mmphase.velocity.names import MOTIONS
 
     return motion if motion in MOTIONS else "forward"
 

@@ -33,6 +33,7 @@ from typing import Any, Literal
 
 from mmphase import __version__
 from mmphase.errors import ConfigError, MmphaseError
+from mmphase.radar.mount import Mount
 
 DEFAULT_METHODS = ("phase", "doppler", "doppler-interp", "imu")
 
@@ -470,7 +471,7 @@ def frame_estimator(config: Any, method: str, options: Mapping[str, Any]) -> Any
     from mmphase.velocity import make_estimator
 
     try:
-        return make_estimator(config, method, **options)
+        return make_estimator(config, method, options)
     except TypeError as exc:
         raise ConfigError(f"method {method}: {exc}") from None
 
@@ -493,7 +494,7 @@ def frame_options(spec: RunSpec, config: Any, method: str) -> dict[str, Any]:
     options = estimator_options(spec, method)
     if method != "phase":
         return options
-    from mmphase.cli.motion_args import calibration_options
+    from mmphase.io.calibration import calibration_options
 
     motion = str(options.get("motion", "forward"))
     return {**calibration_options(spec.calibration, config, motion), **options}
@@ -532,6 +533,7 @@ def with_motion_defaults(
     for spec in specs:
         phase = dict(spec.method_options.get("phase", {}))
         for key, value in motion.items():
+            value = value.as_tuple() if isinstance(value, Mount) else value
             if key not in spec.options and key not in phase:
                 phase[key] = list(value) if isinstance(value, tuple) else value
         settings = dict(spec.settings)
@@ -553,7 +555,7 @@ def parse_methods(text: str | Sequence[str], where: str = "--methods") -> tuple[
     for n in names:
         if not n or "/" in n or n.startswith("."):
             raise ConfigError(f"{where}: {n!r} cannot name an estimate file")
-    from mmphase.velocity import METHODS
+    from mmphase.velocity.names import METHODS
 
     known = (*METHODS, *RUN_METHODS)
     for m in methods:

@@ -19,41 +19,31 @@ estimated by the planar fit itself cannot serve: a phase that grows linearly acr
 array (a boresight offset, the main effect of uncalibrated channels on ``vy``) rotates the
 fitted velocity by the same angle and stays invisible.
 
-The file (JSON)::
-
-    {"format": "mmphase-calibration", "version": 1,
-     "channels": [{"tx": 0, "rx": 0, "phase_deg": 0.0, "gain": 1.0}, ...], ...}
-
-``phase_deg`` and ``gain`` describe the board (``measured = true * gain * exp(i phase)``);
-the estimator multiplies by the inverse.
+The file that holds the factors is read and written by :mod:`mmphase.io.calibration`.
 """
 
 from __future__ import annotations
 
-import json
+import dataclasses
 import math
-import os
-from collections.abc import Iterable
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from mmphase.errors import ConfigError, DataError
 from mmphase.radar.config import RadarConfig
+from mmphase.velocity.options import PhaseOptions, VectorOptions
+from mmphase.velocity.results import FrameEstimate
 
 __all__ = [
     "CalibrationObservations",
     "calibrate_capture",
     "channel_factors",
-    "load_calibration",
     "motion_azimuth",
-    "read_truth_velocity",
-    "save_calibration",
+    "residual_angle_sigma",
+    "unobserved_elevation_sigma",
 ]
-
-FORMAT = "mmphase-calibration"
 
 
 def motion_azimuth(
@@ -199,140 +189,6 @@ def _with_ramp_of(g: np.ndarray, ref: np.ndarray, pos: np.ndarray) -> np.ndarray
     return out * np.exp(-1j * np.angle(out[0]))
 
 
-def save_calibration(
-    path: str | os.PathLike[str],
-    factors: np.ndarray,
-    config: RadarConfig,
-    extra: dict[str, Any] | None = None,
-) -> None:
-    """Write the factors (``config.tx_indices`` x ``config.rx_indices`` order) as JSON,
-    atomically (``PATH.tmp`` renamed)."""
-    g = np.asarray(factors, dtype=np.complex128).reshape(-1)
-    chans = []
-    i = 0
-    for t in config.tx_indices:
-        for rx in config.rx_indices:
-            chans.append(
-                {
-                    "tx": int(t),
-                    "rx": int(rx),
-                    "phase_deg": round(float(np.degrees(np.angle(g[i]))), 6),
-                    "gain": round(float(abs(g[i])), 6),
-                }
-            )
-            i += 1
-    doc = {"format": FORMAT, "version": 1, "channels": chans, **(extra or {})}
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        tmp.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-
-
-def calibration_channels(path: str | os.PathLike[str]) -> dict[tuple[int, int], complex]:
-    """The complex gain of every ``(tx, rx)`` channel of a calibration file (no config
-    needed: the check of ``batch --calibration`` before any run is read).
-
-    Raises
-    ------
-    ConfigError
-        Not a calibration file, or bad values.
-    """
-    path = Path(path)
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: calibration file not found") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ConfigError(f"{path}: not a calibration JSON file ({exc})") from None
-    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
-        raise ConfigError(f"{path}: not an mmphase calibration file (format {FORMAT!r})")
-    table: dict[tuple[int, int], complex] = {}
-    for ch in _channels(doc, path):
-        table[(ch[0], ch[1])] = ch[2]
-    return table
-
-
-def load_calibration(path: str | os.PathLike[str], config: RadarConfig) -> np.ndarray:
-    """The estimator's correction (``1 / g`` per virtual channel, ``config`` order).
-
-    Raises
-    ------
-    ConfigError
-        Not a calibration file, bad values, or a channel of the config missing.
-    """
-    path = Path(path)
-    table = calibration_channels(path)
-    out = []
-    for t in config.tx_indices:
-        for rx in config.rx_indices:
-            if (t, rx) not in table:
-                raise ConfigError(f"{path}: no calibration of TX{t} RX{rx}, which the config uses")
-            out.append(1.0 / table[(t, rx)])
-    return np.asarray(out, dtype=np.complex128)
-
-
-def load_angle_sigma(path: str | os.PathLike[str], key: str = "angle_sigma_deg") -> float:
-    """The calibration's residual azimuth uncertainty (``angle_sigma_deg``; or
-    ``elevation_sigma_deg`` as ``key``) in radians; 0 when the file does not give it
-    (older files, TI's compensation).
-
-    Raises
-    ------
-    ConfigError
-        Not readable JSON, or a value that is not a finite number >= 0.
-    """
-    path = Path(path)
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ConfigError(f"{path}: not a calibration JSON file ({exc})") from None
-    value = doc.get(key) if isinstance(doc, dict) else None
-    if value is None:
-        return 0.0
-    try:
-        sigma = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{path}: {key} must be a number") from None
-    if not (math.isfinite(sigma) and sigma >= 0):
-        raise ConfigError(f"{path}: {key} must be finite and >= 0, got {sigma}")
-    return math.radians(sigma)
-
-
-def _channels(doc: dict, path: Path) -> Iterable[tuple[int, int, complex]]:
-    chans = doc.get("channels")
-    if not isinstance(chans, list) or not chans:
-        raise ConfigError(f"{path}: no channels")
-    for ch in chans:
-        try:
-            t, rx = int(ch["tx"]), int(ch["rx"])
-            ph, gain = float(ch["phase_deg"]), float(ch["gain"])
-        except (KeyError, TypeError, ValueError):
-            raise ConfigError(f"{path}: a channel needs tx, rx, phase_deg and gain") from None
-        if not (math.isfinite(ph) and math.isfinite(gain) and gain > 0):
-            raise ConfigError(f"{path}: TX{t} RX{rx}: phase and a positive gain needed")
-        yield t, rx, gain * complex(math.cos(math.radians(ph)), math.sin(math.radians(ph)))
-
-
-def read_truth_velocity(path: str | os.PathLike[str]) -> dict[int, np.ndarray]:
-    """Per-frame radar velocity ``(vx, vy)`` of a truth table (``frame`` and
-    ``velocity_x_mps`` or ``velocity_mps``, and ``velocity_y_mps`` when present, else 0)."""
-    from mmphase.io.tables import read_estimates
-
-    t = read_estimates(path)
-    names = t.dtype.names or ()
-    vx = t["velocity_x_mps"] if "velocity_x_mps" in names else t["velocity_mps"]
-    vy = t["velocity_y_mps"] if "velocity_y_mps" in names else np.zeros(len(t))
-    return {
-        int(f): np.array([x, y])
-        for f, x, y in zip(t["frame"], vx, vy, strict=True)
-        if math.isfinite(x) and math.isfinite(y)
-    }
-
-
 def calibrate_capture(
     capture: Any,
     config: RadarConfig,
@@ -340,32 +196,36 @@ def calibrate_capture(
     truth: dict[int, np.ndarray] | None = None,
     straight: bool = False,
     passes: int = 3,
-    start: int = 0,
-    stop: int | None = None,
+    frames: tuple[int, int | None] = (0, None),
     initial: np.ndarray | None = None,
-    **options: Any,
+    options: PhaseOptions | None = None,
 ) -> tuple[np.ndarray, dict[str, Any]]:
     """Per-channel factors of a board from the static reflectors of a recording.
 
     Parameters
     ----------
     capture : Capture
-        From :func:`mmphase.radar.capture.open_capture`.
+        From :func:`mmphase.radar.capture.open_capture` (``len()`` and ``frame(i)`` or
+        ``raw_frame(i)``).
     config : RadarConfig
     truth : dict of int to ndarray, optional
-        Radar velocity ``(vx, vy)`` per frame (REP 103) from a truth file.
+        Radar velocity ``(vx, vy)`` per frame (REP 103), e.g. from
+        :func:`mmphase.io.calibration.read_truth_velocity`.
     straight : bool
         Without ``truth``: the recording drives straight along boresight (``vy = 0``,
         ``vx`` estimated). One of the two is needed.
     passes : int
         Estimate-and-fit passes (each re-runs the planar estimator with the latest
         calibration).
-    start, stop : int
-        Frame range.
+    frames : (int, int or None)
+        Frame range ``start, stop`` (None: to the end).
     initial : ndarray of complex, shape ``(channel,)``, optional
         Starting factors (default: the config's compensation inverted, else ones).
-    **options
-        Options of :class:`mmphase.velocity.PhaseEstimator`.
+    options : PhaseOptions, optional
+        Of the estimator; its ``motion`` and ``channel_calibration`` are set by each pass.
+        Default: the defaults without splitting merged cells (a resolved direction's array
+        vector is fitted to a steering vector of the current calibration, which would pull
+        the fit to itself).
 
     Returns
     -------
@@ -373,7 +233,7 @@ def calibrate_capture(
         ``measured = true * factor``.
     info : dict
         ``observations``, ``frames_used``, ``motion`` (``truth`` or ``straight``),
-        ``passes``.
+        ``passes``, ``angle_sigma_deg``, ``elevation_sigma_deg``.
 
     Raises
     ------
@@ -382,7 +242,7 @@ def calibrate_capture(
     DataError
         Too few usable static-reflector observations.
     """
-    from mmphase.velocity import make_estimator
+    from mmphase.velocity.phase import PhaseEstimator
 
     n_chan = config.n_tx * config.n_rx
     if initial is None:
@@ -390,64 +250,30 @@ def calibrate_capture(
         initial = np.ones(n_chan, complex) if comp is None else 1.0 / comp
     g = np.asarray(initial, dtype=np.complex128)
     positions = config.virtual_positions.reshape(-1, 2)
+    start, stop = frames
     stop = len(capture) if stop is None else min(stop, len(capture))
     if truth is None and not straight:
         raise ConfigError(
             "calibration needs the motion: a truth file or the straight-run assumption"
         )
-    mode = "truth" if truth is not None else "straight"
-    raw = hasattr(capture, "raw_frame")
-    n_obs = n_frames = 0
+    if options is None:
+        options = PhaseOptions(vector=VectorOptions(split_directions=False))
+    obs = CalibrationObservations.empty()
+    n_frames = 0
     for _ in range(max(int(passes), 1)):
-        # no split of merged cells: a resolved direction's array vector is fitted to a
-        # steering vector of the current calibration, which would pull the fit to itself
-        est = make_estimator(
-            config,
-            "phase",
-            motion="planar",
-            channel_calibration=1.0 / g,
-            **{"split_directions": False, **options},
+        est = PhaseEstimator(
+            config, dataclasses.replace(options, motion="planar", channel_calibration=1.0 / g)
         )
         obs = CalibrationObservations.empty()
         n_frames = 0
         for i in range(max(start, 0), stop):
             fe = (
                 est.process_raw(capture.raw_frame(i), i)
-                if raw
+                if hasattr(capture, "raw_frame")
                 else est.process(capture.frame(i), i)
             )
-            # the direction of motion from the truth (or boresight), the speed from the fit:
-            # a 1 % error of the speed turns a reflector 30 deg off the motion by 1 deg, and
-            # the fitted speed does not depend on the array's boresight offset
-            v = None
-            if fe.status == "ok" and fe.n_reflectors >= 2:
-                speed_est = math.hypot(fe.velocity_mps, fe.velocity_y_mps)
-                if truth is None:
-                    v = np.array([speed_est, 0.0])
-                elif truth.get(i) is not None and np.hypot(*truth[i]) > 0:
-                    v = speed_est * truth[i] / np.hypot(*truth[i])
             vectors = est.last_channel_vectors
-            if v is None or vectors is None or not np.all(np.isfinite(v)):
-                continue
-            speed = math.hypot(v[0], v[1])
-            if speed < 0.02:
-                continue  # too slow: the radial velocity hardly fixes the angle
-            used = [j for j, r in enumerate(fe.reflectors) if r.used]
-            if len(used) < 2:
-                continue
-            vr = np.array([fe.reflectors[j].radial_velocity_mps for j in used])
-            s_vr = np.array([fe.reflectors[j].radial_velocity_std_mps for j in used])
-            az = np.array([fe.reflectors[j].angle_deg for j in used])
-            el = np.array([fe.reflectors[j].elevation_deg for j in used])
-            az_m = motion_azimuth(vr, v, az, el)
-            n_frames += 1
-            beta = math.atan2(-v[1], v[0])
-            for j, a_true, e, sv in zip(used, az_m, el, s_vr, strict=True):
-                if not math.isfinite(a_true):
-                    continue
-                sin_d = abs(math.sin(math.radians(a_true) - beta))
-                s_az = sv / (speed * max(sin_d, 1e-3))
-                obs.add(vectors[:, j], a_true, e, 1.0 / (s_az**2 + 1e-6))
+            n_frames += vectors is not None and _add_observations(obs, fe, vectors, truth)
         if len(obs) < 2 * n_chan:
             raise DataError(
                 f"calibration: {len(obs)} static-reflector observations (need >= {2 * n_chan}): "
@@ -455,11 +281,10 @@ def calibrate_capture(
                 "direction of motion"
             )
         g = channel_factors(obs, positions)
-        n_obs = len(obs)
     info = {
-        "observations": n_obs,
+        "observations": len(obs),
         "frames_used": n_frames,
-        "motion": mode,
+        "motion": "truth" if truth is not None else "straight",
         "passes": passes,
         "angle_sigma_deg": round(math.degrees(residual_angle_sigma(obs, g, positions)), 6),
         "elevation_sigma_deg": round(
@@ -467,6 +292,54 @@ def calibrate_capture(
         ),
     }
     return g, info
+
+
+def _motion_of(fe: FrameEstimate, truth: dict[int, np.ndarray] | None) -> np.ndarray | None:
+    """The radar velocity ``(vx, vy)`` of a frame for the calibration: the direction of
+    motion from the truth (or boresight), the speed from the fit (a 1 % error of the speed
+    turns a reflector 30 deg off the motion by 1 deg, and the fitted speed does not depend
+    on the array's boresight offset); None when the frame cannot serve."""
+    if fe.status != "ok" or fe.n_reflectors < 2:
+        return None
+    speed_est = math.hypot(fe.velocity_mps, fe.velocity_y_mps)
+    if truth is None:
+        return np.array([speed_est, 0.0])
+    t = truth.get(fe.frame)
+    if t is not None and np.hypot(*t) > 0:
+        return speed_est * t / np.hypot(*t)
+    return None
+
+
+def _add_observations(
+    obs: CalibrationObservations,
+    fe: FrameEstimate,
+    vectors: np.ndarray,
+    truth: dict[int, np.ndarray] | None,
+) -> bool:
+    """Add the used reflectors of one frame (array ``vectors``, shape ``(channel, k)``) with
+    the azimuths the motion gives them; True when the frame was usable."""
+    v = _motion_of(fe, truth)
+    if v is None or not np.all(np.isfinite(v)):
+        return False
+    speed = math.hypot(v[0], v[1])
+    if speed < 0.02:
+        return False  # too slow: the radial velocity hardly fixes the angle
+    used = [j for j, r in enumerate(fe.reflectors) if r.used]
+    if len(used) < 2:
+        return False
+    vr = np.array([fe.reflectors[j].radial_velocity_mps for j in used])
+    s_vr = np.array([fe.reflectors[j].radial_velocity_std_mps for j in used])
+    az = np.array([fe.reflectors[j].angle_deg for j in used])
+    el = np.array([fe.reflectors[j].elevation_deg for j in used])
+    az_m = motion_azimuth(vr, v, az, el)
+    beta = math.atan2(-v[1], v[0])
+    for j, a_true, e, sv in zip(used, az_m, el, s_vr, strict=True):
+        if not math.isfinite(a_true):
+            continue
+        sin_d = abs(math.sin(math.radians(a_true) - beta))
+        s_az = sv / (speed * max(sin_d, 1e-3))
+        obs.add(vectors[:, j], a_true, e, 1.0 / (s_az**2 + 1e-6))
+    return True
 
 
 def unobserved_elevation_sigma(
