@@ -27,13 +27,13 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from mmphase.io.tum import read_tum
 from mmphase.odometry.integrate import (
     FrameVelocities,
     end_point_error,
     gyro_heading,
     integrate,
     read_frame_velocities,
-    read_tum,
 )
 from mmphase.sim import get_scenario
 from mmphase.sim.recording import write_truth_files
@@ -77,7 +77,7 @@ def main(argv=None) -> int:
             s = get_scenario(name)
             files = write_truth_files(s, Path(tmp) / name)
             truth_v, _ = read_frame_velocities(files["groundtruth"])
-            tt, tp, ty = read_tum(files["groundtruth_tum"])
+            tt, tp, ty = read_tum(files["groundtruth_tum"]).planar()
             offset = s.config.active_frame_time_s / 2
             exact = integrate(truth_v, sample_offset_s=offset)
             e_exact, length = end_point_error(exact.time_s, exact.position, tt, tp, ty)

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from mmphase.errors import DataError
-from mmphase.io.tum_write import write_tum
-from mmphase.truth.motion_capture import read_tum
+from mmphase.io.tum import read_tum, write_tum
+from mmphase.truth.motion_capture import trajectory_from_tum
 
 file_interface = pytest.importorskip("evo.tools.file_interface")
 
@@ -33,9 +33,12 @@ def test_evo_reads_our_tum(tmp_path):
     # the path length evo computes is the arc of the helix we wrote
     assert traj.path_length == pytest.approx(np.sum(np.linalg.norm(np.diff(pos, axis=0), axis=1)))
     # and our truth reader reads the same file (times relative to the first)
-    ours = read_tum(path)
+    ours = trajectory_from_tum(path)
     assert np.allclose(ours.time_s, t - t[0], atol=1e-6)
     assert np.allclose(ours.positions_m[:, 0, :], pos)
+    poses = read_tum(path)  # as written
+    assert np.allclose(poses.time_s, t, atol=1e-9, rtol=0)
+    assert np.allclose(poses.quaternion_xyzw, q, atol=1e-12)
 
 
 def test_we_read_what_evo_writes(tmp_path):
@@ -48,8 +51,8 @@ def test_we_read_what_evo_writes(tmp_path):
     path = tmp_path / "evo.tum"
     file_interface.write_tum_trajectory_file(str(path), traj)
     ours = read_tum(path)
-    assert np.allclose(ours.positions_m[:, 0, :], pos)
-    assert np.allclose(ours.time_s, t - t[0], atol=1e-6)
+    assert np.allclose(ours.position_m, pos)
+    assert np.allclose(ours.time_s, t, atol=1e-6, rtol=0)
 
 
 def test_write_tum_checks(tmp_path):

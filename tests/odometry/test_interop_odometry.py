@@ -15,7 +15,7 @@ from test_odometry import truth_files
 
 from mmphase.cli import main
 from mmphase.io import ros
-from mmphase.odometry.integrate import read_tum
+from mmphase.io.tum import read_tum
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +60,7 @@ def _bag(path):
 @pytest.mark.parametrize("kind", ["mcap", "db3"])
 def test_odometry_bag_matches_the_tum_and_table(odometry_outputs, kind):
     d, outs = odometry_outputs
-    t, p, yaw = read_tum(outs["tum"])
+    t, p, yaw = read_tum(outs["tum"]).planar()
     msgs = _mcap(outs["mcap"]) if kind == "mcap" else _bag(d / "traj")
     odom = [(ts, m) for topic, ts, m in msgs if topic == "/mmphase/odometry"]
     tf = [m for topic, _, m in msgs if topic == "/tf"]
@@ -87,7 +87,7 @@ def test_odometry_bag_matches_the_tum_and_table(odometry_outputs, kind):
 def test_odometry_tum_loads_in_evo(odometry_outputs):
     file_interface = pytest.importorskip("evo.tools.file_interface")
     _, outs = odometry_outputs
-    t, p, yaw = read_tum(outs["tum"])
+    t, p, yaw = read_tum(outs["tum"]).planar()
     traj = file_interface.read_tum_trajectory_file(str(outs["tum"]))
     assert traj.num_poses == len(t)
     assert np.allclose(traj.positions_xyz, p) and np.allclose(traj.timestamps, t)

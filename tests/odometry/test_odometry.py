@@ -10,6 +10,7 @@ import pytest
 
 from mmphase.cli import main
 from mmphase.errors import MmphaseError
+from mmphase.io.tum import read_tum
 from mmphase.odometry.integrate import (
     FrameVelocities,
     Mount,
@@ -18,7 +19,6 @@ from mmphase.odometry.integrate import (
     integrate,
     platform_trajectory,
     read_frame_velocities,
-    read_tum,
 )
 from mmphase.sim import PlatformPath, get_scenario
 from mmphase.sim.sensors import (
@@ -59,7 +59,7 @@ def truth_files(directory: Path, name: str) -> dict:
 
 
 def _epe(odo, tum_path) -> tuple[float, float]:
-    tt, tp, ty = read_tum(tum_path)
+    tt, tp, ty = read_tum(tum_path).planar()
     return end_point_error(odo.time_s, odo.position, tt, tp, ty)
 
 
@@ -129,7 +129,7 @@ def _noisy_estimate(path: Path, out: Path, sigma: dict, seed: int, drop=()) -> N
 def test_noisy_estimates_stay_within_their_propagated_covariance(tmp_path):
     f = truth_files(tmp_path, "diff-drive-turn")
     sigma = {"vx": 0.005, "vy": 0.01, "w": 0.03}
-    tt, tp, ty = read_tum(f["tum"])
+    tt, tp, ty = read_tum(f["tum"]).planar()
     inside, errors, stds = 0, [], []
     trials = 40
     for seed in range(trials):
@@ -238,9 +238,9 @@ def test_cli_writes_tum_and_table(tmp_path, capsys):
     assert code == 0
     err = capsys.readouterr().err
     assert "0 bridged" in err and "yaw from estimate" in err
-    t, p, yaw = read_tum(out)
+    t, p, yaw = read_tum(out).planar()
     assert len(t) == f["frames"] and np.allclose(p[0], 0) and yaw[0] == 0
-    e, length = end_point_error(t, p, *read_tum(f["tum"]))
+    e, length = end_point_error(t, p, *read_tum(f["tum"]).planar())
     assert e < 2e-3 * length
     import pyarrow.parquet as pq
 

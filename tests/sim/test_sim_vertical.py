@@ -89,8 +89,10 @@ def test_vertical_truth_files_against_closed_form(tmp_path):
     assert np.array_equal(vt.velocity[:, :2], vf.velocity[:, :2])
     assert np.array_equal(vt.yaw_rate, vf.yaw_rate)
     # groundtruth.tum: z is the integral of vz (x, y as without the climb)
-    t, pos, q = read_tum(paths["groundtruth_tum"])
-    tf, pos_f, q_f = read_tum(flat["groundtruth_tum"])
+    _tum = read_tum(paths["groundtruth_tum"])
+    t, pos, q = _tum.time_s, _tum.position_m, _tum.quaternion_xyzw
+    _tum = read_tum(flat["groundtruth_tum"])
+    tf, pos_f, q_f = _tum.time_s, _tum.position_m, _tum.quaternion_xyzw
     assert np.array_equal(t, tf) and np.array_equal(q, q_f)
     assert np.allclose(pos[:, 2], _height(t), atol=2e-9)
     assert np.allclose(pos[:, :2], pos_f[:, :2], atol=2e-9)

@@ -10,6 +10,7 @@ import pytest
 
 from mmphase.cli import main
 from mmphase.errors import DataError
+from mmphase.io.tum import read_tum
 from mmphase.radar.config import RadarConfig, example_config
 from mmphase.truth.motion_capture import (
     FrameTruth,
@@ -19,7 +20,6 @@ from mmphase.truth.motion_capture import (
     principal_axis,
     read_trajectory,
     read_truth_csv,
-    read_tum,
     read_vicon_csv,
     read_xyz_csv,
     rigid_body_position,

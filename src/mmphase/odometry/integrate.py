@@ -652,28 +652,16 @@ def platform_trajectory(odo: Odometry, mount: Mount) -> Odometry:
 
 
 # ====================================================================== writers
-def tum_lines(time_s: np.ndarray, position: np.ndarray, yaw: np.ndarray) -> str:
-    """TUM text ``t x y z qx qy qz qw`` (a rotation about z).
-
-    See :func:`mmphase.io.tum.tum_text`.
-    """
-    from mmphase.io.tum import tum_text
-
-    header = "timestamp tx ty tz qx qy qz qw (radar time; REP 103, first frame = origin)"
-    return tum_text(time_s, position, yaw, header=header)
+TUM_COMMENT = "timestamp tx ty tz qx qy qz qw (radar time; REP 103, first frame = origin)"
+"""The first line of an odometry TUM file (after ``# ``)."""
 
 
 def write_tum(odo: Odometry, path: str | os.PathLike[str]) -> Path:
-    """Write the trajectory as TUM, atomically (``PATH.tmp`` then rename)."""
-    from mmphase.files import atomic_path
+    """Write the trajectory as TUM (planar: a heading about z), atomically."""
+    from mmphase.io.tum import write_tum as write_tum_file
 
-    out = Path(path)
-    try:
-        with atomic_path(out) as tmp:  # removed on any exception, SIGTERM included
-            tmp.write_text(tum_lines(odo.time_s, odo.position, odo.yaw), encoding="utf-8")
-    except OSError as exc:
-        raise DataError(f"{out}: cannot write: {exc.strerror}") from None
-    return out
+    write_tum_file(path, odo.time_s, odo.position, yaw_rad=odo.yaw, comment=TUM_COMMENT)
+    return Path(path)
 
 
 def write_table(odo: Odometry, path: str | os.PathLike[str], format: str | None = None) -> Path:
@@ -684,17 +672,6 @@ def write_table(odo: Odometry, path: str | os.PathLike[str], format: str | None 
         for row in odo.rows():
             w.write(row)
     return Path(path)
-
-
-def read_tum(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Read a TUM file: times (N,), positions (N, 3), yaw about z (N,) from the quaternion."""
-    from mmphase.io.tum import quaternion_to_yaw
-    from mmphase.io.tum import read_tum as parse_tum
-
-    t, position, q = parse_tum(path)
-    if t.size < 2:
-        raise DataError(f"{Path(path)}: fewer than two poses")
-    return t, position, np.unwrap(quaternion_to_yaw(q))
 
 
 def rebase(
@@ -737,6 +714,7 @@ def end_point_error(
 
 __all__: Sequence[str] = (
     "ODOMETRY_COLUMNS",
+    "TUM_COMMENT",
     "FrameVelocities",
     "GyroHeading",
     "Mount",
@@ -746,9 +724,7 @@ __all__: Sequence[str] = (
     "integrate",
     "platform_trajectory",
     "read_frame_velocities",
-    "read_tum",
     "rebase",
-    "tum_lines",
     "write_table",
     "write_tum",
 )

@@ -171,11 +171,10 @@ def tum_times(scenario: Scenario, frames: int, rate_hz: float = TUM_RATE_HZ) -> 
 
 def tum_text(t: np.ndarray, position: np.ndarray, yaw: np.ndarray) -> str:
     """TUM trajectory text ``t x y z qx qy qz qw`` (a rotation about z by ``yaw``)."""
-    from mmphase.io.tum import tum_text as planar_tum_text
+    from mmphase.io.tum import tum_text as write_text
 
-    return planar_tum_text(
-        t, position, yaw, header="timestamp tx ty tz qx qy qz qw (radar frame at t=0, REP 103)"
-    )
+    comment = "timestamp tx ty tz qx qy qz qw (radar frame at t=0, REP 103)"
+    return write_text(t, position, yaw_rad=yaw, comment=comment)
 
 
 def marker_positions(path: PlatformPath, t: np.ndarray) -> np.ndarray:

@@ -40,6 +40,7 @@ import numpy as np
 
 from mmphase.errors import DataError
 from mmphase.files import temp_path
+from mmphase.io.tum import read_tum
 
 DEFAULT_MAX_GAP_S = 0.1
 """Gaps up to this long (missing samples x sample period, s) are interpolated."""
@@ -505,34 +506,12 @@ def read_xyz_csv(path: str | os.PathLike[str]) -> Trajectory:
     return Trajectory(t - t[0], np.asarray(pos)[:, None, :], ("body",), src, "csv", None)
 
 
-def read_tum(path: str | os.PathLike[str]) -> Trajectory:
-    """Read a TUM trajectory: ``timestamp tx ty tz qx qy qz qw`` per line, ``#`` comments.
-
-    Timestamps (s, possibly absolute) are made relative to the first line; the orientation
-    is not used. Lines with fewer than 4 numbers, non-numbers and times that do not
-    increase raise DataError naming the line.
-    """
-    p = Path(path)
-    src = str(p)
-    times, pos, numbers = [], [], []
-    for n, line in enumerate(_read_text(p).splitlines(), start=1):
-        text = line.split("#", 1)[0].replace(",", " ").strip()
-        if not text:
-            continue
-        cells = text.split()
-        if len(cells) < 4:
-            raise DataError(
-                f"{src}:{n}: expected 'timestamp tx ty tz qx qy qz qw', got {line.strip()!r}"
-            )
-        values = [_number(c, f"{src}:{n}") for c in cells[:4]]
-        times.append(values[0])
-        pos.append(values[1:4])
-        numbers.append(n)
-    if not times:
-        raise DataError(f"{src}: no trajectory lines")
-    t = np.asarray(times)
-    _check_time(t, src, numbers, "timestamp")
-    return Trajectory(t - t[0], np.asarray(pos)[:, None, :], ("body",), src, "tum", None)
+def trajectory_from_tum(path: str | os.PathLike[str]) -> Trajectory:
+    """The positions of a TUM file (:func:`mmphase.io.tum.read_tum`) as a one-body
+    :class:`Trajectory`, times relative to the first pose; the orientation is not used."""
+    tum = read_tum(path)
+    t = tum.time_s
+    return Trajectory(t - t[0], tum.position_m[:, None, :], ("body",), tum.source, "tum", None)
 
 
 def detect_format(path: str | os.PathLike[str]) -> str:
@@ -561,7 +540,7 @@ def detect_format(path: str | os.PathLike[str]) -> str:
 def read_trajectory(path: str | os.PathLike[str], format: str = "auto") -> Trajectory:
     """Read a motion-capture trajectory; ``format`` is auto, vicon, csv or tum."""
     fmt = detect_format(path) if format == "auto" else format
-    readers = {"vicon": read_vicon_csv, "csv": read_xyz_csv, "tum": read_tum}
+    readers = {"vicon": read_vicon_csv, "csv": read_xyz_csv, "tum": trajectory_from_tum}
     if fmt not in readers:
         raise DataError(f"{path}: not a trajectory file (looks like a {fmt!r} file)")
     return readers[fmt](path)

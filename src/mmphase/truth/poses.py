@@ -106,17 +106,13 @@ class VectorTruth:
 
 def poses_from_tum(path: str | os.PathLike[str]) -> RadarPoses:
     """Poses of a TUM trajectory of the radar frame (times relative to the first line)."""
-    p = Path(path)
-    t, position, q = read_tum(p)
+    traj = read_tum(path)
+    t, q = traj.time_s, traj.quaternion_xyzw
     if t.size < 3:
-        raise DataError(f"{p}: fewer than 3 poses")
-    if np.any(np.diff(t) <= 0):
-        raise DataError(f"{p}: timestamps must increase")
+        raise DataError(f"{traj.source}: fewer than 3 poses")
     norm = np.linalg.norm(q, axis=1)
-    if np.any(~np.isfinite(norm)) or np.any(np.abs(norm - 1) > 1e-3):
-        raise DataError(f"{p}: quaternions must be unit (qx qy qz qw)")
     yaw = np.unwrap(quaternion_to_yaw(q / norm[:, None]))
-    return RadarPoses(t - t[0], position, yaw, str(p))
+    return RadarPoses(t - t[0], traj.position_m, yaw, traj.source)
 
 
 def read_marker_layout(path: str | os.PathLike[str]) -> dict[str, tuple[float, float, float]]:

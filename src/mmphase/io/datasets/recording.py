@@ -151,7 +151,7 @@ def write_recording(
     extra_files : mapping, optional
         ``name -> path`` copied into the directory (e.g. the calibration files).
     """
-    from mmphase.io.tum_write import write_tum
+    from mmphase.io.tum import write_tum
     from mmphase.radar.capture_writer import write_capture
     from mmphase.radar.config_writers import to_sdk_cfg
 
