@@ -158,18 +158,17 @@ def write_velocity_csv(
     velocity_mps: np.ndarray,
     frame: np.ndarray | None = None,
 ) -> Path:
-    """Write ``[frame,]time_s,velocity_mps`` atomically (empty velocity for NaN)."""
-    out = Path(path)
-    tmp = temp_path(out)
-    with open(tmp, "w", newline="", encoding="utf-8") as fh:
-        fh.write("frame,time_s,velocity_mps\n" if frame is not None else "time_s,velocity_mps\n")
+    """Write ``[frame,]time_s,velocity_mps`` atomically (6 decimals; empty velocity for NaN)."""
+    from mmphase.io.tables import TableWriter
+
+    columns = ("time_s", "velocity_mps") if frame is None else ("frame", "time_s", "velocity_mps")
+    with TableWriter(path, columns, "csv", float_format=".6f") as w:
         for k in range(len(time_s)):
-            v = velocity_mps[k]
-            cell = f"{v:.6f}" if math.isfinite(v) else ""
-            head = f"{int(frame[k])}," if frame is not None else ""
-            fh.write(f"{head}{time_s[k]:.6f},{cell}\n")
-    os.replace(tmp, out)
-    return out
+            row = {"time_s": float(time_s[k]), "velocity_mps": float(velocity_mps[k])}
+            if frame is not None:
+                row["frame"] = int(frame[k])
+            w.write(row)
+    return Path(path)
 
 
 # ====================================================================== alignment

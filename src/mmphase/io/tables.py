@@ -251,7 +251,7 @@ def _row_of(item: Any) -> dict[str, Any]:
     raise TypeError(f"cannot make a table row of {type(item).__name__}")
 
 
-def _csv_cell(value: Any, microseconds: bool = False) -> str:
+def _csv_cell(value: Any, float_format: str = ".10g") -> str:
     if value is None:
         return ""
     if isinstance(value, bool | np.bool_):
@@ -260,7 +260,7 @@ def _csv_cell(value: Any, microseconds: bool = False) -> str:
         return str(int(value))
     if isinstance(value, float | np.floating):
         f = float(value)
-        return "" if not math.isfinite(f) else format(f, ".6f" if microseconds else ".10g")
+        return "" if not math.isfinite(f) else format(f, float_format)
     return str(value)
 
 
@@ -268,9 +268,22 @@ _MICROSECOND_COLUMNS = {"arrival_unix_s"}
 """Unix times: written with microseconds (10 significant digits would keep whole seconds)."""
 
 
-def csv_line(row: Mapping[str, Any], columns: Iterable[str] = ESTIMATE_COLUMNS) -> str:
-    """One CSV line (with the newline) of a row: NaN and None empty, booleans 1/0."""
-    return ",".join(_csv_cell(row.get(c), c in _MICROSECOND_COLUMNS) for c in columns) + "\n"
+DEFAULT_FLOAT_FORMAT = ".10g"
+"""How a CSV table writes its floats (10 significant digits) unless told otherwise."""
+
+
+def csv_line(
+    row: Mapping[str, Any],
+    columns: Iterable[str] = ESTIMATE_COLUMNS,
+    float_format: str = DEFAULT_FLOAT_FORMAT,
+) -> str:
+    """One CSV line (with the newline) of a row: NaN and None empty, booleans 1/0, floats
+    with ``float_format`` (Unix-time columns with microseconds)."""
+    cells = (
+        _csv_cell(row.get(c), ".6f" if c in _MICROSECOND_COLUMNS else float_format)
+        for c in columns
+    )
+    return ",".join(cells) + "\n"
 
 
 def _json_cell(value: Any) -> Any:
@@ -295,6 +308,8 @@ class TableWriter:
         Column order.
     format : {"csv", "jsonl", "parquet"}, optional
         Default from the file name (CSV when unknown).
+    float_format : str
+        How CSV cells write floats (:func:`format` spec), default 10 significant digits.
 
     Notes
     -----
@@ -308,8 +323,10 @@ class TableWriter:
         path: str | os.PathLike[str],
         columns: Iterable[str] = ESTIMATE_COLUMNS,
         format: str | None = None,
+        float_format: str = DEFAULT_FLOAT_FORMAT,
     ) -> None:
         self.path = Path(path)
+        self.float_format = float_format
         self.columns = tuple(columns)
         self.format = format or format_from_path(self.path)
         if self.format not in FORMATS:
@@ -344,7 +361,7 @@ class TableWriter:
             return
         assert self._fh is not None
         if self.format == "csv":
-            self._fh.write(csv_line(row, self.columns))
+            self._fh.write(csv_line(row, self.columns, self.float_format))
         else:
             self._fh.write(json.dumps({c: _json_cell(row.get(c)) for c in self.columns}) + "\n")
         self._fh.flush()
@@ -516,6 +533,120 @@ def _parse_cell(text: str, column: str, where: str) -> Any:
         raise DataError(f"{where}: {column} {text!r} is not an integer") from None
 
 
+_Records = tuple[list[str], list[dict[str, Any]], list[str]]
+"""What a format's reader gives: the columns, one mapping per row, where each row is."""
+
+
+def _check_table_file(p: Path, fmt: str) -> None:
+    """A DataError unless ``p`` is an existing file that can be a table in ``fmt``."""
+    if not p.exists():
+        raise DataError(f"{p}: estimate file not found")
+    if p.is_dir() or p.suffix.lower() in (".mcap", ".db3"):
+        raise DataError(
+            f"{p}: a ROS bag or directory, not an estimate table; read tables from "
+            "CSV, JSON Lines or Parquet (estimate --out EST.csv writes one)"
+        )
+    if fmt in ("csv", "jsonl"):
+        with open(p, "rb") as fh:
+            head = fh.read(4096)
+        try:
+            head.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            if exc.start < len(head) - 4:  # not just a multi-byte character cut at 4096
+                raise DataError(
+                    f"{p}: not a text table (binary data); estimate tables are CSV, "
+                    "JSON Lines or Parquet"
+                ) from None
+
+
+def _parquet_records(p: Path) -> _Records:
+    try:
+        import pyarrow.parquet as pq
+    except ImportError:
+        raise DataError(
+            f"{p}: reading Parquet needs pyarrow (pip install 'mmphase[parquet]')"
+        ) from None
+    table = pq.read_table(p).to_pydict()
+    columns = list(table)
+    n = len(next(iter(table.values()))) if table else 0
+    records = [{c: table[c][i] for c in columns} for i in range(n)]
+    return columns, records, [f"{p}: row {i + 1}" for i in range(n)]
+
+
+def _jsonl_records(p: Path) -> _Records:
+    records: list[dict[str, Any]] = []
+    lines: list[str] = []
+    columns: list[str] = []
+    with open(p, encoding="utf-8-sig") as fh:
+        for no, line in enumerate(fh, 1):
+            if not line.strip():
+                continue
+            try:
+                obj = json.loads(line)
+            except json.JSONDecodeError as exc:
+                raise DataError(f"{p}:{no}: malformed JSON: {exc.msg}") from None
+            except RecursionError:
+                raise DataError(f"{p}:{no}: JSON nested too deeply") from None
+            if not isinstance(obj, dict):
+                raise DataError(f"{p}:{no}: a JSON object per line expected")
+            for c in obj:
+                if c not in columns:
+                    columns.append(c)
+            records.append(obj)
+            lines.append(f"{p}:{no}")
+    return columns, records, lines
+
+
+def _csv_records(p: Path) -> _Records:
+    with open(p, encoding="utf-8-sig", newline="") as fh:
+        reader = csv.reader(fh)
+        try:
+            header = [h.strip() for h in next(reader)]
+        except StopIteration:
+            raise DataError(
+                f"{p}: empty file, expected a header {','.join(ESTIMATE_COLUMNS)}"
+            ) from None
+        records: list[dict[str, Any]] = []
+        lines: list[str] = []
+        for no, cells in _checked_rows(reader, p, 2):
+            if not cells or all(not c.strip() for c in cells):
+                continue
+            if len(cells) != len(header):
+                raise DataError(f"{p}:{no}: {len(cells)} cells, the header has {len(header)}")
+            records.append(
+                {h: _parse_cell(c, h, f"{p}:{no}") for h, c in zip(header, cells, strict=True)}
+            )
+            lines.append(f"{p}:{no}")
+    return header, records, lines
+
+
+def _table_array(columns: list[str], records: list[dict[str, Any]], lines: list[str]) -> np.ndarray:
+    """The structured array of parsed rows: :data:`ESTIMATE_COLUMNS` first, missing cells
+    filled (NaN, 0, False; status from the velocity)."""
+    all_columns = list(ESTIMATE_COLUMNS) + [c for c in columns if c not in ESTIMATE_COLUMNS]
+    width = max([len(str(r.get("status", ""))) for r in records] + [12])
+    out = np.zeros(len(records), dtype=_dtype_for(all_columns, width))
+    for i, (r, where) in enumerate(zip(records, lines, strict=True)):
+        for c in all_columns:
+            v = r.get(c)
+            if c == "status" and (v is None or v == ""):
+                vel = r.get("velocity_mps")
+                ok = vel is not None and vel == vel
+                v = "ok" if ok else "no-estimate"
+            if c in _STR_COLUMNS:
+                out[c][i] = str(v)
+            elif v is None:
+                out[c][i] = 0 if c in _INT_COLUMNS else (False if c in _BOOL_COLUMNS else np.nan)
+            elif isinstance(v, str):
+                out[c][i] = _parse_cell(v, c, where)
+            else:
+                try:
+                    out[c][i] = v
+                except (TypeError, ValueError):
+                    raise DataError(f"{where}: {c} {v!r} is not a number") from None
+    return out
+
+
 def read_estimates(path: str | os.PathLike[str], format: str | None = None) -> np.ndarray:
     """Read an estimate table written by :func:`write_estimates` (or any CSV with at
     least ``frame,time_s,velocity_mps``).
@@ -541,100 +672,12 @@ def read_estimates(path: str | os.PathLike[str], format: str | None = None) -> n
     """
     p = Path(path)
     fmt = format or format_from_path(p)
-    if not p.exists():
-        raise DataError(f"{p}: estimate file not found")
-    if p.is_dir() or p.suffix.lower() in (".mcap", ".db3"):
-        raise DataError(
-            f"{p}: a ROS bag or directory, not an estimate table; read tables from "
-            "CSV, JSON Lines or Parquet (estimate --out EST.csv writes one)"
-        )
-    if fmt in ("csv", "jsonl"):
-        with open(p, "rb") as fh:
-            head = fh.read(4096)
-        try:
-            head.decode("utf-8")
-        except UnicodeDecodeError as exc:
-            if exc.start < len(head) - 4:  # not just a multi-byte character cut at 4096
-                raise DataError(
-                    f"{p}: not a text table (binary data); estimate tables are CSV, "
-                    "JSON Lines or Parquet"
-                ) from None
-    if fmt == "parquet":
-        try:
-            import pyarrow.parquet as pq
-        except ImportError:
-            raise DataError(
-                f"{p}: reading Parquet needs pyarrow (pip install 'mmphase[parquet]')"
-            ) from None
-        table = pq.read_table(p).to_pydict()
-        columns = list(table)
-        n = len(next(iter(table.values()))) if table else 0
-        records = [{c: table[c][i] for c in columns} for i in range(n)]
-        lines = [f"{p}: row {i + 1}" for i in range(n)]
-    elif fmt == "jsonl":
-        records, lines = [], []
-        columns = []
-        with open(p, encoding="utf-8-sig") as fh:
-            for no, line in enumerate(fh, 1):
-                if not line.strip():
-                    continue
-                try:
-                    obj = json.loads(line)
-                except json.JSONDecodeError as exc:
-                    raise DataError(f"{p}:{no}: malformed JSON: {exc.msg}") from None
-                except RecursionError:
-                    raise DataError(f"{p}:{no}: JSON nested too deeply") from None
-                if not isinstance(obj, dict):
-                    raise DataError(f"{p}:{no}: a JSON object per line expected")
-                for c in obj:
-                    if c not in columns:
-                        columns.append(c)
-                records.append(obj)
-                lines.append(f"{p}:{no}")
-    elif fmt == "csv":
-        with open(p, encoding="utf-8-sig", newline="") as fh:
-            reader = csv.reader(fh)
-            try:
-                header = [h.strip() for h in next(reader)]
-            except StopIteration:
-                raise DataError(
-                    f"{p}: empty file, expected a header {','.join(ESTIMATE_COLUMNS)}"
-                ) from None
-            columns = header
-            records, lines = [], []
-            for no, cells in _checked_rows(reader, p, 2):
-                if not cells or all(not c.strip() for c in cells):
-                    continue
-                if len(cells) != len(header):
-                    raise DataError(f"{p}:{no}: {len(cells)} cells, the header has {len(header)}")
-                records.append(
-                    {h: _parse_cell(c, h, f"{p}:{no}") for h, c in zip(header, cells, strict=True)}
-                )
-                lines.append(f"{p}:{no}")
-    else:
+    _check_table_file(p, fmt)
+    readers = {"csv": _csv_records, "jsonl": _jsonl_records, "parquet": _parquet_records}
+    if fmt not in readers:
         raise DataError(f"{p}: unknown table format {fmt!r}")
+    columns, records, lines = readers[fmt](p)
     for required in ("frame", "time_s", "velocity_mps"):
         if required not in columns:
             raise DataError(f"{p}: no {required!r} column (columns: {', '.join(columns)})")
-    all_columns = list(ESTIMATE_COLUMNS) + [c for c in columns if c not in ESTIMATE_COLUMNS]
-    width = max([len(str(r.get("status", ""))) for r in records] + [12])
-    out = np.zeros(len(records), dtype=_dtype_for(all_columns, width))
-    for i, (r, where) in enumerate(zip(records, lines, strict=True)):
-        for c in all_columns:
-            v = r.get(c)
-            if c == "status" and (v is None or v == ""):
-                vel = r.get("velocity_mps")
-                ok = vel is not None and vel == vel
-                v = "ok" if ok else "no-estimate"
-            if c in _STR_COLUMNS:
-                out[c][i] = str(v)
-            elif v is None:
-                out[c][i] = 0 if c in _INT_COLUMNS else (False if c in _BOOL_COLUMNS else np.nan)
-            elif isinstance(v, str):
-                out[c][i] = _parse_cell(v, c, where)
-            else:
-                try:
-                    out[c][i] = v
-                except (TypeError, ValueError):
-                    raise DataError(f"{where}: {c} {v!r} is not a number") from None
-    return out
+    return _table_array(columns, records, lines)
