@@ -132,3 +132,38 @@ def test_failed_write_leaves_no_file(tmp_path):
     with pytest.raises(RuntimeError):
         write_estimates(rows(), tmp_path / "est.csv")
     assert not any(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize(
+    ("name", "text", "match"),
+    [
+        ("e.csv", "frame,time_s,velocity_mps\n0,0,0.1\n,0.1,0.2\n", r"e\.csv:3: frame is empty"),
+        ("e.csv", "frame,time_s,velocity_mps\n0,0,0.1\nnan,0.1,0.2\n", r"e\.csv:3: frame is empty"),
+        (
+            "e.jsonl",
+            '{"frame": 0, "time_s": 0, "velocity_mps": 0.1}\n{"time_s": 0.1, "velocity_mps": 1}\n',
+            r"e\.jsonl:2: frame is empty",
+        ),
+        (
+            "e.csv",
+            "frame,time_s,velocity_mps\n0,0,0.1\n1,0.1,0.2\n1,0.2,0.2\n",
+            r"e\.csv:4: frame 1 does not increase \(previous 1\)",
+        ),
+        (
+            "e.csv",
+            "frame,time_s,velocity_mps\n0,0,0.1\n2,0.1,0.2\n1,0.2,0.2\n",
+            r"e\.csv:4: frame 1 does not increase \(previous 2\)",
+        ),
+        (
+            "e.jsonl",
+            '{"frame": 3, "time_s": 0, "velocity_mps": 0.1}\n{"frame": 3, "time_s": 0.1}\n',
+            r"e\.jsonl:2: frame 3 does not increase",
+        ),
+    ],
+)
+def test_empty_and_non_increasing_frames_are_refused(tmp_path, name, text, match):
+    """An empty frame cell is an error (it was read as frame 0); frames must increase."""
+    p = tmp_path / name
+    p.write_text(text)
+    with pytest.raises(DataError, match=match):
+        read_estimates(p)

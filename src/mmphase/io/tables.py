@@ -518,6 +518,8 @@ def _parse_cell(text: str, column: str, where: str) -> Any:
             return False
         raise DataError(f"{where}: {column} {text!r} is not a boolean")
     if text == "" or text.lower() in ("nan", "none", "null"):
+        if column == "frame":
+            return None  # refused by _check_frames, naming the line
         if column in _INT_COLUMNS:
             return 0
         return float("nan")
@@ -620,6 +622,20 @@ def _csv_records(p: Path) -> _Records:
     return header, records, lines
 
 
+def _check_frames(records: list[dict[str, Any]], lines: list[str]) -> None:
+    """Every row has a frame number and they increase, or a DataError naming the line."""
+    last = None
+    for r, where in zip(records, lines, strict=True):
+        f = r.get("frame")
+        if isinstance(f, str):
+            f = _parse_cell(f, "frame", where)
+        if f is None or (isinstance(f, float) and math.isnan(f)):
+            raise DataError(f"{where}: frame is empty (every row needs its frame number)")
+        if last is not None and f <= last:
+            raise DataError(f"{where}: frame {f} does not increase (previous {last})")
+        last = f
+
+
 def _table_array(columns: list[str], records: list[dict[str, Any]], lines: list[str]) -> np.ndarray:
     """The structured array of parsed rows: :data:`ESTIMATE_COLUMNS` first, missing cells
     filled (NaN, 0, False; status from the velocity)."""
@@ -680,4 +696,5 @@ def read_estimates(path: str | os.PathLike[str], format: str | None = None) -> n
     for required in ("frame", "time_s", "velocity_mps"):
         if required not in columns:
             raise DataError(f"{p}: no {required!r} column (columns: {', '.join(columns)})")
+    _check_frames(records, lines)
     return _table_array(columns, records, lines)
