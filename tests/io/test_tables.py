@@ -167,3 +167,25 @@ def test_empty_and_non_increasing_frames_are_refused(tmp_path, name, text, match
     p.write_text(text)
     with pytest.raises(DataError, match=match):
         read_estimates(p)
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ("frame,time_s,velocity_mps\n0,0,0.1\n,0.1,0.2\n", r"e\.csv:3: frame is empty"),
+        ("frame,time_s,velocity_mps\n1,0,0.1\n0,0.1,0.2\n", r"e\.csv:3: frame 0 does not"),
+        ("time,speed\n0,1\n", r"e\.csv:1: expected columns frame,time_s,velocity_mps"),
+    ],
+)
+def test_evaluate_reads_estimates_through_the_same_parser(tmp_path, text, match):
+    from mmphase.evaluate.metrics import read_estimates_csv
+
+    p = tmp_path / "e.csv"
+    p.write_text(text)
+    for reader in (read_estimates, read_estimates_csv):
+        with pytest.raises(DataError, match=match):
+            reader(p)
+    p.write_text("# a comment\nframe,time_s,velocity_mps,status\n0,0,0.1,ok\n# c\n2,0.1,,\n")
+    s, t = read_estimates_csv(p, "m"), read_estimates(p)
+    assert s.frame.tolist() == t["frame"].tolist() == [0, 2]
+    assert np.array_equal(s.velocity_mps, t["velocity_mps"], equal_nan=True)

@@ -1,7 +1,7 @@
 """Evaluation of velocity estimates against ground truth: alignment, metrics, outputs.
 
-- :func:`read_estimates_csv` reads a velocity CSV (``frame,time_s,velocity_mps[,...]``;
-  an empty velocity means no estimate).
+- :func:`read_estimates_csv` reads one method's velocity from an estimate table
+  (``frame,time_s,velocity_mps[,...]``; an empty velocity means no estimate).
 - :func:`align_time_offset` finds the clock offset between radar and motion capture by
   matching speed profiles: a robust mismatch minimised over a coarse then a fine grid of
   offsets (a cross-correlation in the least-squares sense), then a bounded scalar
@@ -38,7 +38,6 @@ from mmphase.truth.motion_capture import (
     ForwardVelocity,
     FrameTruth,
     per_frame_truth,
-    read_csv_rows,
     write_truth_csv,
 )
 
@@ -85,70 +84,22 @@ def parse_named_path(text: str) -> tuple[str | None, Path]:
 
 
 def read_estimates_csv(path: str | os.PathLike[str], name: str | None = None) -> EstimateSeries:
-    """Read a velocity CSV with at least ``frame`` and ``velocity_mps`` columns.
+    """One method's velocity from an estimate table (CSV, JSON Lines or Parquet), read with
+    :func:`mmphase.io.tables.read_estimates` (its checks and messages).
 
-    ``.jsonl`` and ``.parquet`` files are read with :func:`mmphase.io.tables.read_estimates`.
-
-    ``time_s`` is used when present (else ``frame`` x nothing: NaN). Extra columns
-    (``velocity_std_mps``, ``n_reflectors``, ``status``, ``complete``, ...) are ignored.
-    Raises DataError naming the file and line on a malformed number or frames that do not
-    increase.
+    Extra columns (``velocity_std_mps``, ``n_reflectors``, ``status``, ``complete``, ...) are
+    not kept.
     """
-    p = Path(path)
-    src = str(p)
-    if p.suffix.lower() in (".jsonl", ".parquet"):
-        from mmphase.io.tables import read_estimates
+    from mmphase.io.tables import read_estimates
 
-        table = read_estimates(p)
-        return EstimateSeries(
-            name or p.stem,
-            np.asarray(table["frame"], dtype=int),
-            np.asarray(table["time_s"], dtype=float),
-            np.asarray(table["velocity_mps"], dtype=float),
-            src,
-        )
-    rows = read_csv_rows(p, "estimate file")
-    header = [c.strip().lower() for c in rows[0][1]]
-    if "frame" not in header or "velocity_mps" not in header:
-        raise DataError(
-            f"{src}:{rows[0][0]}: expected columns frame,time_s,velocity_mps,..., "
-            f"got {','.join(rows[0][1])!r}"
-        )
-    fi, vi = header.index("frame"), header.index("velocity_mps")
-    ti = header.index("time_s") if "time_s" in header else None
-    frames, times, vel = [], [], []
-    last = None
-    for n, row in rows[1:]:
-        where = f"{src}:{n}"
-        try:
-            f = int(float(row[fi]))
-        except (ValueError, IndexError):
-            raise DataError(
-                f"{where}: frame {row[fi] if fi < len(row) else ''!r} is not a number"
-            ) from None
-        if last is not None and f <= last:
-            raise DataError(f"{where}: frame {f} does not increase (previous {last})")
-        last = f
-        cell = row[vi].strip() if vi < len(row) else ""
-        try:
-            v = float(cell) if cell else math.nan
-        except ValueError:
-            raise DataError(f"{where}: velocity_mps {cell!r} is not a number") from None
-        t = math.nan
-        if ti is not None and ti < len(row) and row[ti].strip():
-            try:
-                t = float(row[ti])
-            except ValueError:
-                raise DataError(f"{where}: time_s {row[ti]!r} is not a number") from None
-        frames.append(f)
-        times.append(t)
-        vel.append(v)
+    p = Path(path)
+    table = read_estimates(p)
     return EstimateSeries(
         name or p.stem,
-        np.asarray(frames, dtype=int),
-        np.asarray(times, dtype=float),
-        np.asarray(vel, dtype=float),
-        src,
+        np.asarray(table["frame"], dtype=int),
+        np.asarray(table["time_s"], dtype=float),
+        np.asarray(table["velocity_mps"], dtype=float),
+        str(p),
     )
 
 

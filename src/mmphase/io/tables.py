@@ -535,8 +535,9 @@ def _parse_cell(text: str, column: str, where: str) -> Any:
         raise DataError(f"{where}: {column} {text!r} is not an integer") from None
 
 
-_Records = tuple[list[str], list[dict[str, Any]], list[str]]
-"""What a format's reader gives: the columns, one mapping per row, where each row is."""
+_Records = tuple[list[str], list[dict[str, Any]], list[str], int | None]
+"""What a format's reader gives: the columns, one mapping per row, where each row is, the
+line of the header (CSV)."""
 
 
 def _check_table_file(p: Path, fmt: str) -> None:
@@ -572,7 +573,7 @@ def _parquet_records(p: Path) -> _Records:
     columns = list(table)
     n = len(next(iter(table.values()))) if table else 0
     records = [{c: table[c][i] for c in columns} for i in range(n)]
-    return columns, records, [f"{p}: row {i + 1}" for i in range(n)]
+    return columns, records, [f"{p}: row {i + 1}" for i in range(n)], None
 
 
 def _jsonl_records(p: Path) -> _Records:
@@ -596,22 +597,25 @@ def _jsonl_records(p: Path) -> _Records:
                     columns.append(c)
             records.append(obj)
             lines.append(f"{p}:{no}")
-    return columns, records, lines
+    return columns, records, lines, None
+
+
+def _skipped(cells: list[str]) -> bool:
+    """A blank or comment (``#``) CSV row."""
+    return not cells or all(not c.strip() for c in cells) or cells[0].lstrip().startswith("#")
 
 
 def _csv_records(p: Path) -> _Records:
+    header: list[str] | None = None
+    header_line = 1
+    records: list[dict[str, Any]] = []
+    lines: list[str] = []
     with open(p, encoding="utf-8-sig", newline="") as fh:
-        reader = csv.reader(fh)
-        try:
-            header = [h.strip() for h in next(reader)]
-        except StopIteration:
-            raise DataError(
-                f"{p}: empty file, expected a header {','.join(ESTIMATE_COLUMNS)}"
-            ) from None
-        records: list[dict[str, Any]] = []
-        lines: list[str] = []
-        for no, cells in _checked_rows(reader, p, 2):
-            if not cells or all(not c.strip() for c in cells):
+        for no, cells in _checked_rows(csv.reader(fh), p, 1):
+            if _skipped(cells):
+                continue
+            if header is None:
+                header, header_line = [h.strip() for h in cells], no
                 continue
             if len(cells) != len(header):
                 raise DataError(f"{p}:{no}: {len(cells)} cells, the header has {len(header)}")
@@ -619,7 +623,9 @@ def _csv_records(p: Path) -> _Records:
                 {h: _parse_cell(c, h, f"{p}:{no}") for h, c in zip(header, cells, strict=True)}
             )
             lines.append(f"{p}:{no}")
-    return header, records, lines
+    if header is None:
+        raise DataError(f"{p}: empty file, expected a header {','.join(ESTIMATE_COLUMNS)}")
+    return header, records, lines, header_line
 
 
 def _check_frames(records: list[dict[str, Any]], lines: list[str]) -> None:
@@ -665,7 +671,7 @@ def _table_array(columns: list[str], records: list[dict[str, Any]], lines: list[
 
 def read_estimates(path: str | os.PathLike[str], format: str | None = None) -> np.ndarray:
     """Read an estimate table written by :func:`write_estimates` (or any CSV with at
-    least ``frame,time_s,velocity_mps``).
+    least ``frame,time_s,velocity_mps``; rows starting with ``#`` are comments).
 
     Parameters
     ----------
@@ -683,8 +689,8 @@ def read_estimates(path: str | os.PathLike[str], format: str | None = None) -> n
     Raises
     ------
     DataError
-        The file is missing, a required column is absent, or a cell is malformed (the
-        message names the file and line).
+        The file is missing, a required column is absent, a cell is malformed, a frame
+        number is empty or does not increase (the message names the file and line).
     """
     p = Path(path)
     fmt = format or format_from_path(p)
@@ -692,9 +698,11 @@ def read_estimates(path: str | os.PathLike[str], format: str | None = None) -> n
     readers = {"csv": _csv_records, "jsonl": _jsonl_records, "parquet": _parquet_records}
     if fmt not in readers:
         raise DataError(f"{p}: unknown table format {fmt!r}")
-    columns, records, lines = readers[fmt](p)
-    for required in ("frame", "time_s", "velocity_mps"):
-        if required not in columns:
-            raise DataError(f"{p}: no {required!r} column (columns: {', '.join(columns)})")
+    columns, records, lines, header_line = readers[fmt](p)
+    if any(required not in columns for required in ("frame", "time_s", "velocity_mps")):
+        where = str(p) if header_line is None else f"{p}:{header_line}"
+        raise DataError(
+            f"{where}: expected columns frame,time_s,velocity_mps,..., got {','.join(columns)!r}"
+        )
     _check_frames(records, lines)
     return _table_array(columns, records, lines)
