@@ -189,3 +189,26 @@ def test_evaluate_reads_estimates_through_the_same_parser(tmp_path, text, match)
     s, t = read_estimates_csv(p, "m"), read_estimates(p)
     assert s.frame.tolist() == t["frame"].tolist() == [0, 2]
     assert np.array_equal(s.velocity_mps, t["velocity_mps"], equal_nan=True)
+
+
+def test_an_interrupted_writer_leaves_no_temporary_file(tmp_path):
+    """An exception while a library writer runs (no CLI clean-up) leaves neither the table
+    nor its ``*.tmp``; an error inside ``close`` neither."""
+    from mmphase.io.tables import TableWriter
+
+    out = tmp_path / "est.csv"
+    with pytest.raises(RuntimeError, match="stop"), TableWriter(out) as w:
+        w.write(ROWS[0])
+        assert (tmp_path / "est.csv.tmp").is_file()
+        raise RuntimeError("stop")
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(TypeError):
+        write_estimates([ROWS[0], object()], out)
+    assert list(tmp_path.iterdir()) == []
+    w = TableWriter(out)
+    w.write(ROWS[0])
+    w.abort()
+    w.close()  # after abort: nothing to finish
+    assert list(tmp_path.iterdir()) == []
+    assert write_estimates(ROWS, out) == len(ROWS)
+    assert [p.name for p in tmp_path.iterdir()] == ["est.csv"]

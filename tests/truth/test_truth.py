@@ -453,3 +453,22 @@ def test_skipped_frames_and_time_holes_are_gaps(tmp_path):
     hole = (sig.time_s > 2.0) & (sig.time_s < 2.49)
     assert np.isnan(sig.velocity_mps[hole]).all()
     assert np.isfinite(sig.velocity_mps[(sig.time_s > 0.5) & (sig.time_s < 1.5)]).all()
+
+
+def test_truth_writers_interrupted_leave_no_temporary_file(tmp_path):
+    from mmphase.truth.motion_capture import write_truth_csv
+    from mmphase.truth.poses import VectorTruth, write_vector_truth_csv
+
+    bad = FrameTruth(np.array(["x"], dtype=object), np.zeros(1), np.zeros(1))
+    with pytest.raises(ValueError):
+        write_truth_csv(bad, tmp_path / "truth.csv")
+    vt = VectorTruth(np.array(["x"], dtype=object), np.zeros(1), np.zeros((1, 3)), np.zeros(1))
+    with pytest.raises(ValueError):
+        write_vector_truth_csv(vt, tmp_path / "truth_planar.csv")
+    assert list(tmp_path.iterdir()) == []
+    good = FrameTruth(np.arange(2), np.array([0.0, 0.1]), np.array([0.2, np.nan]))
+    write_truth_csv(good, tmp_path / "truth.csv")
+    assert (
+        tmp_path / "truth.csv"
+    ).read_text() == "frame,time_s,velocity_mps\n0,0.000000,0.200000\n1,0.100000,\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["truth.csv"]

@@ -5,11 +5,19 @@ command does any work; :mod:`mmphase.files.atomic` writes every file of record a
 and cleans up after itself. Every writer of the project uses them.
 """
 
-from mmphase.files.atomic import STDOUT, atomic_path, cleanup_temp_files, is_stdout, temp_path
+from mmphase.files.atomic import (
+    STDOUT,
+    PendingFile,
+    atomic_path,
+    cleanup_temp_files,
+    is_stdout,
+    temp_path,
+)
 from mmphase.files.checks import check_outputs
 
 __all__ = [
     "STDOUT",
+    "PendingFile",
     "atomic_path",
     "check_outputs",
     "cleanup_temp_files",

@@ -4,7 +4,9 @@ A file is written to a temporary name beside the final one (:func:`temp_path`, r
 here) and moved into place with :func:`os.replace` when complete. :func:`atomic_path`
 removes its temporary file on any exception by itself, so a library call (a notebook, a
 Dask worker) leaves no ``*.tmp``; the command line also calls :func:`cleanup_temp_files`
-on every exit path (success, error, Ctrl-C, SIGTERM).
+on every exit path (success, error, Ctrl-C, SIGTERM). :class:`PendingFile` is the same for
+a writer whose file stays open across calls (a table, a bag): it commits or discards
+through :func:`atomic_path`.
 
 Examples
 --------
@@ -25,6 +27,7 @@ from pathlib import Path
 
 __all__ = [
     "STDOUT",
+    "PendingFile",
     "atomic_path",
     "cleanup_temp_files",
     "is_stdout",
@@ -76,3 +79,53 @@ def atomic_path(path: str | os.PathLike[str], suffix: str = ".tmp") -> Iterator[
         raise
     finally:
         _PENDING.discard(tmp)
+
+
+class PendingFile:
+    """An :func:`atomic_path` held open across calls: ``commit()`` moves the temporary file
+    to ``path``, ``discard()`` removes it; each at most once (later calls do nothing).
+
+    Parameters
+    ----------
+    path : path-like
+        The final name.
+    suffix : str
+        Of the temporary name (``PATH.tmp``).
+
+    Examples
+    --------
+    >>> import tempfile, os
+    >>> d = tempfile.mkdtemp()
+    >>> pending = PendingFile(os.path.join(d, "a.txt"))
+    >>> _ = pending.tmp.write_text("x")
+    >>> pending.discard()
+    >>> os.listdir(d)
+    []
+    """
+
+    def __init__(self, path: str | os.PathLike[str], suffix: str = ".tmp") -> None:
+        self.path = Path(path)
+        self._context: contextlib.AbstractContextManager[Path] | None = atomic_path(path, suffix)
+        self.tmp: Path = self._context.__enter__()
+
+    @property
+    def done(self) -> bool:
+        """True once committed or discarded."""
+        return self._context is None
+
+    def commit(self) -> None:
+        """Move the temporary file to its final name (removed if that fails)."""
+        context, self._context = self._context, None
+        if context is not None:
+            context.__exit__(None, None, None)
+
+    def discard(self) -> None:
+        """Remove the temporary file."""
+        context, self._context = self._context, None
+        if context is not None:
+            error = _Discarded(str(self.path))
+            context.__exit__(_Discarded, error, None)
+
+
+class _Discarded(Exception):
+    """Thrown into :func:`atomic_path` by :meth:`PendingFile.discard` (never escapes)."""

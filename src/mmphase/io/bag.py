@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from mmphase.errors import DataError
+from mmphase.files import PendingFile
 from mmphase.io import ROS_INSTALL_HINT, ros
 
 __all__ = [
@@ -107,7 +108,8 @@ class RosBagWriter:
                 except ImportError:
                     raise DataError(f"MCAP output needs mcap ({ROS_INSTALL_HINT})") from None
                 ros.typestore()  # fail early without rosbags
-                self.tmp = self.path.with_name(self.path.name + ".tmp")
+                self._pending = PendingFile(self.path)
+                self.tmp = self._pending.tmp
                 self._fh = open(self.tmp, "wb")  # noqa: SIM115
                 self._mcap = Writer(self._fh)
                 self._mcap.start(profile="ros2", library="mmphase")
@@ -181,7 +183,7 @@ class RosBagWriter:
             if self.format == "mcap":
                 self._mcap.finish()
                 self._fh.close()
-                os.replace(self.tmp, self.path)
+                self._pending.commit()
             else:
                 self._bag.close()
                 if self.path.exists():
@@ -203,10 +205,9 @@ class RosBagWriter:
             fh = getattr(self, "_fh", None)
             if fh is not None:
                 fh.close()
-            tmp = getattr(self, "tmp", None)
-            if tmp is not None:
-                with contextlib.suppress(FileNotFoundError):
-                    os.unlink(tmp)
+            pending = getattr(self, "_pending", None)
+            if pending is not None:
+                pending.discard()
         else:
             bag = getattr(self, "_bag", None)
             if bag is not None:

@@ -7,8 +7,9 @@ a ``null``. Readers return a numpy structured array (NaN for missing velocities)
 pandas is not needed. Extra columns of a CSV (e.g. the live stream's ``complete`` and
 ``latency_ms``) are read when present as numbers.
 
-Files are written to ``PATH.tmp`` row by row and renamed to ``PATH`` when complete, so a
-crash never leaves a half-written file under the final name.
+Files are written to ``PATH.tmp`` row by row and renamed to ``PATH`` when complete
+(:class:`mmphase.files.PendingFile`), so a crash never leaves a half-written file under the
+final name, and an exception no ``PATH.tmp``.
 
 Examples
 --------
@@ -40,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from mmphase.errors import DataError
-from mmphase.files import temp_path
+from mmphase.files import PendingFile
 
 __all__ = [
     "ESTIMATE_COLUMNS",
@@ -340,7 +341,8 @@ class TableWriter:
                 raise DataError(
                     f"{self.path}: writing Parquet needs pyarrow (pip install 'mmphase[parquet]')"
                 ) from None
-        self.tmp = temp_path(self.path)
+        self._pending = PendingFile(self.path)
+        self.tmp = self._pending.tmp
         self.count = 0
         self._rows: list[dict[str, Any]] = []
         self._fh: io.TextIOBase | None = None
@@ -348,6 +350,7 @@ class TableWriter:
             try:
                 self._fh = open(self.tmp, "w", encoding="utf-8", newline="")  # noqa: SIM115
             except OSError as exc:
+                self._pending.discard()
                 raise DataError(f"{self.path}: cannot write: {exc.strerror}") from None
             if self.format == "csv":
                 self._fh.write(",".join(self.columns) + "\n")
@@ -367,21 +370,27 @@ class TableWriter:
         self._fh.flush()
 
     def close(self) -> None:
-        """Finish the file and move it to its final name."""
-        if self.format == "parquet":
-            _write_parquet(self._rows, self.columns, self.tmp)
-        elif self._fh is not None:
-            self._fh.close()
-            self._fh = None
-        os.replace(self.tmp, self.path)
+        """Finish the file and move it to its final name (on any error: no file left)."""
+        if self._pending.done:
+            return
+        try:
+            if self.format == "parquet":
+                _write_parquet(self._rows, self.columns, self.tmp)
+            elif self._fh is not None:
+                self._fh.close()
+                self._fh = None
+        except BaseException:
+            self.abort()
+            raise
+        self._pending.commit()
 
     def abort(self) -> None:
         """Drop the temporary file."""
         if self._fh is not None:
-            self._fh.close()
+            with contextlib.suppress(OSError):
+                self._fh.close()
             self._fh = None
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(self.tmp)
+        self._pending.discard()
 
     def __enter__(self) -> TableWriter:
         return self

@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from mmphase.errors import DataError
-from mmphase.files import temp_path
+from mmphase.files import atomic_path
 from mmphase.io.tum import read_tum
 
 DEFAULT_MAX_GAP_S = 0.1
@@ -940,13 +940,8 @@ def truth_csv_text(truth: FrameTruth) -> str:
 def write_truth_csv(truth: FrameTruth, path: str | os.PathLike[str]) -> Path:
     """Write ``frame,time_s,velocity_mps`` atomically (empty velocity = no truth)."""
     out = Path(path)
-    tmp = temp_path(out)
-    with open(tmp, "w", newline="", encoding="utf-8") as fh:
-        fh.write("frame,time_s,velocity_mps\n")
-        for f, t, v in zip(truth.frame, truth.time_s, truth.velocity_mps, strict=True):
-            vel = "" if not math.isfinite(v) else f"{v:.6f}"
-            fh.write(f"{int(f)},{t:.6f},{vel}\n")
-    os.replace(tmp, out)
+    with atomic_path(out) as tmp, open(tmp, "w", newline="", encoding="utf-8") as fh:
+        fh.write(truth_csv_text(truth))
     return out
 
 

@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from mmphase.errors import DataError
+from mmphase.files import atomic_path
 from mmphase.io.tum import quaternion_to_yaw, read_tum
 from mmphase.truth.motion_capture import (
     DEFAULT_MAX_GAP_S,
@@ -398,13 +399,12 @@ def vector_truth(
 def write_vector_truth_csv(truth: VectorTruth, path: str | os.PathLike[str]) -> Path:
     """Write the planar truth CSV (:data:`VECTOR_TRUTH_COLUMNS`) atomically."""
     out = Path(path)
-    tmp = out.with_name(out.name + ".tmp")
 
     def cell(x: float) -> str:
         return f"{x:.6f}" if math.isfinite(x) else ""
 
     try:
-        with open(tmp, "w", newline="", encoding="utf-8") as fh:
+        with atomic_path(out) as tmp, open(tmp, "w", newline="", encoding="utf-8") as fh:
             fh.write(",".join(VECTOR_TRUTH_COLUMNS) + "\n")
             for k in range(len(truth.frame)):
                 vx, vy, vz = truth.velocity[k]
@@ -412,9 +412,7 @@ def write_vector_truth_csv(truth: VectorTruth, path: str | os.PathLike[str]) -> 
                     f"{int(truth.frame[k])},{truth.time_s[k]:.6f},{cell(vx)},{cell(vx)},"
                     f"{cell(vy)},{cell(vz)},{cell(truth.yaw_rate[k])}\n"
                 )
-        os.replace(tmp, out)
     except OSError as exc:
-        tmp.unlink(missing_ok=True)
         raise DataError(f"{out}: cannot write: {exc.strerror}") from None
     return out
 
