@@ -194,7 +194,7 @@ def test_diff_drive_constraint_gives_the_yaw_rate(tmp_path):
     est = tmp_path / "no-yaw.csv"
     est.write_text("\n".join(",".join(line.split(",")[k] for k in keep) for line in lines) + "\n")
     vel, _ = read_frame_velocities(est)
-    with pytest.raises(MmphaseError, match="--mount"):
+    with pytest.raises(MmphaseError, match="needs a mount with forward_m != 0"):
         integrate(vel, platform="diff-drive")
     odo = integrate(vel, platform="diff-drive", mount=Mount(0.30), sample_offset_s=f["offset"])
     assert odo.yaw_source == "diff-drive"

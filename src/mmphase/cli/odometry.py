@@ -197,6 +197,12 @@ def run(args: argparse.Namespace) -> int:
                 f"--imu-still ends at {still[1]:g} s, after the IMU log ({t0:g}-{t1:g} s)"
             )
         gyro = gyro_heading(log, still_s=still, time_offset_s=args.imu_time_offset)
+    no_rate = gyro is None and not velocities.has_yaw_rate
+    if args.platform == "diff-drive" and no_rate and (mount is None or mount.forward_m == 0.0):
+        raise MmphaseError(
+            "--platform diff-drive needs --mount FWD,LEFT[,YAW] with FWD != 0 (the radar "
+            "ahead of or behind the axle) to give the yaw rate"
+        )
     odo = integrate(
         velocities,
         gyro=gyro,

@@ -139,7 +139,6 @@ class FrameVelocities:
         if np.any(np.diff(t) <= 0):
             raise DataError(f"{self.source}: time_s must increase")
 
-
     @property
     def frame_period_s(self) -> float:
         """The frame period the table's times imply: the median of ``diff(time_s) /
@@ -387,6 +386,200 @@ def _cumtrapz(y: np.ndarray, x: np.ndarray) -> np.ndarray:
     return np.concatenate([np.zeros((1, *y.shape[1:])), np.cumsum(steps, axis=0)])
 
 
+@dataclass(frozen=True, eq=False)
+class BridgedVelocities:
+    """The per-frame velocities with the frames without an estimate bridged.
+
+    Attributes
+    ----------
+    vx, vy, vz : ndarray, shape (n,)
+        m/s, at the sample times; bridged frames linearly interpolated.
+    std : ndarray, shape (n, 3)
+        Their standard deviations, m/s (bridged: the larger neighbour's).
+    missing : ndarray of bool, shape (n,)
+        Frames without a velocity estimate.
+    absent : int
+        Frame numbers absent from the table.
+    """
+
+    vx: np.ndarray
+    vy: np.ndarray
+    vz: np.ndarray
+    std: np.ndarray
+    missing: np.ndarray
+    absent: int
+
+
+@dataclass(frozen=True, eq=False)
+class YawRateSource:
+    """Where the heading comes from, and the errors of each frame's inputs.
+
+    Attributes
+    ----------
+    source : str
+        One of :data:`YAW_SOURCES`.
+    samples : ndarray, shape (n,), or None
+        Yaw rate at the sample times, rad/s (None: from the gyro).
+    std : ndarray, shape (n,)
+        Its standard deviation, rad/s.
+    missing : ndarray of bool, shape (n,)
+        Frames bridged (no velocity, or no estimated yaw rate).
+    corr : ndarray, shape (n, 4, 4)
+        Correlation of each frame's ``(vx, vy, vz, yaw rate)`` errors.
+    grad : ndarray, shape (3,), or None
+        The yaw rate is ``grad . v`` (diff-drive constraint): its error is the velocity's.
+    """
+
+    source: str
+    samples: np.ndarray | None
+    std: np.ndarray
+    missing: np.ndarray
+    corr: np.ndarray
+    grad: np.ndarray | None = None
+
+
+def _check_options(platform: str, sample_offset_s: float, substeps: int) -> None:
+    if platform not in ("holonomic", "diff-drive"):
+        raise MmphaseError(f"platform must be holonomic or diff-drive, got {platform!r}")
+    if not (math.isfinite(sample_offset_s) and sample_offset_s >= 0):
+        raise MmphaseError(f"sample_offset_s must be >= 0, got {sample_offset_s}")
+    if substeps < 1:
+        raise MmphaseError(f"substeps must be >= 1, got {substeps}")
+
+
+def bridge_velocities(v: FrameVelocities, ts: np.ndarray, warnings: list[str]) -> BridgedVelocities:
+    """Stage 1: frames without an estimate bridged, absent frame numbers counted (warned)."""
+    absent = int(np.sum(np.maximum(np.diff(np.asarray(v.frame)) - 1, 0)))
+    if np.any(np.diff(np.asarray(v.frame)) <= 0):
+        raise DataError(f"{v.source}: frame numbers must increase")
+    if absent:
+        warnings.append(
+            f"{absent} frame number(s) absent from the table were bridged (no pose for them)"
+        )
+    missing = ~np.isfinite(v.vx) | (v.has_vy & ~np.isfinite(v.vy))
+    vx = _bridge(ts, np.where(missing, np.nan, v.vx))
+    vy = _bridge(ts, np.where(missing, np.nan, v.vy))
+    vz = _bridge(ts, np.where(missing, np.nan, v.vz))
+    if missing.all():
+        raise DataError(f"{v.source}: no frame has a velocity estimate")
+    stds = [
+        _bridge_std(np.asarray(s, dtype=float), missing) for s in (v.vx_std, v.vy_std, v.vz_std)
+    ]
+    return BridgedVelocities(vx, vy, vz, np.stack(stds, axis=1), missing, absent)
+
+
+def _diff_drive_rate(
+    vel: BridgedVelocities, mount: Mount | None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The no-side-slip yaw rate, its std and its gradient in the velocity."""
+    if mount is None or mount.forward_m == 0.0:
+        raise MmphaseError(
+            "platform diff-drive needs a mount with forward_m != 0 (the radar ahead of or "
+            "behind the axle) to give the yaw rate"
+        )
+    g = math.radians(mount.yaw_deg)
+    # radar velocity in the platform frame; the axle's lateral velocity is zero:
+    # by = vy_axle + omega * FWD  ->  omega = by / FWD
+    by = math.sin(g) * vel.vx + math.cos(g) * vel.vy
+    sy = np.sqrt((math.sin(g) * vel.std[:, 0]) ** 2 + (math.cos(g) * vel.std[:, 1]) ** 2)
+    grad = np.array([math.sin(g), math.cos(g), 0.0]) / mount.forward_m
+    return by / mount.forward_m, sy / abs(mount.forward_m), grad
+
+
+def yaw_rate_source(
+    v: FrameVelocities,
+    ts: np.ndarray,
+    vel: BridgedVelocities,
+    heading: tuple[GyroHeading | None, Mount | None, str],
+    warnings: list[str],
+) -> YawRateSource:
+    """Stage 2: the yaw rate from the gyro, the estimate, the diff-drive constraint or none
+    (``heading`` is ``(gyro, mount, platform)``), with the correlations of the inputs."""
+    gyro, mount, platform = heading
+    t = v.time_s
+    n = len(t)
+    yaw_std = np.full(n, np.nan)
+    missing = vel.missing
+    grad = None
+    rate_samples: np.ndarray | None
+    if gyro is not None:
+        source = "imu"
+        if gyro.time_s[0] > t[0] or gyro.time_s[-1] < t[-1]:
+            raise DataError(
+                f"the IMU log ({gyro.time_s[0]:.3f}..{gyro.time_s[-1]:.3f} s radar time) "
+                f"does not cover the frames ({t[0]:.3f}..{t[-1]:.3f} s)"
+            )
+        rate_samples = None
+    elif v.has_yaw_rate:
+        source = "estimate"
+        yaw_missing = ~np.isfinite(v.yaw_rate)
+        rate_samples = _bridge(ts, v.yaw_rate)
+        yaw_std = _bridge_std(np.asarray(v.yaw_rate_std, dtype=float), yaw_missing)
+        missing = missing | yaw_missing
+    elif platform == "diff-drive":
+        source = "diff-drive"
+        rate_samples, yaw_std, grad = _diff_drive_rate(vel, mount)
+        if not v.has_vy:
+            warnings.append("diff-drive yaw rate from a forward-only estimate: vy = 0, no turn")
+    else:
+        source = "none"
+        rate_samples = np.zeros(n)
+        yaw_std = np.zeros(n)
+        warnings.append(
+            "no yaw rate (no yaw_rate_rps column, no IMU gyro, not a diff-drive platform): "
+            "the trajectory assumes the radar does not turn"
+        )
+    # correlations of each frame's (vx, vy, vz, yaw rate) errors (bridged frames: none)
+    corr = np.repeat(np.eye(4)[None], n, axis=0)
+    if v.correlation is not None:
+        corr = v.correlation.copy()
+        corr[missing] = np.eye(4)
+    if source != "estimate":  # the heading is not the estimate's yaw rate
+        corr[:, 3, :3] = corr[:, :3, 3] = 0.0
+    return YawRateSource(source, rate_samples, yaw_std, missing, corr, grad)
+
+
+def dead_reckon(
+    t: np.ndarray,
+    ts: np.ndarray,
+    vel: BridgedVelocities,
+    rate: YawRateSource,
+    gyro: GyroHeading | None,
+    substeps: int,
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """Stage 3: heading and position on a fine grid (``substeps`` per frame interval).
+
+    Returns the positions ``(n, 3)`` and yaw ``(n,)`` at the frames and the path length, m.
+    """
+    frac = np.arange(substeps) / substeps
+    grid = (t[:-1, None] + np.diff(t)[:, None] * frac[None, :]).reshape(-1)
+    grid = np.concatenate([grid, t[-1:]])
+    if gyro is not None:
+        # heading from the gyro: integrate it on its own samples, then interpolate
+        keep = (gyro.time_s >= t[0] - 1.0) & (gyro.time_s <= t[-1] + 1.0)
+        gt, gr = gyro.time_s[keep], gyro.yaw_rate[keep]
+        heading_g = _cumtrapz(gr, gt)
+        heading = np.interp(grid, gt, heading_g)
+        heading = heading - heading[0]
+    else:
+        assert rate.samples is not None
+        heading = _cumtrapz(np.interp(grid, ts, rate.samples), grid)
+    vel_body = np.stack([np.interp(grid, ts, x) for x in (vel.vx, vel.vy, vel.vz)], axis=1)
+    c, s = np.cos(heading), np.sin(heading)
+    vel_world = np.stack(
+        [
+            c * vel_body[:, 0] - s * vel_body[:, 1],
+            s * vel_body[:, 0] + c * vel_body[:, 1],
+            vel_body[:, 2],
+        ],
+        axis=1,
+    )
+    pos_grid = _cumtrapz(vel_world, grid)
+    at_frames = np.arange(0, len(grid), substeps)
+    path_length = float(np.sum(np.linalg.norm(np.diff(pos_grid, axis=0), axis=1)))
+    return pos_grid[at_frames], heading[at_frames], path_length
+
+
 def integrate(
     velocities: FrameVelocities,
     *,
@@ -419,130 +612,15 @@ def integrate(
     Odometry
         Poses at every frame's ``time_s``.
     """
-    if platform not in ("holonomic", "diff-drive"):
-        raise MmphaseError(f"platform must be holonomic or diff-drive, got {platform!r}")
-    if not (math.isfinite(sample_offset_s) and sample_offset_s >= 0):
-        raise MmphaseError(f"sample offset must be >= 0, got {sample_offset_s}")
-    if substeps < 1:
-        raise MmphaseError(f"substeps must be >= 1, got {substeps}")
+    _check_options(platform, sample_offset_s, substeps)
     v = velocities
     warnings: list[str] = []
     t = v.time_s
     ts = t + sample_offset_s
-    absent = int(np.sum(np.maximum(np.diff(np.asarray(v.frame)) - 1, 0)))
-    if np.any(np.diff(np.asarray(v.frame)) <= 0):
-        raise DataError(f"{v.source}: frame numbers must increase")
-    if absent:
-        warnings.append(
-            f"{absent} frame number(s) absent from the table were bridged (no pose for them)"
-        )
-    missing = ~np.isfinite(v.vx) | (v.has_vy & ~np.isfinite(v.vy))
-    vx = _bridge(ts, np.where(missing, np.nan, v.vx))
-    vy = _bridge(ts, np.where(missing, np.nan, v.vy))
-    vz = _bridge(ts, np.where(missing, np.nan, v.vz))
-    if missing.all():
-        raise DataError(f"{v.source}: no frame has a velocity estimate")
-    stds = [
-        _bridge_std(np.asarray(s, dtype=float), missing) for s in (v.vx_std, v.vy_std, v.vz_std)
-    ]
-
-    # ---- yaw-rate source
-    yaw_std = np.full(len(t), np.nan)
-    if gyro is not None:
-        yaw_source = "imu"
-        if gyro.time_s[0] > t[0] or gyro.time_s[-1] < t[-1]:
-            raise DataError(
-                f"the IMU log ({gyro.time_s[0]:.3f}..{gyro.time_s[-1]:.3f} s radar time) "
-                f"does not cover the frames ({t[0]:.3f}..{t[-1]:.3f} s)"
-            )
-        rate_samples = None
-    elif v.has_yaw_rate:
-        yaw_source = "estimate"
-        yaw_missing = ~np.isfinite(v.yaw_rate)
-        rate_samples = _bridge(ts, v.yaw_rate)
-        yaw_std = _bridge_std(np.asarray(v.yaw_rate_std, dtype=float), yaw_missing)
-        missing = missing | yaw_missing
-    elif platform == "diff-drive":
-        if mount is None or mount.forward_m == 0.0:
-            raise MmphaseError(
-                "--platform diff-drive needs --mount FWD,LEFT[,YAW] with FWD != 0 (the radar "
-                "ahead of or behind the axle) to give the yaw rate"
-            )
-        yaw_source = "diff-drive"
-        g = math.radians(mount.yaw_deg)
-        # radar velocity in the platform frame; the axle's lateral velocity is zero:
-        # by = vy_axle + omega * FWD  ->  omega = by / FWD
-        by = math.sin(g) * vx + math.cos(g) * vy
-        rate_samples = by / mount.forward_m
-        sy = np.sqrt((math.sin(g) * stds[0]) ** 2 + (math.cos(g) * stds[1]) ** 2)
-        yaw_std = sy / abs(mount.forward_m)
-        if not v.has_vy:
-            warnings.append("diff-drive yaw rate from a forward-only estimate: vy = 0, no turn")
-    else:
-        yaw_source = "none"
-        rate_samples = np.zeros(len(t))
-        yaw_std = np.zeros(len(t))
-        warnings.append(
-            "no yaw rate (no yaw_rate_rps column, no --imu, no --platform diff-drive): "
-            "the trajectory assumes the radar does not turn"
-        )
-
-    # ---- correlations of each frame's (vx, vy, vz, yaw rate) errors (bridged frames: none)
-    corr = np.repeat(np.eye(4)[None], len(t), axis=0)
-    if v.correlation is not None:
-        corr = v.correlation.copy()
-        corr[missing] = np.eye(4)
-    yaw_grad = None
-    if yaw_source != "estimate":  # the heading is not the estimate's yaw rate
-        corr[:, 3, :3] = corr[:, :3, 3] = 0.0
-    if yaw_source == "diff-drive":
-        # the constraint's yaw rate is linear in the velocity: its errors follow theirs
-        g = math.radians(mount.yaw_deg)
-        yaw_grad = np.array([math.sin(g), math.cos(g), 0.0]) / mount.forward_m
-
-    # ---- fine grid: substeps per frame interval
-    frac = np.arange(substeps) / substeps
-    grid = (t[:-1, None] + np.diff(t)[:, None] * frac[None, :]).reshape(-1)
-    grid = np.concatenate([grid, t[-1:]])
-    if gyro is not None:
-        # heading from the gyro: integrate it on its own samples, then interpolate
-        keep = (gyro.time_s >= t[0] - 1.0) & (gyro.time_s <= t[-1] + 1.0)
-        gt, gr = gyro.time_s[keep], gyro.yaw_rate[keep]
-        heading_g = _cumtrapz(gr, gt)
-        heading = np.interp(grid, gt, heading_g)
-        heading = heading - heading[0]
-    else:
-        rate = np.interp(grid, ts, rate_samples)
-        heading = _cumtrapz(rate, grid)
-    vel_body = np.stack([np.interp(grid, ts, x) for x in (vx, vy, vz)], axis=1)
-    c, s = np.cos(heading), np.sin(heading)
-    vel_world = np.stack(
-        [
-            c * vel_body[:, 0] - s * vel_body[:, 1],
-            s * vel_body[:, 0] + c * vel_body[:, 1],
-            vel_body[:, 2],
-        ],
-        axis=1,
-    )
-    pos_grid = _cumtrapz(vel_world, grid)
-    at_frames = np.arange(0, len(grid), substeps)
-    position = pos_grid[at_frames]
-    yaw = heading[at_frames]
-    path_length = float(np.sum(np.linalg.norm(np.diff(pos_grid, axis=0), axis=1)))
-
-    covariance = _propagate(
-        t,
-        position,
-        yaw,
-        vx,
-        vy,
-        np.stack(stds, axis=1),
-        yaw_std,
-        gyro,
-        yaw_source,
-        corr=corr,
-        yaw_grad=yaw_grad,
-    )
+    vel = bridge_velocities(v, ts, warnings)
+    rate = yaw_rate_source(v, ts, vel, (gyro, mount, platform), warnings)
+    position, yaw, path_length = dead_reckon(t, ts, vel, rate, gyro, substeps)
+    covariance = _propagate(t, yaw, vel, rate, gyro)
     if np.isnan(covariance[-1]).any():
         warnings.append("the estimate lacks a std column for some axis: the covariance is unknown")
     return Odometry(
@@ -551,39 +629,36 @@ def integrate(
         position=position,
         yaw=yaw,
         covariance=covariance,
-        bridged=missing,
-        yaw_source=yaw_source,
+        bridged=rate.missing,
+        yaw_source=rate.source,
         path_length_m=path_length,
         warnings=warnings,
-        absent_frames=absent,
+        absent_frames=vel.absent,
     )
 
 
 def _propagate(
     t: np.ndarray,
-    position: np.ndarray,
     yaw: np.ndarray,
-    vx: np.ndarray,
-    vy: np.ndarray,
-    vel_std: np.ndarray,
-    yaw_std: np.ndarray,
+    vel: BridgedVelocities,
+    rate: YawRateSource,
     gyro: GyroHeading | None,
-    yaw_source: str,
-    corr: np.ndarray | None = None,
-    yaw_grad: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Covariance of ``(x, y, z, yaw)`` per pose, linearised, frame by frame.
+    """Covariance of ``(x, y, z, yaw)`` per pose ``(n, 4, 4)``, linearised, frame by frame.
 
-    ``corr`` ``(n, 4, 4)``: correlation of each frame's ``(vx, vy, vz, yaw rate)`` errors
-    (default none); ``yaw_grad`` ``(3,)``: the yaw rate is ``yaw_grad . v`` (a diff-drive
-    heading from the constraint), its error that of the velocity.
+    ``rate.corr``: correlation of each frame's ``(vx, vy, vz, yaw rate)`` errors;
+    ``rate.grad``: the yaw rate is ``grad . v`` (a diff-drive heading from the
+    constraint), its error that of the velocity.
     """
     from mmphase.velocity.covariance import covariance_of
+
+    vx, vy, vel_std = vel.vx, vel.vy, vel.std
+    yaw_std, corr, yaw_grad = rate.std, rate.corr, rate.grad
     n = len(t)
     with_bias = gyro is not None
     dim = 5 if with_bias else 4
     P = np.zeros((dim, dim))
-    if with_bias:
+    if gyro is not None:
         P[4, 4] = gyro.bias_std_radps**2
     out = np.zeros((n, 4, 4))
     for k in range(n - 1):
@@ -602,8 +677,8 @@ def _propagate(
         G[2, 2] = dt
         G[3, 3] = dt
         # with a gyro: its angle random walk, as a rate variance over dt
-        q_yaw = gyro.noise_radps**2 / gyro.rate_hz / dt if with_bias else yaw_std[k] ** 2
-        r = np.eye(4) if corr is None else corr[k]
+        q_yaw = gyro.noise_radps**2 / gyro.rate_hz / dt if gyro is not None else yaw_std[k] ** 2
+        r = corr[k]
         if yaw_grad is None:
             Q = covariance_of(np.append(vel_std[k], math.sqrt(q_yaw)), r)
         else:
