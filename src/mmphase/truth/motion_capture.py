@@ -330,6 +330,18 @@ def read_vicon_csv(path: str | os.PathLike[str]) -> Trajectory:
     p = Path(path)
     src = str(p)
     rows = _csv_lines(_read_text(p), src)
+    i, rate = _vicon_rate(rows, src)
+    header_line, frame_col, x_cols, markers = _vicon_columns(rows, i, src)
+    warnings: list[str] = []
+    scale, data_start = _vicon_units(rows, header_line + 1, frame_col, x_cols, src, warnings)
+    frame_no, line_numbers, pos = _vicon_rows(rows, data_start, frame_col, x_cols, src)
+    pos = _vicon_gaps(frame_no, pos * scale, line_numbers, src, warnings)
+    time_s = np.arange(pos.shape[0]) / rate
+    return Trajectory(time_s, pos, tuple(markers), src, "vicon", rate, tuple(warnings))
+
+
+def _vicon_rate(rows: list[list[str]], src: str) -> tuple[int, float]:
+    """The row index of the rate line after ``Trajectories`` and the rate, Hz."""
     start = None
     for i, row in enumerate(rows):
         cells = [c.strip() for c in row if c.strip()]
@@ -353,6 +365,14 @@ def read_vicon_csv(path: str | os.PathLike[str]) -> Trajectory:
         ) from None
     if not (math.isfinite(rate) and rate > 0):
         raise DataError(f"{src}:{i + 1}: capture rate must be positive, got {rate:g}")
+    return i, rate
+
+
+def _vicon_columns(
+    rows: list[list[str]], i: int, src: str
+) -> tuple[int, int, list[int], list[str]]:
+    """The column line after the rate line ``i``: its index, the frame column, the first
+    column of each X,Y,Z triple and the marker names (the line above)."""
     # the column line ("Frame,Sub Frame,X,Y,Z,...") is normally 2 lines after the rate,
     # the marker names just above it; tolerate a few extra header lines in between
     header_line = None
@@ -367,7 +387,6 @@ def read_vicon_csv(path: str | os.PathLike[str]) -> Trajectory:
             f"{src}:{where}: expected the marker names, then the column line "
             f"'Frame,Sub Frame,X,Y,Z,...'" + (f", got {','.join(got)!r}" if got else "")
         )
-    names_line = header_line - 1
     header = [c.strip().lower() for c in rows[header_line]]
     frame_col = header.index("frame")
     x_cols = [
@@ -377,36 +396,54 @@ def read_vicon_csv(path: str | os.PathLike[str]) -> Trajectory:
     ]
     if not x_cols:
         raise DataError(f"{src}:{header_line + 1}: no X,Y,Z column triple")
-    names_row = rows[names_line]
+    names_row = rows[header_line - 1]
     markers = []
     for n, k in enumerate(x_cols):
         name = names_row[k].strip() if k < len(names_row) else ""
         markers.append(name or f"marker{n + 1}")
-    warnings: list[str] = []
-    data_start = header_line + 1
+    return header_line, frame_col, x_cols, markers
+
+
+def _vicon_units(
+    rows: list[list[str]],
+    data_start: int,
+    frame_col: int,
+    x_cols: list[int],
+    src: str,
+    warnings: list[str],
+) -> tuple[float, int]:
+    """The scale to metres of the units line at ``data_start`` (millimetres, warned, when
+    it is missing or empty) and the index of the first data row."""
     units_row = rows[data_start] if data_start < len(rows) else []
     first_cell = units_row[frame_col].strip() if frame_col < len(units_row) else ""
-    scale = 1e-3
     if first_cell and _is_number(first_cell):
         warnings.append(
             f"{src}:{data_start + 1}: no units line after the column line; millimetres assumed"
         )
+        return 1e-3, data_start
+    units = {
+        units_row[k].strip().lower()
+        for k in x_cols + [c + 1 for c in x_cols] + [c + 2 for c in x_cols]
+        if k < len(units_row) and units_row[k].strip()
+    }
+    scale = 1e-3
+    if not units:
+        warnings.append(f"{src}:{data_start + 1}: empty units line; millimetres assumed")
+    elif len(units) > 1 or next(iter(units)) not in UNIT_SCALE:
+        raise DataError(
+            f"{src}:{data_start + 1}: unsupported position units {sorted(units)} "
+            f"(expected one of {', '.join(sorted(UNIT_SCALE))})"
+        )
     else:
-        units = {
-            units_row[k].strip().lower()
-            for k in x_cols + [c + 1 for c in x_cols] + [c + 2 for c in x_cols]
-            if k < len(units_row) and units_row[k].strip()
-        }
-        if not units:
-            warnings.append(f"{src}:{data_start + 1}: empty units line; millimetres assumed")
-        elif len(units) > 1 or next(iter(units)) not in UNIT_SCALE:
-            raise DataError(
-                f"{src}:{data_start + 1}: unsupported position units {sorted(units)} "
-                f"(expected one of {', '.join(sorted(UNIT_SCALE))})"
-            )
-        else:
-            scale = UNIT_SCALE[next(iter(units))]
-        data_start += 1
+        scale = UNIT_SCALE[next(iter(units))]
+    return scale, data_start + 1
+
+
+def _vicon_rows(
+    rows: list[list[str]], data_start: int, frame_col: int, x_cols: list[int], src: str
+) -> tuple[np.ndarray, list[int], np.ndarray]:
+    """The frame numbers ``(sample,)`` (checked increasing), their lines and the positions
+    ``(sample, marker, 3)`` in file units, up to the end of the section."""
     frames: list[float] = []
     line_numbers: list[int] = []
     values: list[list[float]] = []
@@ -433,7 +470,15 @@ def read_vicon_csv(path: str | os.PathLike[str]) -> Trajectory:
         raise DataError(f"{src}:{data_start + 1}: no data rows in the Trajectories section")
     frame_no = np.asarray(frames)
     _check_time(frame_no, src, line_numbers, "frame number")
-    pos = np.asarray(values, dtype=float).reshape(len(frames), len(x_cols), 3) * scale
+    pos = np.asarray(values, dtype=float).reshape(len(frames), len(x_cols), 3)
+    return frame_no, line_numbers, pos
+
+
+def _vicon_gaps(
+    frame_no: np.ndarray, pos: np.ndarray, line_numbers: list[int], src: str, warnings: list[str]
+) -> np.ndarray:
+    """Positions with a NaN row for each skipped frame number (warned); refuses jumps that
+    would dwarf the data."""
     span = frame_no[-1] - frame_no[0] + 1
     if span > 10 * frame_no.size + 10_000:  # gaps would dwarf the data: do not allocate them
         k = int(np.argmax(np.diff(frame_no)))
@@ -444,14 +489,13 @@ def read_vicon_csv(path: str | os.PathLike[str]) -> Trajectory:
         )
     index = np.round(frame_no - frame_no[0]).astype(int)
     if index[-1] + 1 != index.size:  # skipped frame numbers: rows of gaps
-        full = np.full((index[-1] + 1, len(x_cols), 3), np.nan)
+        full = np.full((index[-1] + 1, pos.shape[1], 3), np.nan)
         full[index] = pos
         pos = full
         warnings.append(
             f"{src}: {index[-1] + 1 - index.size} frame number(s) missing; treated as gaps"
         )
-    time_s = np.arange(pos.shape[0]) / rate
-    return Trajectory(time_s, pos, tuple(markers), src, "vicon", rate, tuple(warnings))
+    return pos
 
 
 def _is_number(text: str) -> bool:
