@@ -389,7 +389,7 @@ def _yaw_quaternion(yaw: np.ndarray) -> np.ndarray:
 def test_write_odometry_reads_back(tmp_path, name):
     from rosbags.highlevel import AnyReader
 
-    from mmphase.io.bag import write_odometry
+    from mmphase.io.bag import OdometryPoses, write_odometry
 
     t = np.arange(5) * 0.1
     yaw = 0.2 * t
@@ -397,7 +397,7 @@ def test_write_odometry_reads_back(tmp_path, name):
     q = _yaw_quaternion(yaw)
     pcov = np.tile(np.diag([1e-4, 1e-4, 1e6, 1e6, 1e6, 1e-3]), (5, 1, 1))
     twist = np.tile([0.5, 0.0, 0.0, 0.0, 0.0, 0.2], (5, 1))
-    n = write_odometry(tmp_path / name, t, pos, q, pose_covariance=pcov, twist=twist)
+    n = write_odometry(tmp_path / name, OdometryPoses(t, pos, q, pose_covariance=pcov, twist=twist))
     assert n == 10
     if name.endswith(".mcap"):
         msgs = [
@@ -426,16 +426,16 @@ def test_write_odometry_reads_back(tmp_path, name):
 
 def test_write_odometry_checks_inputs_and_leaves_nothing(tmp_path):
     from mmphase.errors import DataError
-    from mmphase.io.bag import write_odometry
+    from mmphase.io.bag import OdometryPoses, write_odometry
 
     t = np.arange(3) * 0.1
     pos = np.zeros((3, 3))
     with pytest.raises(DataError, match="unit norm"):
-        write_odometry(tmp_path / "a.mcap", t, pos, np.zeros((3, 4)))
+        write_odometry(tmp_path / "a.mcap", OdometryPoses(t, pos, np.zeros((3, 4))))
     with pytest.raises(DataError, match="finite"):
-        write_odometry(tmp_path / "a.mcap", t * np.nan, pos, _yaw_quaternion(t))
+        write_odometry(tmp_path / "a.mcap", OdometryPoses(t * np.nan, pos, _yaw_quaternion(t)))
     with pytest.raises(DataError, match="names no bag format"):
-        write_odometry(tmp_path / "a.bag", t, pos, _yaw_quaternion(t))
+        write_odometry(tmp_path / "a.bag", OdometryPoses(t, pos, _yaw_quaternion(t)))
     assert list(tmp_path.iterdir()) == []
 
 

@@ -21,6 +21,7 @@ import os
 import shutil
 import tempfile
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +34,8 @@ from mmphase.io import ROS_INSTALL_HINT, ros
 __all__ = [
     "ROS_FORMATS",
     "EstimateRosWriter",
+    "OdometryFrames",
+    "OdometryPoses",
     "RosBagWriter",
     "bag_path",
     "check_bag_output",
@@ -318,66 +321,60 @@ def radar_stamp(frame: int, time_s: float) -> int:
     return round(time_s * 1e9)
 
 
-def write_odometry(
-    path: str | os.PathLike[str],
-    time_s: np.ndarray,
-    position: np.ndarray,
-    quaternion: np.ndarray,
-    *,
-    pose_covariance: np.ndarray | None = None,
-    twist: np.ndarray | None = None,
-    twist_covariance: np.ndarray | None = None,
-    format: str | None = None,
-    frame_id: str = ros.ODOM_FRAME_ID,
-    child_frame_id: str = ros.FRAME_ID,
-    time_origin_ns: int = 0,
-    tf: bool = True,
-    stamps_ns: np.ndarray | None = None,
-) -> int:
-    """Write a trajectory as ``nav_msgs/msg/Odometry`` on ``/mmphase/odometry`` and (with
-    ``tf``) the transform ``frame_id -> child_frame_id`` on ``/tf``.
+@dataclass(frozen=True, eq=False)
+class OdometryPoses:
+    """A trajectory to write as ``nav_msgs/msg/Odometry``.
 
     Parameters
     ----------
-    path : path-like
-        ``.mcap`` file, or a rosbag2 directory (``format="rosbag2"`` or ``NAME.db3``).
     time_s : ndarray, shape ``(n,)``
         Seconds (radar time from the first frame, or absolute), non-negative.
     position : ndarray, shape ``(n, 3)``
-        m, in ``frame_id`` (REP 103 axes, origin at the first frame).
+        m, in the odometry frame (REP 103 axes, origin at the first frame).
     quaternion : ndarray, shape ``(n, 4)``
         ``(x, y, z, w)``, unit norm.
     pose_covariance : ndarray, shape ``(n, 6, 6)``, optional
         Over ``(x, y, z, roll, pitch, yaw)``; default :data:`ros.UNOBSERVED_VARIANCE`
         on the diagonal.
     twist : ndarray, shape ``(n, 6)``, optional
-        Velocities ``(vx, vy, vz, wx, wy, wz)`` in ``child_frame_id``.
+        Velocities ``(vx, vy, vz, wx, wy, wz)`` in the child frame.
     twist_covariance : ndarray, shape ``(n, 6, 6)``, optional
-    format : {"mcap", "rosbag2"}, optional
-        Default from the suffix (``.mcap``; ``.db3``: rosbag2).
-    time_origin_ns : int
-        Added to every stamp.
-    tf : bool
-        Also write ``/tf``.
     stamps_ns : ndarray of int, shape ``(n,)``, optional
         The stamp of each pose, ns (e.g. wall-clock time from a frame-time log); default
         ``round(time_s * 1e9) + time_origin_ns``.
-
-    Returns
-    -------
-    int
-        Messages written.
     """
-    t = np.asarray(time_s, dtype=np.float64).reshape(-1)
+
+    time_s: np.ndarray
+    position: np.ndarray
+    quaternion: np.ndarray
+    pose_covariance: np.ndarray | None = None
+    twist: np.ndarray | None = None
+    twist_covariance: np.ndarray | None = None
+    stamps_ns: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class OdometryFrames:
+    """The frames an odometry bag names: poses of ``child_frame_id`` in ``frame_id``,
+    and (with ``tf``) the transform between them on ``/tf``."""
+
+    frame_id: str = ros.ODOM_FRAME_ID
+    child_frame_id: str = ros.FRAME_ID
+    tf: bool = True
+
+
+def _odometry_arrays(poses: OdometryPoses, time_origin_ns: int) -> dict[str, Any]:
+    """The poses as checked arrays (``pos``, ``q``, ``pc``, ``tw``, ``tc``) and their stamps."""
+    t = np.asarray(poses.time_s, dtype=np.float64).reshape(-1)
     n = t.size
-    pos = np.asarray(position, dtype=np.float64).reshape(n, 3)
-    q = np.asarray(quaternion, dtype=np.float64).reshape(n, 4)
+    pos = np.asarray(poses.position, dtype=np.float64).reshape(n, 3)
+    q = np.asarray(poses.quaternion, dtype=np.float64).reshape(n, 4)
     if not (np.all(np.isfinite(t)) and np.all(np.isfinite(pos)) and np.all(np.isfinite(q))):
         raise DataError("odometry: times, positions and quaternions must be finite")
-    if stamps_ns is None:
+    if poses.stamps_ns is None:
         stamps = [round(x * 1e9) + int(time_origin_ns) for x in t]
     else:
-        stamps = [int(x) for x in np.asarray(stamps_ns).reshape(-1)]
+        stamps = [int(x) for x in np.asarray(poses.stamps_ns).reshape(-1)]
         if len(stamps) != n:
             raise DataError(f"odometry: {len(stamps)} stamps for {n} poses")
     if n and min(stamps) < 0:
@@ -385,27 +382,59 @@ def write_odometry(
     norm = np.linalg.norm(q, axis=1)
     if n and np.any(np.abs(norm - 1) > 1e-6):
         raise DataError("odometry: quaternions must have unit norm")
-    pc = None if pose_covariance is None else np.asarray(pose_covariance).reshape(n, 6, 6)
-    tw = None if twist is None else np.asarray(twist).reshape(n, 6)
-    tc = None if twist_covariance is None else np.asarray(twist_covariance).reshape(n, 6, 6)
+
+    def rows(a: np.ndarray | None, shape: tuple[int, ...]) -> list[Any]:
+        return [None] * n if a is None else list(np.asarray(a).reshape(n, *shape))
+
+    return {
+        "stamps": stamps,
+        "pos": pos,
+        "q": q,
+        "pc": rows(poses.pose_covariance, (6, 6)),
+        "tw": rows(poses.twist, (6,)),
+        "tc": rows(poses.twist_covariance, (6, 6)),
+    }
+
+
+def write_odometry(
+    path: str | os.PathLike[str],
+    poses: OdometryPoses,
+    *,
+    format: str | None = None,
+    frames: OdometryFrames = OdometryFrames(),
+    time_origin_ns: int = 0,
+) -> int:
+    """Write a trajectory as ``nav_msgs/msg/Odometry`` on ``/mmphase/odometry`` and (with
+    ``frames.tf``) the transform ``frame_id -> child_frame_id`` on ``/tf``.
+
+    Parameters
+    ----------
+    path : path-like
+        ``.mcap`` file, or a rosbag2 directory (``format="rosbag2"`` or ``NAME.db3``).
+    poses : OdometryPoses
+    format : {"mcap", "rosbag2"}, optional
+        Default from the suffix (``.mcap``; ``.db3``: rosbag2).
+    frames : OdometryFrames
+        The frame names, and whether to write ``/tf``.
+    time_origin_ns : int
+        Added to every stamp (without ``poses.stamps_ns``).
+
+    Returns
+    -------
+    int
+        Messages written.
+    """
+    a = _odometry_arrays(poses, time_origin_ns)
     fmt = format or _format_of(path)
     topic_odom, topic_tf = ros.TOPICS["odometry"][0], ros.TOPICS["tf"][0]
+    ids = (frames.frame_id, frames.child_frame_id)
     with RosBagWriter(path, fmt) as bag:
-        for i in range(n):
-            stamp = stamps[i]
-            odom = ros.odometry_message(
-                stamp,
-                pos[i],
-                q[i],
-                None if pc is None else pc[i],
-                None if tw is None else tw[i],
-                None if tc is None else tc[i],
-                frame_id,
-                child_frame_id,
-            )
+        for i, stamp in enumerate(a["stamps"]):
+            pos, q = a["pos"][i], a["q"][i]
+            odom = ros.odometry_message(stamp, pos, q, a["pc"][i], a["tw"][i], a["tc"][i], *ids)
             bag.write(topic_odom, odom, stamp)
-            if tf:
-                bag.write(topic_tf, ros.tf_message(stamp, pos[i], q[i], frame_id, child_frame_id))
+            if frames.tf:
+                bag.write(topic_tf, ros.tf_message(stamp, pos, q, *ids))
     return bag.count
 
 
@@ -509,14 +538,13 @@ def write_odometry_result(
             [int(stamps(int(f), float(t))) for f, t in zip(odo.frame, odo.time_s, strict=True)],
             dtype=np.int64,
         )
-    return write_odometry(
-        path,
+    poses = OdometryPoses(
         odo.time_s,
         odo.position,
         odo.quaternions(),
         pose_covariance=pose_covariance_6x6(odo.covariance),
         twist=twist,
         twist_covariance=twist_cov,
-        format=format,
         stamps_ns=stamps_ns,
     )
+    return write_odometry(path, poses, format=format)

@@ -71,52 +71,14 @@ def write_coloradar_run(
     data.mkdir(parents=True)
     (calib / "single_chip").mkdir(parents=True, exist_ok=True)
     (calib / "transforms").mkdir(parents=True, exist_ok=True)
-    order = [config.tx_indices.index(t) for t in config.tx_order]
-    count = 0
-    for i, cube in enumerate(cubes):
-        c = np.asarray(cube)[:, order]  # (loop, slot, rx, sample)
-        c = c.transpose(1, 2, 0, 3)  # (tx, rx, chirp, sample)
-        re, im = _ints(c)
-        iq = np.stack([re, im], axis=-1)  # I then Q of each sample
-        iq.tofile(data / f"frame_{i}.bin")
-        count += 1
+    count = _write_frames(data, config, cubes)
     stamps = list(timestamps_s)
     if len(stamps) != count:
         raise ValueError(f"{len(stamps)} stamps for {count} frames")
     (run / "single_chip" / "adc_samples" / "timestamps.txt").write_text(
         "".join(f"{t:.6f}\n" for t in stamps)
     )
-    wave = {
-        "num_rx": config.n_rx,
-        "num_tx": config.n_tx,
-        "num_adc_samples_per_chirp": config.num_samples,
-        "num_chirps_per_frame": config.loops_per_frame,
-        "adc_sample_frequency": repr(float(config.sample_rate_hz)),
-        "start_frequency": repr(float(config.start_freq_hz)),
-        "idle_time": repr(float(config.idle_time_s)),
-        "adc_start_time": repr(float(config.adc_start_time_s)),
-        "ramp_end_time": repr(float(config.ramp_end_time_s)),
-        "frequency_slope": repr(float(config.slope_hz_per_s)),
-    }
-    (calib / "single_chip" / "waveform_cfg.txt").write_text(
-        "".join(f"{k} {v}\n" for k, v in wave.items())
-    )
-    lines = ["# antenna layout in half wavelengths", f"num_rx {config.n_rx}"]
-    for k, r in enumerate(config.rx_indices):
-        x, y = AWR1843BOOST_RX_POSITIONS[r]
-        lines.append(f"rx {k} {int(x)} {int(y)}")
-    lines.append(f"num_tx {config.n_tx}")
-    for k, t in enumerate(config.tx_order):
-        x, y = AWR1843BOOST_TX_POSITIONS[t]
-        lines.append(f"tx {k} {int(x)} {int(y)}")
-    lines.append(f"F_design {config.start_freq_hz / 1e9:.1f}")
-    (calib / "single_chip" / "antenna_cfg.txt").write_text("\n".join(lines) + "\n")
-    nbins = config.num_samples
-    zeros = ",".join("0" for _ in range(2 * config.n_tx * config.n_rx * nbins))
-    (calib / "single_chip" / "coupling_calib.txt").write_text(
-        f"num_tx: {config.n_tx}\nnum_rx: {config.n_rx}\nnum_range_bins: {nbins}\n"
-        f"num_doppler_bins: {config.loops_per_frame}\ndata: {zeros}\n"
-    )
+    _write_calibration(calib / "single_chip", config)
     if poses is not None:
         t, p, q = poses
         gt = run / "groundtruth"
@@ -135,6 +97,53 @@ def write_coloradar_run(
             + "\n"
         )
     return run
+
+
+def _write_frames(data: Path, config: RadarConfig, cubes: Iterable[np.ndarray]) -> int:
+    """``frame_<i>.bin`` (int16 I then Q, ``(tx, rx, chirp, sample)``) per cube; the count."""
+    order = [config.tx_indices.index(t) for t in config.tx_order]
+    count = 0
+    for i, cube in enumerate(cubes):
+        c = np.asarray(cube)[:, order]  # (loop, slot, rx, sample)
+        c = c.transpose(1, 2, 0, 3)  # (tx, rx, chirp, sample)
+        re, im = _ints(c)
+        iq = np.stack([re, im], axis=-1)  # I then Q of each sample
+        iq.tofile(data / f"frame_{i}.bin")
+        count += 1
+    return count
+
+
+def _write_calibration(single_chip: Path, config: RadarConfig) -> None:
+    """``waveform_cfg.txt``, ``antenna_cfg.txt`` and a zero ``coupling_calib.txt``."""
+    wave = {
+        "num_rx": config.n_rx,
+        "num_tx": config.n_tx,
+        "num_adc_samples_per_chirp": config.num_samples,
+        "num_chirps_per_frame": config.loops_per_frame,
+        "adc_sample_frequency": repr(float(config.sample_rate_hz)),
+        "start_frequency": repr(float(config.start_freq_hz)),
+        "idle_time": repr(float(config.idle_time_s)),
+        "adc_start_time": repr(float(config.adc_start_time_s)),
+        "ramp_end_time": repr(float(config.ramp_end_time_s)),
+        "frequency_slope": repr(float(config.slope_hz_per_s)),
+    }
+    (single_chip / "waveform_cfg.txt").write_text("".join(f"{k} {v}\n" for k, v in wave.items()))
+    lines = ["# antenna layout in half wavelengths", f"num_rx {config.n_rx}"]
+    for k, r in enumerate(config.rx_indices):
+        x, y = AWR1843BOOST_RX_POSITIONS[r]
+        lines.append(f"rx {k} {int(x)} {int(y)}")
+    lines.append(f"num_tx {config.n_tx}")
+    for k, t in enumerate(config.tx_order):
+        x, y = AWR1843BOOST_TX_POSITIONS[t]
+        lines.append(f"tx {k} {int(x)} {int(y)}")
+    lines.append(f"F_design {config.start_freq_hz / 1e9:.1f}")
+    (single_chip / "antenna_cfg.txt").write_text("\n".join(lines) + "\n")
+    nbins = config.num_samples
+    zeros = ",".join("0" for _ in range(2 * config.n_tx * config.n_rx * nbins))
+    (single_chip / "coupling_calib.txt").write_text(
+        f"num_tx: {config.n_tx}\nnum_rx: {config.n_rx}\nnum_range_bins: {nbins}\n"
+        f"num_doppler_bins: {config.loops_per_frame}\ndata: {zeros}\n"
+    )
 
 
 SIM_DATA_CUBE_TYPE = "mmphase_sim/msg/DataCube"
