@@ -6,6 +6,7 @@ import argparse
 import sys
 
 from mmphase.cli.common import check_outputs, input_path, output_path
+from mmphase.errors import MmphaseError
 
 EPILOG = """\
 The output directory holds adc_data.bin + radar.cfg (what `mmphase estimate` takes),
@@ -95,9 +96,12 @@ def run(args: argparse.Namespace) -> int:
     ]
     check_outputs(args, [("--out", args.out)], inputs, directories=["--out"])
     if args.dataset == "coloradar":
-        from mmphase.io.datasets.coloradar import convert_run
+        from mmphase.io.datasets.coloradar import NoCalibrationError, convert_run
 
-        out = convert_run(args.run_dir, args.out, args.calib)
+        try:
+            out = convert_run(args.run_dir, args.out, args.calib)
+        except NoCalibrationError as exc:
+            raise MmphaseError(f"{exc.run}: {exc.problem}; give --calib") from None
     elif args.dataset == "rosbag":
         from mmphase.io.datasets.rosbag_adc import convert_bag
 

@@ -90,13 +90,13 @@ def parse_view_address(text: str | None) -> tuple[str, int]:
         else:
             host, port_text = text, str(DEFAULT_ADDRESS[1])
     if not host:
-        raise StreamError(f"--foxglove {text!r}: empty host")
+        raise StreamError(f"view address {text!r}: empty host")
     try:
         port = int(port_text)
     except ValueError:
-        raise StreamError(f"--foxglove {text!r}: port {port_text!r} is not a number") from None
+        raise StreamError(f"view address {text!r}: port {port_text!r} is not a number") from None
     if not 0 <= port <= 65535:
-        raise StreamError(f"--foxglove {text!r}: port {port} is not in 0..65535")
+        raise StreamError(f"view address {text!r}: port {port} is not in 0..65535")
     return host, port
 
 
@@ -187,7 +187,9 @@ class FoxgloveView:
         try:
             import foxglove
         except ImportError:
-            raise StreamError(f"--foxglove needs the Foxglove SDK ({ROS_INSTALL_HINT})") from None
+            raise StreamError(
+                f"the Foxglove view needs the Foxglove SDK ({ROS_INSTALL_HINT})"
+            ) from None
         try:
             ros.typestore()
         except Exception as exc:
@@ -205,7 +207,7 @@ class FoxgloveView:
                 message_backlog_size=backlog,
             )
         except Exception as exc:  # the SDK raises RuntimeError for a busy port
-            raise StreamError(f"--foxglove {host}:{port}: cannot serve: {exc}") from None
+            raise StreamError(f"Foxglove view {host}:{port}: cannot serve: {exc}") from None
         self.host = host
         self.port = int(self._server.port)
         self._json = foxglove.Channel(

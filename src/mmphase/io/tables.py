@@ -219,7 +219,7 @@ def output_format(path: str | os.PathLike[str], format: str | None = None) -> st
     if fmt is None:
         raise DataError(
             f"{path}: the suffix {suffix or '(none)'!r} names no known format "
-            "(.csv, .jsonl, .parquet, .mcap, .db3); rename it or give --format"
+            "(.csv, .jsonl, .parquet, .mcap, .db3); rename it or give the format"
         )
     return fmt
 
@@ -556,7 +556,7 @@ def _check_table_file(p: Path, fmt: str) -> None:
     if p.is_dir() or p.suffix.lower() in (".mcap", ".db3"):
         raise DataError(
             f"{p}: a ROS bag or directory, not an estimate table; read tables from "
-            "CSV, JSON Lines or Parquet (estimate --out EST.csv writes one)"
+            "CSV, JSON Lines or Parquet (the estimate command writes one)"
         )
     if fmt in ("csv", "jsonl"):
         with open(p, "rb") as fh:

@@ -52,6 +52,7 @@ from mmphase.radar.config import AWR1843BOOST_RX_POSITIONS, AWR1843BOOST_TX_POSI
 
 __all__ = [
     "ColoRadarRun",
+    "NoCalibrationError",
     "convert_run",
     "find_calib_dir",
     "read_antenna_cfg",
@@ -242,6 +243,16 @@ class ColoRadarRun:
             yield self.frame_cube(i)
 
 
+class NoCalibrationError(DataError):
+    """A run without ``calib_dir`` and no calibration beside it."""
+
+    problem = "no calib/single_chip/waveform_cfg.txt beside it"
+
+    def __init__(self, run: Path) -> None:
+        super().__init__(f"{run}: {self.problem}; give calib_dir")
+        self.run = run
+
+
 def find_calib_dir(run_dir: Path) -> Path | None:
     """``RUN/calib`` or ``RUN/../calib`` (the dataset keeps one calib beside the runs)."""
     for cand in (run_dir / "calib", run_dir.parent / "calib"):
@@ -266,7 +277,7 @@ def read_run(
         raise DataError(f"{run}: not a directory")
     calib = Path(calib_dir) if calib_dir is not None else find_calib_dir(run)
     if calib is None:
-        raise DataError(f"{run}: no calib/single_chip/waveform_cfg.txt beside it; give --calib")
+        raise NoCalibrationError(run)
     adc = run / "single_chip" / "adc_samples"
     stamps = _floats(adc / "timestamps.txt", 1)[:, 0]
     n = stamps.size

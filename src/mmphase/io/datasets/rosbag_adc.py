@@ -182,7 +182,8 @@ def read_bag(path: str | os.PathLike[str], topic: str | None = None) -> BagAdc:
                 f"(topics: {', '.join(all_topics) or 'none'})"
             )
         if len(topics) > 1:
-            raise DataError(f"{p}: several data-cube topics ({', '.join(topics)}); give --topic")
+            several = ", ".join(topics)
+            raise DataError(f"{p}: several data-cube topics ({several}); name one as topic")
         conns = [c for c in cubes if c.topic == topics[0]]
         stamps, first = [], None
         for conn, _, raw in reader.messages(connections=conns):
