@@ -107,25 +107,25 @@ class RosBagWriter:
         try:
             if format == "mcap":
                 try:
-                    from mcap.writer import Writer
+                    from mcap.writer import Writer as McapWriter
                 except ImportError:
                     raise DataError(f"MCAP output needs mcap ({ROS_INSTALL_HINT})") from None
                 ros.typestore()  # fail early without rosbags
                 self._pending = PendingFile(self.path)
                 self.tmp = self._pending.tmp
                 self._fh = open(self.tmp, "wb")  # noqa: SIM115
-                self._mcap = Writer(self._fh)
+                self._mcap = McapWriter(self._fh)
                 self._mcap.start(profile="ros2", library="mmphase")
             else:
                 try:
-                    from rosbags.rosbag2 import Writer
+                    from rosbags.rosbag2 import Writer as Rosbag2Writer
                 except ImportError:
                     raise DataError(f"rosbag2 output needs rosbags ({ROS_INSTALL_HINT})") from None
                 self._tmpdir = Path(
                     tempfile.mkdtemp(prefix=f".{self.path.name}.", dir=self.path.parent)
                 )
                 self.tmp = self._tmpdir / self.path.name
-                self._bag = Writer(self.tmp, version=8)
+                self._bag = Rosbag2Writer(self.tmp, version=8)
                 self._bag.open()
         except OSError as exc:
             self.abort()
@@ -138,6 +138,7 @@ class RosBagWriter:
             if ch[1] != msgtype:
                 raise ValueError(f"{topic}: already carries {ch[1]}, not {msgtype}")
             return ch[0]
+        handle: Any
         if self.format == "mcap":
             sid = self._schemas.get(msgtype)
             if sid is None:

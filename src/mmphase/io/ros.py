@@ -361,8 +361,10 @@ def pointcloud_message(points: np.ndarray, stamp_ns: int, frame_id: str = FRAME_
     t = _types()
     pf = t["sensor_msgs/msg/PointField"]
     pts = np.ascontiguousarray(points, dtype=POINT_DTYPE)
+    layout = POINT_DTYPE.fields
+    assert layout is not None  # a structured dtype
     fields = [
-        pf(name=name, offset=POINT_DTYPE.fields[name][1], datatype=dt, count=1)
+        pf(name=name, offset=layout[name][1], datatype=dt, count=1)
         for name, dt in (
             ("x", pf.FLOAT32),
             ("y", pf.FLOAT32),

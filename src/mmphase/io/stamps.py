@@ -94,14 +94,13 @@ def read_frame_times(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarr
     if not frames:
         raise DataError(f"{p}: no frames in the frame-time log")
     f = np.asarray(frames, dtype=np.int64)
-    t = np.asarray(times, dtype=np.float64)
     order = np.argsort(f, kind="stable")
-    f, t = f[order], t[order]
+    f, t_all = f[order], np.asarray(times, dtype=np.float64)[order]
     if np.any(np.diff(f) == 0):
         raise DataError(f"{p}: frame {int(f[np.diff(f) == 0][0])} logged twice")
-    if np.any(np.diff(t) < 0):
+    if np.any(np.diff(t_all) < 0):
         raise DataError(f"{p}: wall-clock times go backwards")
-    return f, t
+    return f, t_all
 
 
 def wallclock_stamps(

@@ -486,7 +486,7 @@ def write_reflectors(
 
 
 def _dtype_for(columns: Iterable[str], width: int = 32) -> np.dtype:
-    fields = []
+    fields: list[tuple[str, Any]] = []
     for c in columns:
         if c in _STR_COLUMNS:
             fields.append((c, f"U{width}"))

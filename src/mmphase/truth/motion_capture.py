@@ -530,7 +530,8 @@ def read_xyz_csv(path: str | os.PathLike[str]) -> Trajectory:
     header = [c.strip().lower() for c in header_row]
     t_col = _column(header, _TIME_NAMES)
     cols = [_column(header, _AXIS_NAMES[a]) for a in "xyz"]
-    if t_col is None or any(c is None for c in cols):
+    axes = [c for c in cols if c is not None]
+    if t_col is None or len(axes) != 3:
         raise DataError(
             f"{src}:{header_no}: expected a header 'time_s,x,y,z' (seconds, metres), "
             f"got {','.join(header_row)!r}"
@@ -538,10 +539,10 @@ def read_xyz_csv(path: str | os.PathLike[str]) -> Trajectory:
     times, pos, numbers = [], [], []
     for n, row in lines[1:]:
         where = f"{src}:{n}"
-        if len(row) <= max(t_col, *cols):  # type: ignore[type-var]
+        if len(row) <= max(t_col, *axes):
             raise DataError(f"{where}: expected {len(header)} columns, got {len(row)}")
         times.append(_number(row[t_col], f"{where}, column {t_col + 1}"))
-        pos.append([_number(row[c], f"{where}, column {c + 1}") for c in cols])  # type: ignore[operator]
+        pos.append([_number(row[c], f"{where}, column {c + 1}") for c in axes])
         numbers.append(n)
     if not times:
         raise DataError(f"{src}: no data rows after the header")
@@ -966,7 +967,7 @@ def per_frame_truth(
             frames = config.num_frames
         else:
             frames = frames_covered(signal, config, time_offset_s)
-    idx = np.arange(frames) if np.isscalar(frames) else np.asarray(frames, dtype=int)
+    idx = np.arange(frames) if isinstance(frames, int | np.integer) else np.asarray(frames, int)
     t = idx * config.frame_period_s
     v = signal.frame_means(t + time_offset_s, config.active_frame_time_s)
     return FrameTruth(idx, t, v, getattr(signal, "source", "<memory>"))

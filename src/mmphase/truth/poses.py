@@ -380,7 +380,7 @@ def vector_truth(
     if frames is None:
         end = t[-1] - time_offset_s - window
         frames = max(0, math.floor(end / config.frame_period_s + 1e-9) + 1)
-    idx = np.arange(frames) if np.isscalar(frames) else np.asarray(frames, dtype=int)
+    idx = np.arange(frames) if isinstance(frames, int | np.integer) else np.asarray(frames, int)
     starts = idx * config.frame_period_s
     q = (np.arange(substeps) + 0.5) / substeps * window
     tq = (starts[:, None] + time_offset_s + q[None, :]).reshape(-1)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 from collections.abc import Iterable, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -186,14 +187,15 @@ def write_data_cube_bag(
     header_cls = store.types["std_msgs/msg/Header"]
     order = [config.tx_indices.index(t) for t in config.tx_order]
     stamps = list(timestamps_s)
+    writer: Any
     if ros_version == 1:
-        from rosbags.rosbag1 import Writer
+        from rosbags.rosbag1 import Writer as Rosbag1Writer
 
-        writer = Writer(p)
+        writer = Rosbag1Writer(p)
     else:
-        from rosbags.rosbag2 import Writer
+        from rosbags.rosbag2 import Writer as Rosbag2Writer
 
-        writer = Writer(p, version=8)
+        writer = Rosbag2Writer(p, version=8)
     with writer:
         conn = writer.add_connection(topic, SIM_DATA_CUBE_TYPE, typestore=store)
         for i, cube in enumerate(cubes):
@@ -202,7 +204,7 @@ def write_data_cube_bag(
             samples = np.stack([re, im], axis=-1).reshape(-1).astype(np.int16)
             sec = int(stamps[i])
             nsec = round((stamps[i] - sec) * 1e9)
-            hdr = {"stamp": time_cls(sec=sec, nanosec=nsec), "frame_id": "radar"}
+            hdr: dict[str, Any] = {"stamp": time_cls(sec=sec, nanosec=nsec), "frame_id": "radar"}
             if ros_version == 1:
                 hdr["seq"] = i
             msg = cls(
