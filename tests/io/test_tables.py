@@ -132,3 +132,83 @@ def test_failed_write_leaves_no_file(tmp_path):
     with pytest.raises(RuntimeError):
         write_estimates(rows(), tmp_path / "est.csv")
     assert not any(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize(
+    ("name", "text", "match"),
+    [
+        ("e.csv", "frame,time_s,velocity_mps\n0,0,0.1\n,0.1,0.2\n", r"e\.csv:3: frame is empty"),
+        ("e.csv", "frame,time_s,velocity_mps\n0,0,0.1\nnan,0.1,0.2\n", r"e\.csv:3: frame is empty"),
+        (
+            "e.jsonl",
+            '{"frame": 0, "time_s": 0, "velocity_mps": 0.1}\n{"time_s": 0.1, "velocity_mps": 1}\n',
+            r"e\.jsonl:2: frame is empty",
+        ),
+        (
+            "e.csv",
+            "frame,time_s,velocity_mps\n0,0,0.1\n1,0.1,0.2\n1,0.2,0.2\n",
+            r"e\.csv:4: frame 1 does not increase \(previous 1\)",
+        ),
+        (
+            "e.csv",
+            "frame,time_s,velocity_mps\n0,0,0.1\n2,0.1,0.2\n1,0.2,0.2\n",
+            r"e\.csv:4: frame 1 does not increase \(previous 2\)",
+        ),
+        (
+            "e.jsonl",
+            '{"frame": 3, "time_s": 0, "velocity_mps": 0.1}\n{"frame": 3, "time_s": 0.1}\n',
+            r"e\.jsonl:2: frame 3 does not increase",
+        ),
+    ],
+)
+def test_empty_and_non_increasing_frames_are_refused(tmp_path, name, text, match):
+    """An empty frame cell is an error (it was read as frame 0); frames must increase."""
+    p = tmp_path / name
+    p.write_text(text)
+    with pytest.raises(DataError, match=match):
+        read_estimates(p)
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ("frame,time_s,velocity_mps\n0,0,0.1\n,0.1,0.2\n", r"e\.csv:3: frame is empty"),
+        ("frame,time_s,velocity_mps\n1,0,0.1\n0,0.1,0.2\n", r"e\.csv:3: frame 0 does not"),
+        ("time,speed\n0,1\n", r"e\.csv:1: expected columns frame,time_s,velocity_mps"),
+    ],
+)
+def test_evaluate_reads_estimates_through_the_same_parser(tmp_path, text, match):
+    from mmphase.evaluate.metrics import read_estimates_csv
+
+    p = tmp_path / "e.csv"
+    p.write_text(text)
+    for reader in (read_estimates, read_estimates_csv):
+        with pytest.raises(DataError, match=match):
+            reader(p)
+    p.write_text("# a comment\nframe,time_s,velocity_mps,status\n0,0,0.1,ok\n# c\n2,0.1,,\n")
+    s, t = read_estimates_csv(p, "m"), read_estimates(p)
+    assert s.frame.tolist() == t["frame"].tolist() == [0, 2]
+    assert np.array_equal(s.velocity_mps, t["velocity_mps"], equal_nan=True)
+
+
+def test_an_interrupted_writer_leaves_no_temporary_file(tmp_path):
+    """An exception while a library writer runs (no CLI clean-up) leaves neither the table
+    nor its ``*.tmp``; an error inside ``close`` neither."""
+    from mmphase.io.tables import TableWriter
+
+    out = tmp_path / "est.csv"
+    with pytest.raises(RuntimeError, match="stop"), TableWriter(out) as w:
+        w.write(ROWS[0])
+        assert (tmp_path / "est.csv.tmp").is_file()
+        raise RuntimeError("stop")
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(TypeError):
+        write_estimates([ROWS[0], object()], out)
+    assert list(tmp_path.iterdir()) == []
+    w = TableWriter(out)
+    w.write(ROWS[0])
+    w.abort()
+    w.close()  # after abort: nothing to finish
+    assert list(tmp_path.iterdir()) == []
+    assert write_estimates(ROWS, out) == len(ROWS)
+    assert [p.name for p in tmp_path.iterdir()] == ["est.csv"]

@@ -177,6 +177,12 @@ def run(args: argparse.Namespace) -> int:
     # read the log before the work: the stamps of `estimate` for the same frames
     stamps = stamp_function(stamp_log, frame_period)
     gyro = _gyro(args)
+    no_rate = gyro is None and not velocities.has_yaw_rate
+    if args.platform == "diff-drive" and no_rate and (mount is None or mount.forward_m == 0.0):
+        raise MmphaseError(
+            "--platform diff-drive needs --mount FWD,LEFT[,YAW] with FWD != 0 (the radar "
+            "ahead of or behind the axle) to give the yaw rate"
+        )
     odo = integrate(
         velocities,
         gyro=gyro,

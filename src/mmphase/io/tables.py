@@ -7,8 +7,9 @@ a ``null``. Readers return a numpy structured array (NaN for missing velocities)
 pandas is not needed. Extra columns of a CSV (e.g. the live stream's ``complete`` and
 ``latency_ms``) are read when present as numbers.
 
-Files are written to ``PATH.tmp`` row by row and renamed to ``PATH`` when complete, so a
-crash never leaves a half-written file under the final name.
+Files are written to ``PATH.tmp`` row by row and renamed to ``PATH`` when complete
+(:class:`mmphase.files.PendingFile`), so a crash never leaves a half-written file under the
+final name, and an exception no ``PATH.tmp``.
 
 Examples
 --------
@@ -40,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from mmphase.errors import DataError
-from mmphase.files import temp_path
+from mmphase.files import PendingFile
 from mmphase.velocity.columns import ESTIMATE_COLUMNS, estimate_columns
 
 __all__ = [
@@ -136,7 +137,7 @@ def output_format(path: str | os.PathLike[str], format: str | None = None) -> st
     if fmt is None:
         raise DataError(
             f"{path}: the suffix {suffix or '(none)'!r} names no known format "
-            "(.csv, .jsonl, .parquet, .mcap, .db3); rename it or give --format"
+            "(.csv, .jsonl, .parquet, .mcap, .db3); rename it or give the format"
         )
     return fmt
 
@@ -169,7 +170,7 @@ def _row_of(item: Any) -> dict[str, Any]:
     raise TypeError(f"cannot make a table row of {type(item).__name__}")
 
 
-def _csv_cell(value: Any, microseconds: bool = False) -> str:
+def _csv_cell(value: Any, float_format: str = ".10g") -> str:
     if value is None:
         return ""
     if isinstance(value, bool | np.bool_):
@@ -178,7 +179,7 @@ def _csv_cell(value: Any, microseconds: bool = False) -> str:
         return str(int(value))
     if isinstance(value, float | np.floating):
         f = float(value)
-        return "" if not math.isfinite(f) else format(f, ".6f" if microseconds else ".10g")
+        return "" if not math.isfinite(f) else format(f, float_format)
     return str(value)
 
 
@@ -186,9 +187,22 @@ _MICROSECOND_COLUMNS = {"arrival_unix_s"}
 """Unix times: written with microseconds (10 significant digits would keep whole seconds)."""
 
 
-def csv_line(row: Mapping[str, Any], columns: Iterable[str] = ESTIMATE_COLUMNS) -> str:
-    """One CSV line (with the newline) of a row: NaN and None empty, booleans 1/0."""
-    return ",".join(_csv_cell(row.get(c), c in _MICROSECOND_COLUMNS) for c in columns) + "\n"
+DEFAULT_FLOAT_FORMAT = ".10g"
+"""How a CSV table writes its floats (10 significant digits) unless told otherwise."""
+
+
+def csv_line(
+    row: Mapping[str, Any],
+    columns: Iterable[str] = ESTIMATE_COLUMNS,
+    float_format: str = DEFAULT_FLOAT_FORMAT,
+) -> str:
+    """One CSV line (with the newline) of a row: NaN and None empty, booleans 1/0, floats
+    with ``float_format`` (Unix-time columns with microseconds)."""
+    cells = (
+        _csv_cell(row.get(c), ".6f" if c in _MICROSECOND_COLUMNS else float_format)
+        for c in columns
+    )
+    return ",".join(cells) + "\n"
 
 
 def _json_cell(value: Any) -> Any:
@@ -213,6 +227,8 @@ class TableWriter:
         Column order.
     format : {"csv", "jsonl", "parquet"}, optional
         Default from the file name (CSV when unknown).
+    float_format : str
+        How CSV cells write floats (:func:`format` spec), default 10 significant digits.
 
     Notes
     -----
@@ -226,8 +242,10 @@ class TableWriter:
         path: str | os.PathLike[str],
         columns: Iterable[str] = ESTIMATE_COLUMNS,
         format: str | None = None,
+        float_format: str = DEFAULT_FLOAT_FORMAT,
     ) -> None:
         self.path = Path(path)
+        self.float_format = float_format
         self.columns = tuple(columns)
         self.format = format or format_from_path(self.path)
         if self.format not in FORMATS:
@@ -241,7 +259,8 @@ class TableWriter:
                 raise DataError(
                     f"{self.path}: writing Parquet needs pyarrow (pip install 'mmphase[parquet]')"
                 ) from None
-        self.tmp = temp_path(self.path)
+        self._pending = PendingFile(self.path)
+        self.tmp = self._pending.tmp
         self.count = 0
         self._rows: list[dict[str, Any]] = []
         self._fh: io.TextIOBase | None = None
@@ -249,6 +268,7 @@ class TableWriter:
             try:
                 self._fh = open(self.tmp, "w", encoding="utf-8", newline="")  # noqa: SIM115
             except OSError as exc:
+                self._pending.discard()
                 raise DataError(f"{self.path}: cannot write: {exc.strerror}") from None
             if self.format == "csv":
                 self._fh.write(",".join(self.columns) + "\n")
@@ -262,27 +282,33 @@ class TableWriter:
             return
         assert self._fh is not None
         if self.format == "csv":
-            self._fh.write(csv_line(row, self.columns))
+            self._fh.write(csv_line(row, self.columns, self.float_format))
         else:
             self._fh.write(json.dumps({c: _json_cell(row.get(c)) for c in self.columns}) + "\n")
         self._fh.flush()
 
     def close(self) -> None:
-        """Finish the file and move it to its final name."""
-        if self.format == "parquet":
-            _write_parquet(self._rows, self.columns, self.tmp)
-        elif self._fh is not None:
-            self._fh.close()
-            self._fh = None
-        os.replace(self.tmp, self.path)
+        """Finish the file and move it to its final name (on any error: no file left)."""
+        if self._pending.done:
+            return
+        try:
+            if self.format == "parquet":
+                _write_parquet(self._rows, self.columns, self.tmp)
+            elif self._fh is not None:
+                self._fh.close()
+                self._fh = None
+        except BaseException:
+            self.abort()
+            raise
+        self._pending.commit()
 
     def abort(self) -> None:
         """Drop the temporary file."""
         if self._fh is not None:
-            self._fh.close()
+            with contextlib.suppress(OSError):
+                self._fh.close()
             self._fh = None
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(self.tmp)
+        self._pending.discard()
 
     def __enter__(self) -> TableWriter:
         return self
@@ -378,7 +404,7 @@ def write_reflectors(
 
 
 def _dtype_for(columns: Iterable[str], width: int = 32) -> np.dtype:
-    fields = []
+    fields: list[tuple[str, Any]] = []
     for c in columns:
         if c in _STR_COLUMNS:
             fields.append((c, f"U{width}"))
@@ -419,6 +445,8 @@ def _parse_cell(text: str, column: str, where: str) -> Any:
             return False
         raise DataError(f"{where}: {column} {text!r} is not a boolean")
     if text == "" or text.lower() in ("nan", "none", "null"):
+        if column == "frame":
+            return None  # refused by _check_frames, naming the line
         if column in _INT_COLUMNS:
             return 0
         return float("nan")
@@ -434,37 +462,19 @@ def _parse_cell(text: str, column: str, where: str) -> Any:
         raise DataError(f"{where}: {column} {text!r} is not an integer") from None
 
 
-def read_estimates(path: str | os.PathLike[str], format: str | None = None) -> np.ndarray:
-    """Read an estimate table written by :func:`write_estimates` (or any CSV with at
-    least ``frame,time_s,velocity_mps``).
+_Records = tuple[list[str], list[dict[str, Any]], list[str], int | None]
+"""What a format's reader gives: the columns, one mapping per row, where each row is, the
+line of the header (CSV)."""
 
-    Parameters
-    ----------
-    path : path-like
-    format : {"csv", "jsonl", "parquet"}, optional
-        Default from the file name.
 
-    Returns
-    -------
-    ndarray, structured
-        Fields of :data:`ESTIMATE_COLUMNS` present in the file plus any extra columns
-        (numbers as float64); missing optional columns are filled (NaN std, 0 reflectors,
-        ``"ok"``/``"no-estimate"`` status from the velocity).
-
-    Raises
-    ------
-    DataError
-        The file is missing, a required column is absent, or a cell is malformed (the
-        message names the file and line).
-    """
-    p = Path(path)
-    fmt = format or format_from_path(p)
+def _check_table_file(p: Path, fmt: str) -> None:
+    """A DataError unless ``p`` is an existing file that can be a table in ``fmt``."""
     if not p.exists():
         raise DataError(f"{p}: estimate file not found")
     if p.is_dir() or p.suffix.lower() in (".mcap", ".db3"):
         raise DataError(
             f"{p}: a ROS bag or directory, not an estimate table; read tables from "
-            "CSV, JSON Lines or Parquet (estimate --out EST.csv writes one)"
+            "CSV, JSON Lines or Parquet (the estimate command writes one)"
         )
     if fmt in ("csv", "jsonl"):
         with open(p, "rb") as fh:
@@ -477,63 +487,91 @@ def read_estimates(path: str | os.PathLike[str], format: str | None = None) -> n
                     f"{p}: not a text table (binary data); estimate tables are CSV, "
                     "JSON Lines or Parquet"
                 ) from None
-    if fmt == "parquet":
-        try:
-            import pyarrow.parquet as pq
-        except ImportError:
-            raise DataError(
-                f"{p}: reading Parquet needs pyarrow (pip install 'mmphase[parquet]')"
-            ) from None
-        table = pq.read_table(p).to_pydict()
-        columns = list(table)
-        n = len(next(iter(table.values()))) if table else 0
-        records = [{c: table[c][i] for c in columns} for i in range(n)]
-        lines = [f"{p}: row {i + 1}" for i in range(n)]
-    elif fmt == "jsonl":
-        records, lines = [], []
-        columns = []
-        with open(p, encoding="utf-8-sig") as fh:
-            for no, line in enumerate(fh, 1):
-                if not line.strip():
-                    continue
-                try:
-                    obj = json.loads(line)
-                except json.JSONDecodeError as exc:
-                    raise DataError(f"{p}:{no}: malformed JSON: {exc.msg}") from None
-                except RecursionError:
-                    raise DataError(f"{p}:{no}: JSON nested too deeply") from None
-                if not isinstance(obj, dict):
-                    raise DataError(f"{p}:{no}: a JSON object per line expected")
-                for c in obj:
-                    if c not in columns:
-                        columns.append(c)
-                records.append(obj)
-                lines.append(f"{p}:{no}")
-    elif fmt == "csv":
-        with open(p, encoding="utf-8-sig", newline="") as fh:
-            reader = csv.reader(fh)
+
+
+def _parquet_records(p: Path) -> _Records:
+    try:
+        import pyarrow.parquet as pq
+    except ImportError:
+        raise DataError(
+            f"{p}: reading Parquet needs pyarrow (pip install 'mmphase[parquet]')"
+        ) from None
+    table = pq.read_table(p).to_pydict()
+    columns = list(table)
+    n = len(next(iter(table.values()))) if table else 0
+    records = [{c: table[c][i] for c in columns} for i in range(n)]
+    return columns, records, [f"{p}: row {i + 1}" for i in range(n)], None
+
+
+def _jsonl_records(p: Path) -> _Records:
+    records: list[dict[str, Any]] = []
+    lines: list[str] = []
+    columns: list[str] = []
+    with open(p, encoding="utf-8-sig") as fh:
+        for no, line in enumerate(fh, 1):
+            if not line.strip():
+                continue
             try:
-                header = [h.strip() for h in next(reader)]
-            except StopIteration:
-                raise DataError(
-                    f"{p}: empty file, expected a header {','.join(ESTIMATE_COLUMNS)}"
-                ) from None
-            columns = header
-            records, lines = [], []
-            for no, cells in _checked_rows(reader, p, 2):
-                if not cells or all(not c.strip() for c in cells):
-                    continue
-                if len(cells) != len(header):
-                    raise DataError(f"{p}:{no}: {len(cells)} cells, the header has {len(header)}")
-                records.append(
-                    {h: _parse_cell(c, h, f"{p}:{no}") for h, c in zip(header, cells, strict=True)}
-                )
-                lines.append(f"{p}:{no}")
-    else:
-        raise DataError(f"{p}: unknown table format {fmt!r}")
-    for required in ("frame", "time_s", "velocity_mps"):
-        if required not in columns:
-            raise DataError(f"{p}: no {required!r} column (columns: {', '.join(columns)})")
+                obj = json.loads(line)
+            except json.JSONDecodeError as exc:
+                raise DataError(f"{p}:{no}: malformed JSON: {exc.msg}") from None
+            except RecursionError:
+                raise DataError(f"{p}:{no}: JSON nested too deeply") from None
+            if not isinstance(obj, dict):
+                raise DataError(f"{p}:{no}: a JSON object per line expected")
+            for c in obj:
+                if c not in columns:
+                    columns.append(c)
+            records.append(obj)
+            lines.append(f"{p}:{no}")
+    return columns, records, lines, None
+
+
+def _skipped(cells: list[str]) -> bool:
+    """A blank or comment (``#``) CSV row."""
+    return not cells or all(not c.strip() for c in cells) or cells[0].lstrip().startswith("#")
+
+
+def _csv_records(p: Path) -> _Records:
+    header: list[str] | None = None
+    header_line = 1
+    records: list[dict[str, Any]] = []
+    lines: list[str] = []
+    with open(p, encoding="utf-8-sig", newline="") as fh:
+        for no, cells in _checked_rows(csv.reader(fh), p, 1):
+            if _skipped(cells):
+                continue
+            if header is None:
+                header, header_line = [h.strip() for h in cells], no
+                continue
+            if len(cells) != len(header):
+                raise DataError(f"{p}:{no}: {len(cells)} cells, the header has {len(header)}")
+            records.append(
+                {h: _parse_cell(c, h, f"{p}:{no}") for h, c in zip(header, cells, strict=True)}
+            )
+            lines.append(f"{p}:{no}")
+    if header is None:
+        raise DataError(f"{p}: empty file, expected a header {','.join(ESTIMATE_COLUMNS)}")
+    return header, records, lines, header_line
+
+
+def _check_frames(records: list[dict[str, Any]], lines: list[str]) -> None:
+    """Every row has a frame number and they increase, or a DataError naming the line."""
+    last = None
+    for r, where in zip(records, lines, strict=True):
+        f = r.get("frame")
+        if isinstance(f, str):
+            f = _parse_cell(f, "frame", where)
+        if f is None or (isinstance(f, float) and math.isnan(f)):
+            raise DataError(f"{where}: frame is empty (every row needs its frame number)")
+        if last is not None and f <= last:
+            raise DataError(f"{where}: frame {f} does not increase (previous {last})")
+        last = f
+
+
+def _table_array(columns: list[str], records: list[dict[str, Any]], lines: list[str]) -> np.ndarray:
+    """The structured array of parsed rows: :data:`ESTIMATE_COLUMNS` first, missing cells
+    filled (NaN, 0, False; status from the velocity)."""
     all_columns = list(ESTIMATE_COLUMNS) + [c for c in columns if c not in ESTIMATE_COLUMNS]
     width = max([len(str(r.get("status", ""))) for r in records] + [12])
     out = np.zeros(len(records), dtype=_dtype_for(all_columns, width))
@@ -556,3 +594,42 @@ def read_estimates(path: str | os.PathLike[str], format: str | None = None) -> n
                 except (TypeError, ValueError):
                     raise DataError(f"{where}: {c} {v!r} is not a number") from None
     return out
+
+
+def read_estimates(path: str | os.PathLike[str], format: str | None = None) -> np.ndarray:
+    """Read an estimate table written by :func:`write_estimates` (or any CSV with at
+    least ``frame,time_s,velocity_mps``; rows starting with ``#`` are comments).
+
+    Parameters
+    ----------
+    path : path-like
+    format : {"csv", "jsonl", "parquet"}, optional
+        Default from the file name.
+
+    Returns
+    -------
+    ndarray, structured
+        Fields of :data:`ESTIMATE_COLUMNS` present in the file plus any extra columns
+        (numbers as float64); missing optional columns are filled (NaN std, 0 reflectors,
+        ``"ok"``/``"no-estimate"`` status from the velocity).
+
+    Raises
+    ------
+    DataError
+        The file is missing, a required column is absent, a cell is malformed, a frame
+        number is empty or does not increase (the message names the file and line).
+    """
+    p = Path(path)
+    fmt = format or format_from_path(p)
+    _check_table_file(p, fmt)
+    readers = {"csv": _csv_records, "jsonl": _jsonl_records, "parquet": _parquet_records}
+    if fmt not in readers:
+        raise DataError(f"{p}: unknown table format {fmt!r}")
+    columns, records, lines, header_line = readers[fmt](p)
+    if any(required not in columns for required in ("frame", "time_s", "velocity_mps")):
+        where = str(p) if header_line is None else f"{p}:{header_line}"
+        raise DataError(
+            f"{where}: expected columns frame,time_s,velocity_mps,..., got {','.join(columns)!r}"
+        )
+    _check_frames(records, lines)
+    return _table_array(columns, records, lines)

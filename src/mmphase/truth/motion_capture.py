@@ -38,8 +38,9 @@ from pathlib import Path
 import numpy as np
 
 from mmphase.errors import DataError
-from mmphase.files import temp_path
+from mmphase.files import atomic_path
 from mmphase.io.csv_rows import csv_lines, csv_rows, read_text
+from mmphase.io.tum import read_tum
 from mmphase.velocity.results import ForwardVelocity
 
 DEFAULT_MAX_GAP_S = 0.1
@@ -194,6 +195,18 @@ def read_vicon_csv(path: str | os.PathLike[str]) -> Trajectory:
     p = Path(path)
     src = str(p)
     rows = csv_lines(read_text(p), src)
+    i, rate = _vicon_rate(rows, src)
+    header_line, frame_col, x_cols, markers = _vicon_columns(rows, i, src)
+    warnings: list[str] = []
+    scale, data_start = _vicon_units(rows, header_line + 1, frame_col, x_cols, src, warnings)
+    frame_no, line_numbers, pos = _vicon_rows(rows, data_start, frame_col, x_cols, src)
+    pos = _vicon_gaps(frame_no, pos * scale, line_numbers, src, warnings)
+    time_s = np.arange(pos.shape[0]) / rate
+    return Trajectory(time_s, pos, tuple(markers), src, "vicon", rate, tuple(warnings))
+
+
+def _vicon_rate(rows: list[list[str]], src: str) -> tuple[int, float]:
+    """The row index of the rate line after ``Trajectories`` and the rate, Hz."""
     start = None
     for i, row in enumerate(rows):
         cells = [c.strip() for c in row if c.strip()]
@@ -217,6 +230,14 @@ def read_vicon_csv(path: str | os.PathLike[str]) -> Trajectory:
         ) from None
     if not (math.isfinite(rate) and rate > 0):
         raise DataError(f"{src}:{i + 1}: capture rate must be positive, got {rate:g}")
+    return i, rate
+
+
+def _vicon_columns(
+    rows: list[list[str]], i: int, src: str
+) -> tuple[int, int, list[int], list[str]]:
+    """The column line after the rate line ``i``: its index, the frame column, the first
+    column of each X,Y,Z triple and the marker names (the line above)."""
     # the column line ("Frame,Sub Frame,X,Y,Z,...") is normally 2 lines after the rate,
     # the marker names just above it; tolerate a few extra header lines in between
     header_line = None
@@ -231,7 +252,6 @@ def read_vicon_csv(path: str | os.PathLike[str]) -> Trajectory:
             f"{src}:{where}: expected the marker names, then the column line "
             f"'Frame,Sub Frame,X,Y,Z,...'" + (f", got {','.join(got)!r}" if got else "")
         )
-    names_line = header_line - 1
     header = [c.strip().lower() for c in rows[header_line]]
     frame_col = header.index("frame")
     x_cols = [
@@ -241,36 +261,54 @@ def read_vicon_csv(path: str | os.PathLike[str]) -> Trajectory:
     ]
     if not x_cols:
         raise DataError(f"{src}:{header_line + 1}: no X,Y,Z column triple")
-    names_row = rows[names_line]
+    names_row = rows[header_line - 1]
     markers = []
     for n, k in enumerate(x_cols):
         name = names_row[k].strip() if k < len(names_row) else ""
         markers.append(name or f"marker{n + 1}")
-    warnings: list[str] = []
-    data_start = header_line + 1
+    return header_line, frame_col, x_cols, markers
+
+
+def _vicon_units(
+    rows: list[list[str]],
+    data_start: int,
+    frame_col: int,
+    x_cols: list[int],
+    src: str,
+    warnings: list[str],
+) -> tuple[float, int]:
+    """The scale to metres of the units line at ``data_start`` (millimetres, warned, when
+    it is missing or empty) and the index of the first data row."""
     units_row = rows[data_start] if data_start < len(rows) else []
     first_cell = units_row[frame_col].strip() if frame_col < len(units_row) else ""
-    scale = 1e-3
     if first_cell and _is_number(first_cell):
         warnings.append(
             f"{src}:{data_start + 1}: no units line after the column line; millimetres assumed"
         )
+        return 1e-3, data_start
+    units = {
+        units_row[k].strip().lower()
+        for k in x_cols + [c + 1 for c in x_cols] + [c + 2 for c in x_cols]
+        if k < len(units_row) and units_row[k].strip()
+    }
+    scale = 1e-3
+    if not units:
+        warnings.append(f"{src}:{data_start + 1}: empty units line; millimetres assumed")
+    elif len(units) > 1 or next(iter(units)) not in UNIT_SCALE:
+        raise DataError(
+            f"{src}:{data_start + 1}: unsupported position units {sorted(units)} "
+            f"(expected one of {', '.join(sorted(UNIT_SCALE))})"
+        )
     else:
-        units = {
-            units_row[k].strip().lower()
-            for k in x_cols + [c + 1 for c in x_cols] + [c + 2 for c in x_cols]
-            if k < len(units_row) and units_row[k].strip()
-        }
-        if not units:
-            warnings.append(f"{src}:{data_start + 1}: empty units line; millimetres assumed")
-        elif len(units) > 1 or next(iter(units)) not in UNIT_SCALE:
-            raise DataError(
-                f"{src}:{data_start + 1}: unsupported position units {sorted(units)} "
-                f"(expected one of {', '.join(sorted(UNIT_SCALE))})"
-            )
-        else:
-            scale = UNIT_SCALE[next(iter(units))]
-        data_start += 1
+        scale = UNIT_SCALE[next(iter(units))]
+    return scale, data_start + 1
+
+
+def _vicon_rows(
+    rows: list[list[str]], data_start: int, frame_col: int, x_cols: list[int], src: str
+) -> tuple[np.ndarray, list[int], np.ndarray]:
+    """The frame numbers ``(sample,)`` (checked increasing), their lines and the positions
+    ``(sample, marker, 3)`` in file units, up to the end of the section."""
     frames: list[float] = []
     line_numbers: list[int] = []
     values: list[list[float]] = []
@@ -297,7 +335,15 @@ def read_vicon_csv(path: str | os.PathLike[str]) -> Trajectory:
         raise DataError(f"{src}:{data_start + 1}: no data rows in the Trajectories section")
     frame_no = np.asarray(frames)
     _check_time(frame_no, src, line_numbers, "frame number")
-    pos = np.asarray(values, dtype=float).reshape(len(frames), len(x_cols), 3) * scale
+    pos = np.asarray(values, dtype=float).reshape(len(frames), len(x_cols), 3)
+    return frame_no, line_numbers, pos
+
+
+def _vicon_gaps(
+    frame_no: np.ndarray, pos: np.ndarray, line_numbers: list[int], src: str, warnings: list[str]
+) -> np.ndarray:
+    """Positions with a NaN row for each skipped frame number (warned); refuses jumps that
+    would dwarf the data."""
     span = frame_no[-1] - frame_no[0] + 1
     if span > 10 * frame_no.size + 10_000:  # gaps would dwarf the data: do not allocate them
         k = int(np.argmax(np.diff(frame_no)))
@@ -308,14 +354,13 @@ def read_vicon_csv(path: str | os.PathLike[str]) -> Trajectory:
         )
     index = np.round(frame_no - frame_no[0]).astype(int)
     if index[-1] + 1 != index.size:  # skipped frame numbers: rows of gaps
-        full = np.full((index[-1] + 1, len(x_cols), 3), np.nan)
+        full = np.full((index[-1] + 1, pos.shape[1], 3), np.nan)
         full[index] = pos
         pos = full
         warnings.append(
             f"{src}: {index[-1] + 1 - index.size} frame number(s) missing; treated as gaps"
         )
-    time_s = np.arange(pos.shape[0]) / rate
-    return Trajectory(time_s, pos, tuple(markers), src, "vicon", rate, tuple(warnings))
+    return pos
 
 
 def _is_number(text: str) -> bool:
@@ -350,7 +395,8 @@ def read_xyz_csv(path: str | os.PathLike[str]) -> Trajectory:
     header = [c.strip().lower() for c in header_row]
     t_col = _column(header, _TIME_NAMES)
     cols = [_column(header, _AXIS_NAMES[a]) for a in "xyz"]
-    if t_col is None or any(c is None for c in cols):
+    axes = [c for c in cols if c is not None]
+    if t_col is None or len(axes) != 3:
         raise DataError(
             f"{src}:{header_no}: expected a header 'time_s,x,y,z' (seconds, metres), "
             f"got {','.join(header_row)!r}"
@@ -358,10 +404,10 @@ def read_xyz_csv(path: str | os.PathLike[str]) -> Trajectory:
     times, pos, numbers = [], [], []
     for n, row in lines[1:]:
         where = f"{src}:{n}"
-        if len(row) <= max(t_col, *cols):  # type: ignore[type-var]
+        if len(row) <= max(t_col, *axes):
             raise DataError(f"{where}: expected {len(header)} columns, got {len(row)}")
         times.append(_number(row[t_col], f"{where}, column {t_col + 1}"))
-        pos.append([_number(row[c], f"{where}, column {c + 1}") for c in cols])  # type: ignore[operator]
+        pos.append([_number(row[c], f"{where}, column {c + 1}") for c in axes])
         numbers.append(n)
     if not times:
         raise DataError(f"{src}: no data rows after the header")
@@ -370,34 +416,12 @@ def read_xyz_csv(path: str | os.PathLike[str]) -> Trajectory:
     return Trajectory(t - t[0], np.asarray(pos)[:, None, :], ("body",), src, "csv", None)
 
 
-def read_tum(path: str | os.PathLike[str]) -> Trajectory:
-    """Read a TUM trajectory: ``timestamp tx ty tz qx qy qz qw`` per line, ``#`` comments.
-
-    Timestamps (s, possibly absolute) are made relative to the first line; the orientation
-    is not used. Lines with fewer than 4 numbers, non-numbers and times that do not
-    increase raise DataError naming the line.
-    """
-    p = Path(path)
-    src = str(p)
-    times, pos, numbers = [], [], []
-    for n, line in enumerate(read_text(p).splitlines(), start=1):
-        text = line.split("#", 1)[0].replace(",", " ").strip()
-        if not text:
-            continue
-        cells = text.split()
-        if len(cells) < 4:
-            raise DataError(
-                f"{src}:{n}: expected 'timestamp tx ty tz qx qy qz qw', got {line.strip()!r}"
-            )
-        values = [_number(c, f"{src}:{n}") for c in cells[:4]]
-        times.append(values[0])
-        pos.append(values[1:4])
-        numbers.append(n)
-    if not times:
-        raise DataError(f"{src}: no trajectory lines")
-    t = np.asarray(times)
-    _check_time(t, src, numbers, "timestamp")
-    return Trajectory(t - t[0], np.asarray(pos)[:, None, :], ("body",), src, "tum", None)
+def trajectory_from_tum(path: str | os.PathLike[str]) -> Trajectory:
+    """The positions of a TUM file (:func:`mmphase.io.tum.read_tum`) as a one-body
+    :class:`Trajectory`, times relative to the first pose; the orientation is not used."""
+    tum = read_tum(path)
+    t = tum.time_s
+    return Trajectory(t - t[0], tum.position_m[:, None, :], ("body",), tum.source, "tum", None)
 
 
 def detect_format(path: str | os.PathLike[str]) -> str:
@@ -426,7 +450,7 @@ def detect_format(path: str | os.PathLike[str]) -> str:
 def read_trajectory(path: str | os.PathLike[str], format: str = "auto") -> Trajectory:
     """Read a motion-capture trajectory; ``format`` is auto, vicon, csv or tum."""
     fmt = detect_format(path) if format == "auto" else format
-    readers = {"vicon": read_vicon_csv, "csv": read_xyz_csv, "tum": read_tum}
+    readers = {"vicon": read_vicon_csv, "csv": read_xyz_csv, "tum": trajectory_from_tum}
     if fmt not in readers:
         raise DataError(f"{path}: not a trajectory file (looks like a {fmt!r} file)")
     return readers[fmt](path)
@@ -808,7 +832,7 @@ def per_frame_truth(
             frames = config.num_frames
         else:
             frames = frames_covered(signal, config, time_offset_s)
-    idx = np.arange(frames) if np.isscalar(frames) else np.asarray(frames, dtype=int)
+    idx = np.arange(frames) if isinstance(frames, int | np.integer) else np.asarray(frames, int)
     t = idx * config.frame_period_s
     v = signal.frame_means(t + time_offset_s, config.active_frame_time_s)
     return FrameTruth(idx, t, v, getattr(signal, "source", "<memory>"))
@@ -826,13 +850,8 @@ def truth_csv_text(truth: FrameTruth) -> str:
 def write_truth_csv(truth: FrameTruth, path: str | os.PathLike[str]) -> Path:
     """Write ``frame,time_s,velocity_mps`` atomically (empty velocity = no truth)."""
     out = Path(path)
-    tmp = temp_path(out)
-    with open(tmp, "w", newline="", encoding="utf-8") as fh:
-        fh.write("frame,time_s,velocity_mps\n")
-        for f, t, v in zip(truth.frame, truth.time_s, truth.velocity_mps, strict=True):
-            vel = "" if not math.isfinite(v) else f"{v:.6f}"
-            fh.write(f"{int(f)},{t:.6f},{vel}\n")
-    os.replace(tmp, out)
+    with atomic_path(out) as tmp, open(tmp, "w", newline="", encoding="utf-8") as fh:
+        fh.write(truth_csv_text(truth))
     return out
 
 

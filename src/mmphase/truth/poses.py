@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from mmphase.errors import DataError
+from mmphase.files import atomic_path
 from mmphase.io.tum import quaternion_to_yaw, read_tum
 from mmphase.radar.mount import Mount
 from mmphase.truth.motion_capture import (
@@ -107,17 +108,13 @@ class VectorTruth:
 
 def poses_from_tum(path: str | os.PathLike[str]) -> RadarPoses:
     """Poses of a TUM trajectory of the radar frame (times relative to the first line)."""
-    p = Path(path)
-    t, position, q = read_tum(p)
+    traj = read_tum(path)
+    t, q = traj.time_s, traj.quaternion_xyzw
     if t.size < 3:
-        raise DataError(f"{p}: fewer than 3 poses")
-    if np.any(np.diff(t) <= 0):
-        raise DataError(f"{p}: timestamps must increase")
+        raise DataError(f"{traj.source}: fewer than 3 poses")
     norm = np.linalg.norm(q, axis=1)
-    if np.any(~np.isfinite(norm)) or np.any(np.abs(norm - 1) > 1e-3):
-        raise DataError(f"{p}: quaternions must be unit (qx qy qz qw)")
     yaw = np.unwrap(quaternion_to_yaw(q / norm[:, None]))
-    return RadarPoses(t - t[0], position, yaw, str(p))
+    return RadarPoses(t - t[0], traj.position_m, yaw, traj.source)
 
 
 def read_marker_layout(path: str | os.PathLike[str]) -> dict[str, tuple[float, float, float]]:
@@ -384,7 +381,7 @@ def vector_truth(
     if frames is None:
         end = t[-1] - time_offset_s - window
         frames = max(0, math.floor(end / config.frame_period_s + 1e-9) + 1)
-    idx = np.arange(frames) if np.isscalar(frames) else np.asarray(frames, dtype=int)
+    idx = np.arange(frames) if isinstance(frames, int | np.integer) else np.asarray(frames, int)
     starts = idx * config.frame_period_s
     q = (np.arange(substeps) + 0.5) / substeps * window
     tq = (starts[:, None] + time_offset_s + q[None, :]).reshape(-1)
@@ -403,13 +400,12 @@ def vector_truth(
 def write_vector_truth_csv(truth: VectorTruth, path: str | os.PathLike[str]) -> Path:
     """Write the planar truth CSV (:data:`VECTOR_TRUTH_COLUMNS`) atomically."""
     out = Path(path)
-    tmp = out.with_name(out.name + ".tmp")
 
     def cell(x: float) -> str:
         return f"{x:.6f}" if math.isfinite(x) else ""
 
     try:
-        with open(tmp, "w", newline="", encoding="utf-8") as fh:
+        with atomic_path(out) as tmp, open(tmp, "w", newline="", encoding="utf-8") as fh:
             fh.write(",".join(VECTOR_TRUTH_COLUMNS) + "\n")
             for k in range(len(truth.frame)):
                 vx, vy, vz = truth.velocity[k]
@@ -417,9 +413,7 @@ def write_vector_truth_csv(truth: VectorTruth, path: str | os.PathLike[str]) -> 
                     f"{int(truth.frame[k])},{truth.time_s[k]:.6f},{cell(vx)},{cell(vx)},"
                     f"{cell(vy)},{cell(vz)},{cell(truth.yaw_rate[k])}\n"
                 )
-        os.replace(tmp, out)
     except OSError as exc:
-        tmp.unlink(missing_ok=True)
         raise DataError(f"{out}: cannot write: {exc.strerror}") from None
     return out
 
