@@ -24,6 +24,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse  # noqa: E402
 import importlib  # noqa: E402
+import inspect  # noqa: E402
 import io  # noqa: E402
 import re  # noqa: E402
 import subprocess  # noqa: E402
@@ -85,6 +86,26 @@ def extract_reference(rev: str, into: Path) -> Path:
     return into
 
 
+def reference_api(package: str = REF):
+    """``(make_estimator, load_config)`` of a package of either layout (flat or layered)."""
+    velocity = importlib.import_module(f"{package}.velocity")
+    for name in ("radar.load", "radar.config", "config"):
+        try:
+            return velocity.make_estimator, importlib.import_module(f"{package}.{name}").load_config
+        except (ImportError, AttributeError):
+            continue
+    raise ImportError(f"{package}: no load_config")
+
+
+def phase_estimator(make_estimator, config, motion: str):
+    """A phase estimator of either API: options as a mapping, or as keywords (before the
+    options dataclasses)."""
+    parameters = inspect.signature(make_estimator).parameters
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters.values()):
+        return make_estimator(config, "phase", motion=motion)
+    return make_estimator(config, "phase", {"motion": motion})
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--against", default="HEAD", help="git revision of the reference")
@@ -107,8 +128,7 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         sys.path.insert(0, str(extract_reference(args.against, tmp / "ref")))
-        ref_velocity = importlib.import_module(f"{REF}.velocity")
-        ref_config = importlib.import_module(f"{REF}.config")
+        ref_make, ref_load = reference_api()
         load = os.getloadavg()
         print(
             f"working tree vs {args.against}; {args.rounds} rounds x {args.round_frames} "
@@ -119,21 +139,21 @@ def main(argv=None) -> int:
             d.mkdir()
             n = args.warmup + args.round_frames
             adc, cfg_path = be.make_recording(d, n, n, waveform)
-            cfg, ref_cfg = load_config(cfg_path), ref_config.load_config(cfg_path)
+            cfg, ref_cfg = load_config(cfg_path), ref_load(cfg_path)
             with open_capture(adc, cfg) as cap:
                 named = []
                 for motion in motions:
                     for tag, make_est, c in (
-                        ("reference", ref_velocity.make_estimator, ref_cfg),
+                        ("reference", ref_make, ref_cfg),
                         ("current", make_estimator, cfg),
                     ):
                         try:
-                            make_est(c, "phase", motion=motion)
+                            phase_estimator(make_est, c, motion)
                         except Exception:  # e.g. 3d on a waveform without TX1
                             continue
 
                         def make(make_est=make_est, c=c, motion=motion):
-                            est = make_est(c, "phase", motion=motion)
+                            est = phase_estimator(make_est, c, motion)
                             return lambda i: est.process_raw(cap.raw_frame(i), i)
 
                         named.append((f"{tag} {motion}", make))

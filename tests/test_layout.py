@@ -66,7 +66,7 @@ def test_the_map_in_the_docs_lists_every_module_and_nothing_else() -> None:
     real = {
         p.relative_to(PACKAGE).as_posix()
         for p in _modules()
-        if p.name != "__init__.py" or p.parent == PACKAGE
+        if p.name != "__init__.py" or p.parent.parent != PACKAGE  # a package's line is its own
     }
     mapped = _mapped_paths()
     assert sorted(real - mapped) == [], "modules missing from the map of docs/development.md"

@@ -369,7 +369,7 @@ def plot_trajectory_top(
 
 def write_planar_figures(planar: Any, out_dir: str | os.PathLike[str]) -> dict[str, Path]:
     """The planar figures of an evaluation's ``planar`` part (see
-    :class:`mmphase.evaluate.metrics.PlanarInputs`): ``axes_timeseries``, ``axes_error`` and, with
+    :class:`mmphase.evaluate.vector.PlanarInputs`): ``axes_timeseries``, ``axes_error`` and, with
     trajectories, ``trajectory``."""
     from mmphase.evaluate.vector import truth_axes
 

@@ -1,5 +1,5 @@
-"""Interoperability with robotics tooling: ROS 2 messages (MCAP, rosbag2), a live
-Foxglove view, TUM trajectories and readers of public raw-ADC datasets.
+"""File formats, each reader next to its writer: estimate tables, TUM, IMU and calibration
+files, ROS 2 messages (MCAP, rosbag2), a live Foxglove view, public raw-ADC datasets.
 
 Nothing here needs a ROS installation: ROS 2 messages are built and CDR-serialised with
 ``rosbags`` (its type store), MCAP files are written with ``mcap``, the live view uses the

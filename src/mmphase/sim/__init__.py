@@ -1,4 +1,4 @@
-"""Simulation of raw FMCW recordings, and writers of every format mmphase reads.
+"""Simulation of raw FMCW recordings: scenes, trajectories, synthesis, truth sensors.
 
 Public API
 ----------

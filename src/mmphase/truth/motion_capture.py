@@ -491,7 +491,7 @@ def read_truth_csv(path: str | os.PathLike[str]) -> FrameTruth:
 
 
 # ====================================================================== processing
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+def true_runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """(start, stop) index pairs of the True runs of a 1-D boolean array."""
     padded = np.concatenate([[False], mask, [False]])
     edges = np.flatnonzero(np.diff(padded.astype(np.int8)))
@@ -531,7 +531,7 @@ def fill_gaps(
         return v
     v[missing] = np.nan
     dt = float(np.median(np.diff(time_s))) if time_s.size > 1 else 0.0
-    for a, b in _runs(missing):
+    for a, b in true_runs(missing):
         if a == 0 or b == missing.size:
             continue
         span = time_s[b] - time_s[a - 1] - dt
@@ -771,7 +771,7 @@ def forward_velocity(
     velocity = np.full(t.size, np.nan)
     valid = np.all(np.isfinite(body), axis=1)
     short = 0
-    for a, b in _runs(valid):
+    for a, b in true_runs(valid):
         if b - a < window:
             short += 1
             continue

@@ -44,8 +44,8 @@ from mmphase.truth.motion_capture import (
     DEFAULT_POLYORDER,
     DEFAULT_SMOOTH_S,
     Trajectory,
-    _runs,
     fill_gaps,
+    true_runs,
 )
 from mmphase.velocity.results import ForwardVelocity
 
@@ -266,7 +266,7 @@ def _savgol_derivative(
     smooth = np.full(values.shape, np.nan)
     deriv = np.full(values.shape, np.nan)
     valid = np.all(np.isfinite(values.reshape(len(t), -1)), axis=1)
-    for a, b in _runs(valid):
+    for a, b in true_runs(valid):
         if b - a < window:
             continue
         smooth[a:b] = savgol_filter(values[a:b], window, polyorder, axis=0)
