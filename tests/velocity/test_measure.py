@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mmphase.velocity.measure import angle_sigma
+from mmphase.velocity.measure import AngleCells, angle_sigma
 
 N_CHAN = 8
 POS = np.stack([np.arange(N_CHAN, dtype=float), np.zeros(N_CHAN)], axis=1)
@@ -40,10 +40,10 @@ def test_two_directions_in_one_bin_get_an_angle_error_that_covers_the_beam_shift
         x = _steer(u0 - d) * np.exp(1j * rel) + _steer(u0 + d)
         u_fit, coh = _beam_fit(x)
         az = np.array([np.degrees(np.arcsin(u_fit))])
-        args = (x[:, None], POS, 1e-12, 64, az, np.zeros(1), np.array([coh]))
+        cells = AngleCells(x[:, None], POS, 1e-12, 64, az, np.zeros(1), np.array([coh]))
         cos_az = float(np.cos(np.radians(az[0])))  # back to direction cosine
-        s_new.append(angle_sigma(*args, u_floor=0.0, reference_coherence=1.0)[0][0] * cos_az)
-        s_old.append(angle_sigma(*args, u_floor=0.0)[0][0] * cos_az)
+        s_new.append(angle_sigma(cells, u_floor=0.0, reference_coherence=1.0)[0][0] * cos_az)
+        s_old.append(angle_sigma(cells, u_floor=0.0)[0][0] * cos_az)
         shift.append(u_fit - u0)
     rms = lambda a: float(np.sqrt(np.mean(np.square(a))))  # noqa: E731
     assert rms(s_new) == pytest.approx(rms(shift), rel=0.2)
@@ -58,10 +58,9 @@ def test_a_loss_common_to_every_reflector_is_the_calibration_not_a_spread():
     x = np.stack([cal * _steer(u) for u in us], axis=1)
     coh = np.array([_beam_fit(x[:, j])[1] for j in range(us.size)])
     az = np.degrees(np.arcsin(us))
-    base, _ = angle_sigma(x, POS, 1e-12, 64, az, np.zeros(3), coh)
-    with_ref, _ = angle_sigma(
-        x, POS, 1e-12, 64, az, np.zeros(3), coh, reference_coherence=float(coh.max())
-    )
+    cells = AngleCells(x, POS, 1e-12, 64, az, np.zeros(3), coh)
+    base, _ = angle_sigma(cells)
+    with_ref, _ = angle_sigma(cells, reference_coherence=float(coh.max()))
     # the same channel errors cost every point scatterer about the same coherence: no
     # reflector is taken for a mix of directions
     np.testing.assert_allclose(with_ref, base, rtol=0.05)
@@ -79,10 +78,9 @@ def test_the_noise_share_of_the_loss_is_not_taken_for_a_spread():
     x = sig[:, None] + noise
     coh = np.array([_beam_fit(x[:, j])[1] for j in range(x.shape[1])])
     az = np.full(x.shape[1], np.degrees(np.arcsin(0.2)))
-    base, _ = angle_sigma(x, POS, var, n_loops, az, np.zeros(az.size), coh, u_floor=0.0)
-    with_ref, _ = angle_sigma(
-        x, POS, var, n_loops, az, np.zeros(az.size), coh, u_floor=0.0, reference_coherence=1.0
-    )
+    cells = AngleCells(x, POS, var, n_loops, az, np.zeros(az.size), coh)
+    base, _ = angle_sigma(cells, u_floor=0.0)
+    with_ref, _ = angle_sigma(cells, u_floor=0.0, reference_coherence=1.0)
     # on average the noise's loss is recognised as noise (a few per cent of the draws
     # exceed it a little)
     assert float(np.median(with_ref / base)) == pytest.approx(1.0, abs=0.02)
@@ -161,9 +159,10 @@ def test_vz_sigma_is_honest_under_a_recording_wide_channel_phase_error(errors):
         el_hat = np.degrees(np.arcsin(w))
         az_hat = np.degrees(np.arcsin(u / np.cos(np.radians(el_hat))))
         s_az, s_el = angle_sigma(
-            a, POS_3TX, noise_var, n_loops, az_hat, el_hat, coh,
-            u_floor=u_floor, reference_coherence=float(coh.max()),
-        )  # fmt: skip
+            AngleCells(a, POS_3TX, noise_var, n_loops, az_hat, el_hat, coh),
+            u_floor=u_floor,
+            reference_coherence=float(coh.max()),
+        )
         v = np.array([rng.uniform(0.2, 0.4), rng.uniform(-0.03, 0.03), rng.uniform(-0.25, 0.25)])
         s_vr = np.full(k, 2e-4)
         vr = -line_of_sight(az, el, 3) @ v + s_vr * rng.standard_normal(k)

@@ -157,7 +157,7 @@ def test_two_direction_angle_error_is_the_crb_of_the_pair():
     """The scatter of a resolved direction over noise draws is what ``angle_sigma``
     reports with the fit's ``crb_ratio`` (and several times the single-direction bound:
     the pair is 0.6 of a beam apart)."""
-    from mmphase.velocity.measure import angle_sigma
+    from mmphase.velocity.measure import AngleCells, angle_sigma
 
     cfg = example_config()
     pos = cfg.virtual_positions.reshape(-1, 2)
@@ -176,10 +176,9 @@ def test_two_direction_angle_error_is_the_crb_of_the_pair():
         one = np.abs(fit.amplitude[i]) * sp.steering(fit.u[i], 0.0)[0][:, None]
         args = (one, pos, sigma**2, 1, np.degrees(np.arcsin([fit.u[i]])), np.zeros(1), np.ones(1))
         s_u = np.cos(np.arcsin(fit.u[i]))  # d(sin az) / d az
-        predicted.append(
-            angle_sigma(*args, u_floor=0.0, crb_scale=fit.crb_ratio[i : i + 1])[0][0] * s_u
-        )
-        alone.append(angle_sigma(*args, u_floor=0.0)[0][0] * s_u)
+        paired = AngleCells(*args, crb_scale=fit.crb_ratio[i : i + 1])
+        predicted.append(angle_sigma(paired, u_floor=0.0)[0][0] * s_u)
+        alone.append(angle_sigma(AngleCells(*args), u_floor=0.0)[0][0] * s_u)
     spread = float(np.std(est))
     assert abs(float(np.mean(est)) - u[0]) < 0.5 * spread  # unbiased
     assert 0.7 < spread / float(np.median(predicted)) < 1.4

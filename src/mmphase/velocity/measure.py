@@ -36,29 +36,18 @@ to all of its reflectors and frames and passes to the velocity as a tilt,
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-__all__ = ["angle_sigma", "elevation_offset_sigma"]
+__all__ = ["AngleCells", "angle_sigma", "elevation_offset_sigma", "origin_step_correction"]
 
 
-def angle_sigma(
-    channel_vectors: np.ndarray,
-    positions: np.ndarray,
-    noise_variance: float,
-    n_loops: int,
-    az_deg: np.ndarray,
-    el_deg: np.ndarray,
-    coherence: np.ndarray,
-    *,
-    u_floor: float = 0.0015,
-    incoherence_scale: float = 1.0,
-    reference_coherence: float | None = None,
-    crb_scale: np.ndarray | None = None,
-    floor_scale: np.ndarray | None = None,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Standard errors of azimuth and elevation of each reflector.
+@dataclass(frozen=True, eq=False)
+class AngleCells:
+    """The measured cells of one frame, as their angle error needs them.
 
-    Parameters
+    Attributes
     ----------
     channel_vectors : ndarray of complex, shape ``(channel, k)``
         TDM-compensated array vectors (mean over loops of each channel).
@@ -72,6 +61,39 @@ def angle_sigma(
         Estimated azimuth and elevation, degrees.
     coherence : ndarray, shape ``(k,)``
         Array coherence of the angle fit (NaN: taken as 1).
+    crb_scale, floor_scale : ndarray, shape ``(k,)``, optional
+        Variance factors of the noise term and of the calibration terms (``u_floor`` and
+        the coherence term) of a direction resolved beside another in its range bin
+        (:class:`mmphase.velocity.split.TwoDirections`: ``crb_ratio``, and ``crb_ratio``
+        times the cell's power over the direction's, the other direction's channel
+        errors leaking in). None: 1. The elevation gets the same factors (the ratio is
+        computed for the azimuth cosine: an approximation for ``3d``).
+    """
+
+    channel_vectors: np.ndarray
+    positions: np.ndarray
+    noise_variance: float
+    n_loops: int
+    az_deg: np.ndarray
+    el_deg: np.ndarray
+    coherence: np.ndarray
+    crb_scale: np.ndarray | None = None
+    floor_scale: np.ndarray | None = None
+
+
+def angle_sigma(
+    cells: AngleCells,
+    *,
+    u_floor: float = 0.0015,
+    incoherence_scale: float = 1.0,
+    reference_coherence: float | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Standard errors of azimuth and elevation of each reflector.
+
+    Parameters
+    ----------
+    cells : AngleCells
+        The cells' array vectors, the array, the noise and the angle fit, ``k`` cells.
     u_floor : float
         Direction-cosine error of the array's calibration (added in quadrature).
     incoherence_scale : float
@@ -80,13 +102,6 @@ def angle_sigma(
         Coherence of a single point scatterer on this array (the frame's best): the loss
         beyond it and beyond the noise's expected share is taken as a spread of directions
         in the bin (``sqrt(N loss) / (pi sqrt(spread))``). None: no such term.
-    crb_scale, floor_scale : ndarray, shape ``(k,)``, optional
-        Variance factors of the noise term and of the calibration terms (``u_floor`` and
-        the coherence term) of a direction resolved beside another in its range bin
-        (:class:`mmphase.velocity.split.TwoDirections`: ``crb_ratio``, and ``crb_ratio``
-        times the cell's power over the direction's, the other direction's channel
-        errors leaking in). None: 1. The elevation gets the same factors (the ratio is
-        computed for the azimuth cosine: an approximation for ``3d``).
 
     Returns
     -------
@@ -97,16 +112,17 @@ def angle_sigma(
     --------
     >>> pos = np.stack([np.arange(8.0), np.zeros(8)], axis=1)
     >>> a = np.exp(-1j * np.pi * pos[:, 0] * 0.0)[:, None]
-    >>> s_az, s_el = angle_sigma(a, pos, 1e-4, 64, np.zeros(1), np.zeros(1), np.ones(1),
-    ...                          u_floor=0.0)
+    >>> cells = AngleCells(a, pos, 1e-4, 64, np.zeros(1), np.zeros(1), np.ones(1))
+    >>> s_az, s_el = angle_sigma(cells, u_floor=0.0)
     >>> round(float(np.degrees(s_az[0])), 4), bool(np.isinf(s_el[0]))
     (0.0025, True)
     """
-    a = np.asarray(channel_vectors)
-    pos = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
+    crb_scale, floor_scale = cells.crb_scale, cells.floor_scale
+    a = np.asarray(cells.channel_vectors)
+    pos = np.asarray(cells.positions, dtype=np.float64).reshape(-1, 2)
     amp2 = np.mean(np.abs(a) ** 2, axis=0)  # (k,)
-    var_a = max(float(noise_variance), 0.0) / max(int(n_loops), 1)
-    coh = np.clip(np.nan_to_num(np.asarray(coherence, dtype=np.float64), nan=1.0), 0.0, 1.0)
+    var_a = max(float(cells.noise_variance), 0.0) / max(int(cells.n_loops), 1)
+    coh = np.clip(np.nan_to_num(np.asarray(cells.coherence, dtype=np.float64), nan=1.0), 0.0, 1.0)
     n_chan = pos.shape[0]
     loss = 1.0 - coh
     excess = np.zeros_like(loss)
@@ -130,8 +146,8 @@ def angle_sigma(
         directions = np.sqrt(n_chan * excess) / (np.pi * np.sqrt(spread))
         return np.sqrt(c_scale * crb + f_scale * (u_floor**2 + mismatch**2) + directions**2)
 
-    az = np.radians(np.asarray(az_deg, dtype=np.float64))
-    el = np.radians(np.asarray(el_deg, dtype=np.float64))
+    az = np.radians(np.asarray(cells.az_deg, dtype=np.float64))
+    el = np.radians(np.asarray(cells.el_deg, dtype=np.float64))
     # u = sin(az) cos(el): du = cos(az) cos(el) daz; w = sin(el): dw = cos(el) del
     s_az = cosine_sigma(pos[:, 0]) / np.maximum(np.cos(az) * np.cos(el), 0.05)
     s_el = cosine_sigma(pos[:, 1]) / np.maximum(np.cos(el), 0.05)

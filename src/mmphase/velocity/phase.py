@@ -13,7 +13,12 @@ from mmphase.radar.config import RadarConfig
 from mmphase.velocity import dsp
 from mmphase.velocity.base import Estimator
 from mmphase.velocity.covariance import motion_covariance
-from mmphase.velocity.measure import angle_sigma, elevation_offset_sigma, origin_step_correction
+from mmphase.velocity.measure import (
+    AngleCells,
+    angle_sigma,
+    elevation_offset_sigma,
+    origin_step_correction,
+)
 from mmphase.velocity.motion import (
     Returns,
     Votes,
@@ -699,17 +704,19 @@ class PhaseEstimator(Estimator):
             ok_coh &= ~cells.resolved
             ref_coh = float(coh_a[ok_coh].max()) if ok_coh.sum() >= 2 else None
             s_az, s_el = angle_sigma(
-                avec,
-                self.positions,
-                noise_var,
-                n_loop,
-                az_a,
-                el_use,
-                coh_a,
+                AngleCells(
+                    avec,
+                    self.positions,
+                    noise_var,
+                    n_loop,
+                    az_a,
+                    el_use,
+                    coh_a,
+                    crb_scale=cells.crb_scale,
+                    floor_scale=cells.floor_scale,
+                ),
                 u_floor=self.angle_floor,
                 reference_coherence=ref_coh,
-                crb_scale=cells.crb_scale,
-                floor_scale=cells.floor_scale,
             )
         else:
             s_az, s_el = np.full(k, 0.5), np.full(k, np.inf)
