@@ -21,6 +21,7 @@ from mmphase.velocity.measure import (
 )
 from mmphase.velocity.motion import (
     Returns,
+    VectorFit,
     Votes,
     angle_velocity_sigma,
     common_angle_covariance,
@@ -144,6 +145,28 @@ class _Measured:
             )
             for i in range(c.fbins.size)
         ]
+
+
+@dataclass(frozen=True, eq=False)
+class _Angles:
+    """The angles of a frame's vector fit, per cell ``(k,)``: the elevation it uses (deg;
+    zero where it is not fitted) and the azimuth and elevation errors (rad)."""
+
+    el: np.ndarray
+    s_az: np.ndarray
+    s_el: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class _Selection:
+    """The cells of a frame's vector fit: in view ``(k,)``, vote only (beyond the field of
+    view) ``(k,)``, the indices fitted or voting, and the prediction gate's radius (m/s;
+    inf without a motion reference)."""
+
+    in_view: np.ndarray
+    check: np.ndarray
+    idx: np.ndarray
+    radius: float
 
 
 class PhaseEstimator(Estimator):
@@ -687,41 +710,68 @@ class PhaseEstimator(Estimator):
         quality: np.ndarray,
         share: np.ndarray,
     ) -> FrameEstimate:
-        """The velocity-vector fit of one frame (``motion`` planar or 3d)."""
-        frame_index, time_s, prev_vec = frame.index, frame.time_s, frame.previous_vector
-        cells, ranges, vr_all, vr_sig = m.cells, m.ranges, m.vr, m.vr_sig
-        az_a, el_a, cosb, coh_a, avec = m.az, m.el, m.cos, m.coh, cells.cal_vec
-        n_loop, noise_var = m.n_loop, m.noise_var
-        p = self.dims
-        k = vr_all.size
-        el_use = el_a if p == 3 or self.elevation else np.zeros(k)
+        """The velocity-vector fit of one frame (``motion`` planar or 3d), in stages: the
+        angle errors (:meth:`_angle_errors`), the cells to fit (:meth:`_select`), the fit
+        (:meth:`_fit_vector`) and its acceptance (:meth:`_accept_vector`)."""
+        k = m.vr.size
+        el_use = m.el if self.dims == 3 or self.elevation else np.zeros(k)
         if self.use_angle:
-            # a frame's most coherent reflector: the array's own (calibration) loss for a
-            # single point scatterer; a bin well below it holds several directions
-            ok_coh = np.isfinite(coh_a) & (cosb >= self.min_cos)
-            # a resolved direction's data is fitted to a point scatterer: its coherence
-            # says little of the array's calibration
-            ok_coh &= ~cells.resolved
-            ref_coh = float(coh_a[ok_coh].max()) if ok_coh.sum() >= 2 else None
-            s_az, s_el = angle_sigma(
-                AngleCells(
-                    avec,
-                    self.positions,
-                    noise_var,
-                    n_loop,
-                    az_a,
-                    el_use,
-                    coh_a,
-                    crb_scale=cells.crb_scale,
-                    floor_scale=cells.floor_scale,
-                ),
-                u_floor=self.angle_floor,
-                reference_coherence=ref_coh,
-            )
+            s_az, s_el = self._angle_errors(m, el_use)
         else:
             s_az, s_el = np.full(k, 0.5), np.full(k, np.inf)
         for r, sa in zip(refl, s_az, strict=True):
             r.angle_std_deg = float(np.degrees(sa))
+        angles = _Angles(el_use, s_az, s_el)
+        sel = self._select(frame, m, angles)
+        nan = float("nan")
+        out = FrameEstimate(
+            frame.index, frame.time_s, nan, nan, 0, NO_REFLECTORS, refl, self.method
+        )
+        out.motion = self.motion
+        inlier_all = None
+        if sel.idx.size:
+            found = self._fit_vector(frame, m, angles, sel, assoc.agreement, quality, share)
+            if found is not None:
+                inlier_all = self._accept_vector(frame, out, found, sel)
+        if out.status != OK and sel.in_view.any():
+            # returns in view, but none agrees with the motion (the prediction's or the
+            # consensus's): no estimate rather than a wrong one
+            out.status = NO_CONSENSUS
+        dirs = line_of_sight(np.nan_to_num(m.az), np.nan_to_num(m.el), 3)
+        self.tracker.update(assoc, m.ranges, frame.time_s, m.vr, m.cos, inlier_all, directions=dirs)
+        return out
+
+    def _angle_errors(self, m: _Measured, el_use: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Each cell's azimuth and elevation errors ``(k,)``, radians (:func:`angle_sigma`)."""
+        cells, coh_a = m.cells, m.coh
+        # a frame's most coherent reflector: the array's own (calibration) loss for a
+        # single point scatterer; a bin well below it holds several directions
+        ok_coh = np.isfinite(coh_a) & (m.cos >= self.min_cos)
+        # a resolved direction's data is fitted to a point scatterer: its coherence
+        # says little of the array's calibration
+        ok_coh &= ~cells.resolved
+        ref_coh = float(coh_a[ok_coh].max()) if ok_coh.sum() >= 2 else None
+        return angle_sigma(
+            AngleCells(
+                cells.cal_vec,
+                self.positions,
+                m.noise_var,
+                m.n_loop,
+                m.az,
+                el_use,
+                coh_a,
+                crb_scale=cells.crb_scale,
+                floor_scale=cells.floor_scale,
+            ),
+            u_floor=self.angle_floor,
+            reference_coherence=ref_coh,
+        )
+
+    def _select(self, frame: _Frame, m: _Measured, angles: _Angles) -> _Selection:
+        """The cells in view, those fitted and those that only vote (prediction gate)."""
+        p, prev_vec = self.dims, frame.previous_vector
+        az_a, el_use, s_az = m.az, angles.el, angles.s_az
+        vr_all, vr_sig, cosb = m.vr, m.vr_sig, m.cos
         measured = np.isfinite(vr_all) & np.isfinite(vr_sig) & np.isfinite(az_a) & np.isfinite(s_az)
         in_view = measured & (cosb >= self.min_cos)
         eligible = in_view.copy()
@@ -736,7 +786,7 @@ class PhaseEstimator(Estimator):
             # ``max_accel * dt`` since the reference; a return far from its prediction
             # (one that moves with the radar: zero Doppler where the motion says
             # otherwise) is not a static reflector
-            age = max(time_s - self._time(self._previous_frame), 0.0)
+            age = max(frame.time_s - self._time(self._previous_frame), 0.0)
             u = line_of_sight(np.nan_to_num(az_a), el_use, p)
             pred = -(u @ prev_vec)
             s_pred = np.hypot(
@@ -747,91 +797,99 @@ class PhaseEstimator(Estimator):
             consistent = np.abs(vr_all - pred) <= gate
             eligible &= consistent
             check &= consistent
-        idx = np.flatnonzero(eligible | check)
-        out = FrameEstimate(
-            frame_index, time_s, float("nan"), float("nan"), 0, NO_REFLECTORS, refl, self.method
+        return _Selection(in_view, check, np.flatnonzero(eligible | check), radius)
+
+    def _fit_vector(
+        self,
+        frame: _Frame,
+        m: _Measured,
+        angles: _Angles,
+        sel: _Selection,
+        agreement: np.ndarray,
+        quality: np.ndarray,
+        share: np.ndarray,
+    ) -> tuple[VectorFit, np.ndarray] | None:
+        """The vector fit of the selected cells and its covariance (None: no finite fit)."""
+        p, idx = self.dims, sel.idx
+        vr_all, vr_sig, az_a, el_a = m.vr, m.vr_sig, m.az, m.el
+        el_use, s_az, s_el = angles.el, angles.s_az, angles.s_el
+        still = np.abs(vr_all[idx]) <= np.maximum(4 * vr_sig[idx], self.stationary_mps)
+        # the elevation's error: measured, or the scene's spread where it is not
+        el_measured = np.isfinite(s_el) & (el_use == el_a)
+        s_el_fit = np.where(el_measured, s_el, self.unseen_elevation_sigma)
+        fit = fit_velocity_vector(
+            Returns(
+                vr_all[idx],
+                vr_sig[idx],
+                az_a[idx],
+                el_use[idx],
+                s_az[idx],
+                s_el[idx] if p == 3 else None,
+            ),
+            dims=p,
+            votes=Votes(agreement[idx], quality[idx], share[idx], still),
+            previous=frame.previous_vector,
+            vote_only=sel.check[idx],
+            options=self.options.vector.fit,
         )
-        out.motion = self.motion
-        inlier_all = None
-        if idx.size:
-            still = np.abs(vr_all[idx]) <= np.maximum(4 * vr_sig[idx], self.stationary_mps)
-            # the elevation's error: measured, or the scene's spread where it is not
-            el_measured = np.isfinite(s_el) & (el_use == el_a)
-            s_el_fit = np.where(el_measured, s_el, self.unseen_elevation_sigma)
-            fit = fit_velocity_vector(
-                Returns(
-                    vr_all[idx],
-                    vr_sig[idx],
-                    az_a[idx],
-                    el_use[idx],
-                    s_az[idx],
-                    s_el[idx] if p == 3 else None,
-                ),
-                dims=p,
-                votes=Votes(assoc.agreement[idx], quality[idx], share[idx], still),
-                previous=prev_vec,
-                vote_only=check[idx],
-                options=self.options.vector.fit,
+        if not np.all(np.isfinite(fit.velocity)):
+            return None
+        if p == 2:
+            fit = replace(
+                fit,
+                covariance=planar_elevation_covariance(fit, az_a[idx], el_use[idx], s_el_fit[idx]),
             )
-            if np.all(np.isfinite(fit.velocity)):
-                v = fit.velocity
-                if p == 2:
-                    fit = replace(
-                        fit,
-                        covariance=planar_elevation_covariance(
-                            fit, az_a[idx], el_use[idx], s_el_fit[idx]
-                        ),
-                    )
-                cov = common_elevation_covariance(
-                    fit,
-                    az_a[idx],
-                    el_use[idx],
-                    max(self.elevation_bias_sigma, self.elevation_floor_sigma),
-                )
-                cov = common_angle_covariance(v, cov, self.angle_bias_sigma)
-                n_used = int(fit.inlier.sum())
-                for j in idx[fit.inlier]:
-                    refl[j].used = True
-                # each reflector's forward speed as the vector fit sees it
-                out.status = OK
-                out.n_reflectors = n_used
-                out.velocity_mps = float(v[0])
-                out.velocity_std_mps = float(math.sqrt(cov[0, 0]))
-                out.velocity_y_mps = float(v[1])
-                out.velocity_y_std_mps = float(math.sqrt(cov[1, 1]))
-                if p == 3:
-                    out.velocity_z_mps = float(v[2])
-                    out.velocity_z_std_mps = float(math.sqrt(cov[2, 2]))
-                out.covariance = cov
-                out.twist_covariance = motion_covariance(cov)
-                if self.platform == "diff-drive":
-                    speed, omega, c2 = diff_drive_motion(v, cov, self.mount)
-                    out.platform_speed_mps = speed
-                    out.yaw_rate_rps = omega
-                    out.yaw_rate_std_rps = float(math.sqrt(c2[1, 1]))
-                    # the yaw rate is linear in (vx, vy): its correlations with them
-                    out.twist_covariance = motion_covariance(cov, diff_drive_map(self.mount)[1])
-                inlier_all = np.zeros(k, dtype=bool)
-                inlier_all[idx[fit.inlier]] = True
-                if n_used < 2:
-                    inlier_all = None
-                new_radius = 2.0 * math.sqrt(float(np.linalg.eigvalsh(cov).max()))
-                tighter = prev_vec is None or new_radius <= radius
-                if n_used >= 2 and tighter:
-                    # the motion reference of the next frames (prediction gate, track
-                    # prediction, tie-break); a fit of one reflector leaves the last one
-                    # in place (it ages out after five frames)
-                    self.previous_vector = v.copy()
-                    self.previous_yaw_rate = (
-                        out.yaw_rate_rps if math.isfinite(out.yaw_rate_rps) else None
-                    )
-                    self.previous = float(v[0])
-                    self._previous_frame = frame_index
-                    self._reference_radius = new_radius
-        if out.status != OK and in_view.any():
-            # returns in view, but none agrees with the motion (the prediction's or the
-            # consensus's): no estimate rather than a wrong one
-            out.status = NO_CONSENSUS
-        dirs = line_of_sight(np.nan_to_num(az_a), np.nan_to_num(el_a), 3)
-        self.tracker.update(assoc, ranges, time_s, vr_all, cosb, inlier_all, directions=dirs)
-        return out
+        cov = common_elevation_covariance(
+            fit,
+            az_a[idx],
+            el_use[idx],
+            max(self.elevation_bias_sigma, self.elevation_floor_sigma),
+        )
+        return fit, common_angle_covariance(fit.velocity, cov, self.angle_bias_sigma)
+
+    def _accept_vector(
+        self,
+        frame: _Frame,
+        out: FrameEstimate,
+        found: tuple[VectorFit, np.ndarray],
+        sel: _Selection,
+    ) -> np.ndarray | None:
+        """Write a fit into ``out`` and adopt it as the motion reference; its inliers."""
+        fit, cov = found
+        p, idx, v = self.dims, sel.idx, fit.velocity
+        n_used = int(fit.inlier.sum())
+        for j in idx[fit.inlier]:
+            out.reflectors[j].used = True
+        # each reflector's forward speed as the vector fit sees it
+        out.status = OK
+        out.n_reflectors = n_used
+        out.velocity_mps = float(v[0])
+        out.velocity_std_mps = float(math.sqrt(cov[0, 0]))
+        out.velocity_y_mps = float(v[1])
+        out.velocity_y_std_mps = float(math.sqrt(cov[1, 1]))
+        if p == 3:
+            out.velocity_z_mps = float(v[2])
+            out.velocity_z_std_mps = float(math.sqrt(cov[2, 2]))
+        out.covariance = cov
+        out.twist_covariance = motion_covariance(cov)
+        if self.platform == "diff-drive":
+            speed, omega, c2 = diff_drive_motion(v, cov, self.mount)
+            out.platform_speed_mps = speed
+            out.yaw_rate_rps = omega
+            out.yaw_rate_std_rps = float(math.sqrt(c2[1, 1]))
+            # the yaw rate is linear in (vx, vy): its correlations with them
+            out.twist_covariance = motion_covariance(cov, diff_drive_map(self.mount)[1])
+        inlier_all = np.zeros(sel.in_view.size, dtype=bool)
+        inlier_all[idx[fit.inlier]] = True
+        new_radius = 2.0 * math.sqrt(float(np.linalg.eigvalsh(cov).max()))
+        tighter = frame.previous_vector is None or new_radius <= sel.radius
+        if n_used >= 2 and tighter:
+            # the motion reference of the next frames (prediction gate, track
+            # prediction, tie-break); a fit of one reflector leaves the last one
+            # in place (it ages out after five frames)
+            self.previous_vector = v.copy()
+            self.previous_yaw_rate = out.yaw_rate_rps if math.isfinite(out.yaw_rate_rps) else None
+            self.previous = float(v[0])
+            self._previous_frame = frame.index
+            self._reference_radius = new_radius
+        return inlier_all if n_used >= 2 else None
