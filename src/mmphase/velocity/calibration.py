@@ -27,7 +27,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -35,6 +35,9 @@ from mmphase.errors import ConfigError, DataError
 from mmphase.radar.config import RadarConfig
 from mmphase.velocity.options import PhaseOptions, VectorOptions
 from mmphase.velocity.results import FrameEstimate
+
+if TYPE_CHECKING:
+    from mmphase.velocity.phase import PhaseEstimator
 
 __all__ = [
     "CalibrationObservations",
@@ -264,16 +267,7 @@ def calibrate_capture(
         est = PhaseEstimator(
             config, dataclasses.replace(options, motion="planar", channel_calibration=1.0 / g)
         )
-        obs = CalibrationObservations.empty()
-        n_frames = 0
-        for i in range(max(start, 0), stop):
-            fe = (
-                est.process_raw(capture.raw_frame(i), i)
-                if hasattr(capture, "raw_frame")
-                else est.process(capture.frame(i), i)
-            )
-            vectors = est.last_channel_vectors
-            n_frames += vectors is not None and _add_observations(obs, fe, vectors, truth)
+        obs, n_frames = _observe(capture, est, range(max(start, 0), stop), truth)
         if len(obs) < 2 * n_chan:
             raise DataError(
                 f"calibration: {len(obs)} static-reflector observations (need >= {2 * n_chan}): "
@@ -292,6 +286,23 @@ def calibrate_capture(
         ),
     }
     return g, info
+
+
+def _observe(
+    capture: Any, estimator: PhaseEstimator, frames: range, truth: dict[int, np.ndarray] | None
+) -> tuple[CalibrationObservations, int]:
+    """One pass's static-reflector observations and the number of frames that gave any."""
+    obs = CalibrationObservations.empty()
+    n_frames = 0
+    for i in frames:
+        fe = (
+            estimator.process_raw(capture.raw_frame(i), i)
+            if hasattr(capture, "raw_frame")
+            else estimator.process(capture.frame(i), i)
+        )
+        vectors = estimator.last_channel_vectors
+        n_frames += vectors is not None and _add_observations(obs, fe, vectors, truth)
+    return obs, n_frames
 
 
 def _motion_of(fe: FrameEstimate, truth: dict[int, np.ndarray] | None) -> np.ndarray | None:
