@@ -108,6 +108,15 @@ def _process_guards():
             signal.signal(signal.SIGTERM, previous)
 
 
+def worded_error(exc: MmphaseError, args: argparse.Namespace) -> str:
+    """A library error worded with the command's flags (its module's ``FLAGS``, if any)."""
+    from mmphase.cli.common import COMMON_FLAGS, worded_as_flags
+
+    module = sys.modules.get(getattr(args.run, "__module__", ""))
+    flags = {**COMMON_FLAGS, **getattr(module, "FLAGS", {})}
+    return worded_as_flags(str(exc), flags)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status (0 ok, 2 user error, 130 interrupt,
     143 SIGTERM)."""
@@ -119,7 +128,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             return int(args.run(args) or 0)
         except MmphaseError as exc:
-            print(f"mmphase {args.command}: error: {exc}", file=sys.stderr)
+            print(f"mmphase {args.command}: error: {worded_error(exc, args)}", file=sys.stderr)
             return 2
         except Terminated:
             print(f"mmphase {args.command}: terminated", file=sys.stderr)

@@ -78,6 +78,10 @@ def _address(text: str) -> str:
     return f"{scheme}://{host}:{int(p)}"
 
 
+FLAGS = {"out_dir": "--out", "scheduler": "--scheduler"}
+"""Library parameters worded as this command's flags in its error messages."""
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "batch",

@@ -4,12 +4,28 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
 if TYPE_CHECKING:
     from mmphase.radar.mount import Mount
+
+
+COMMON_FLAGS = {"packet_headers": "--packet-headers", "time_offset_s": "--time-offset"}
+"""Library parameter names worded as the flags of every command that has them."""
+
+
+def worded_as_flags(message: str, flags: dict[str, str]) -> str:
+    """A library error's message with its parameter names worded as the command's flags.
+
+    >>> worded_as_flags("no offset found; give time_offset_s", COMMON_FLAGS)
+    'no offset found; give --time-offset'
+    """
+    for name, flag in flags.items():
+        message = re.sub(rf"(?<![\w-]){re.escape(name)}(?![\w-])", flag, message)
+    return message
 
 
 def add_config_argument(parser: argparse.ArgumentParser, required: bool = True) -> None:

@@ -18,6 +18,9 @@ from mmphase.cli.common import (
 )
 from mmphase.cli.truth import add_align_options, add_truth_options, alignment_line
 
+FLAGS = {"truth_trajectory": "--truth-trajectory"}
+"""Library parameters worded as this command's flags in its error messages."""
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(

@@ -20,6 +20,10 @@ from mmphase.cli.common import (
 _still = still_period  # END or START:END seconds
 
 
+FLAGS = {"still_s": "--still"}
+"""Library parameters worded as this command's flags in its error messages."""
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "imu",

@@ -33,6 +33,10 @@ examples:
 """
 
 
+FLAGS = {"init_model": "--init"}
+"""Library parameters worded as this command's flags in its error messages."""
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "learned",

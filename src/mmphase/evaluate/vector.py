@@ -309,7 +309,7 @@ def evaluate_planar(
     trajs: dict[str, Any] = {}
     if trajectories:
         if truth_trajectory is None:
-            raise DataError("--trajectory needs --truth-trajectory TRUTH.tum")
+            raise DataError("trajectory errors need truth_trajectory (the truth's TUM poses)")
         from mmphase.evaluate.trajectory import trajectory_errors
 
         for name, path in trajectories:

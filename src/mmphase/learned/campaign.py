@@ -39,7 +39,7 @@ def check_setup(setup: TrainSetup) -> dict[str, Path]:
         raise MmphaseError(f"{setup.campaign}: not a directory (a campaign of run directories)")
     if setup.init is not None and not setup.init.is_file():
         raise MmphaseError(
-            f"--init {setup.init}: not found (a model file of mmphase learned train)"
+            f"init_model {setup.init}: not found (a model file of mmphase learned train)"
         )
     return model_outputs(setup.out)
 

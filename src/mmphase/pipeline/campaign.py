@@ -549,20 +549,22 @@ def check_output(out: Path, specs: Sequence[RunSpec], campaign: Path) -> None:
     ConfigError
     """
     if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {out}: exists and is not a directory")
+        raise ConfigError(f"out_dir {out}: exists and is not a directory")
     if not out.resolve().parent.is_dir():
-        raise ConfigError(f"--out {out}: parent directory does not exist")
+        raise ConfigError(f"out_dir {out}: parent directory does not exist")
     o = out.resolve()
     c = campaign.resolve()
     if o == c or (c.is_dir() and c in o.parents) or (c.is_file() and o == c.parent):
-        raise ConfigError(f"--out {out}: inside the campaign {campaign}; choose another directory")
+        raise ConfigError(
+            f"out_dir {out}: inside the campaign {campaign}; choose another directory"
+        )
     for s in specs:
         for p in [*s.capture, s.config, s.truth, s.imu]:
             if p is None:
                 continue
             rp = p.resolve()
             if rp == o or o in rp.parents:
-                raise ConfigError(f"--out {out}: holds an input of run {s.name} ({p})")
+                raise ConfigError(f"out_dir {out}: holds an input of run {s.name} ({p})")
 
 
 WORKER_SATURATION = {"distributed.scheduler.worker-saturation": 1.0}
@@ -590,7 +592,7 @@ def make_client(workers: int | None = None, scheduler: str | None = None):
             timeout = dask.config.get("distributed.comm.timeouts.connect")  # dask's, 30 s
             return distributed.Client(scheduler, timeout=timeout), None
         except (OSError, TimeoutError) as exc:
-            raise MmphaseError(f"--scheduler {scheduler}: cannot connect: {exc}") from None
+            raise MmphaseError(f"scheduler {scheduler}: cannot connect: {exc}") from None
     n = workers or 1
     blas = {v: "1" for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
     # one task on a worker at a time (WORKER_SATURATION): a worker that dies takes only

@@ -440,7 +440,7 @@ def index_packets(stream: _ByteStream, source: str) -> tuple[PacketIndex, list[s
         if length > 65536:
             raise CaptureError(
                 f"{source}: record at byte {off} claims a {length}-byte payload; "
-                "not a packet-header capture (try --packet-headers no)"
+                "not a packet-header capture (try packet_headers no)"
             )
         stride = RECORD_HEADER_BYTES + length
         block = min((size - off) // stride, _SCAN_BLOCK)

@@ -360,7 +360,7 @@ def align_time_offset_axes(
             raise DataError(
                 f"{source}: cannot align clocks: the estimate's {labels} varies but the "
                 f"truth's does not where its frames fall (best offset {offset:.3f} s): no "
-                "profile to match; give --time-offset"
+                "profile to match; give time_offset_s"
             )
     reference = name if used == ["vx"] else f"{name} [{', '.join(ALIGN_AXES[a][0] for a in used)}]"
     return Alignment(offset, "auto", corr, reference, n_frames, coarse)
@@ -407,7 +407,7 @@ def varying_axes(
         raise DataError(
             f"{source}: cannot align clocks: no estimated axis varies enough to pin an "
             f"offset (5-95 % spread: {'; '.join(why)}; needed: 10 mm/s, 0.02 rad/s of yaw "
-            "rate, and 10x the frame-to-frame noise): give --time-offset"
+            "rate, and 10x the frame-to-frame noise): give time_offset_s"
         )
     return used
 
@@ -498,7 +498,7 @@ class _Match:
             raise DataError(
                 f"{getattr(self.first, 'source', 'truth')}: no offset in [{lo:.3f}, "
                 f"{hi:.3f}] s overlaps {self.options.min_overlap:.0%} of the estimated "
-                f"frames of {source}; give --time-offset"
+                f"frames of {source}; give time_offset_s"
             )
         if fine_step < coarse_step:  # second pass at the truth's sample step
             fine = np.arange(coarse - 2 * coarse_step, coarse + 2 * coarse_step, fine_step)

@@ -162,7 +162,7 @@ def detect_still_end(
     if end - t[0] < reference_s * 0.999:
         raise DataError(
             f"{log.source}: the log does not start at rest (motion after "
-            f"{t[onset] - t[0]:.2f} s; at least {reference_s} s still needed), or give --still"
+            f"{t[onset] - t[0]:.2f} s; at least {reference_s} s still needed), or give still_s"
         )
     return float(end)
 

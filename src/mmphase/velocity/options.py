@@ -367,7 +367,7 @@ class PhaseOptions:
                     f"distance ahead of the axle; mount fwd {fwd} m is too small (>= 0.01)"
                 )
         if self.motion != "forward" and not self.angle:
-            raise ConfigError(f"motion {self.motion} needs the angle of arrival (no --no-angle)")
+            raise ConfigError(f"motion {self.motion} needs the angle of arrival (angle is off)")
         put = object.__setattr__
         for name in ("stationary_mps", "articulation_m", "articulation_mps"):
             put(self, name, check_range(name, getattr(self, name), low=0))
