@@ -266,7 +266,7 @@ def _read(path: Path, root: str) -> Any:
     return {"sha256": hashlib.sha256(path.read_bytes()).hexdigest()}
 
 
-def _snapshot(work: Path, root: str) -> dict[str, Any]:
+def snapshot(work: Path, root: str) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for path in sorted(work.rglob("*")):
         if path.is_file() and path.suffix.lower() not in FIGURE_SUFFIXES:
@@ -313,7 +313,7 @@ def collect(work: Path) -> dict[str, Any]:
     finally:
         os.chdir(here)
         sys.argv = argv0
-    return {"exit": statuses, "stdout": stdout, "files": _snapshot(work, str(work))}
+    return {"exit": statuses, "stdout": stdout, "files": snapshot(work, str(work))}
 
 
 def compare(expected: Any, actual: Any, where: str = "", rtol: float = 1e-9) -> list[str]:
