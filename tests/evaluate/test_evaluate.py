@@ -20,38 +20,11 @@ from mmphase.evaluate.metrics import (
     write_velocity_csv,
 )
 from mmphase.evaluate.outputs import write_outputs
-from mmphase.radar.config import RadarConfig, example_config
 from mmphase.truth.alignment import align_time_offset
 from mmphase.truth.motion_capture import per_frame_truth
-from mmphase.velocity.results import ForwardVelocity
-
-PERIOD = 0.1
+from speed_profiles import PERIOD, config, mocap_signal, staircase
 
 
-def config(**kw) -> RadarConfig:
-    return example_config(**{"loops_per_frame": 128, "frame_period_s": PERIOD, **kw})
-
-
-def staircase(t: np.ndarray) -> np.ndarray:
-    """Speeds 0.03 -> 0.6 m/s in 2.5 s steps with 0.5 m/s^2 smooth (cosine) transitions."""
-    levels = [0.0, 0.03, 0.1, 0.2, 0.3, 0.45, 0.6, 0.25, 0.05, 0.0]
-    out = np.zeros_like(t)
-    for k in range(1, len(levels)):
-        t0 = 1.0 + 2.5 * (k - 1)
-        dv = levels[k] - levels[k - 1]
-        dur = max(abs(dv) / 0.5 * math.pi / 2, 0.05)
-        u = np.clip((t - t0) / dur, 0, 1)
-        out += dv * (0.5 - 0.5 * np.cos(np.pi * u))
-    return out
-
-
-def mocap_signal(offset_start: float = -3.0, duration: float = 30.0) -> ForwardVelocity:
-    """Truth on a motion-capture clock that started 3 s before the radar (100 Hz)."""
-    tm = np.arange(0.0, duration, 0.01)
-    return ForwardVelocity(tm, staircase(tm + offset_start), np.array([1.0, 0, 0]), "mocap")
-
-
-# ====================================================================== metrics
 def test_error_metrics_hand_computed():
     est = np.array([0.10, 0.22, 0.27, np.nan, 0.5])
     tru = np.array([0.11, 0.20, 0.30, 0.40, np.nan])

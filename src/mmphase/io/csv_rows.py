@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import csv
 import io
+from collections.abc import Sequence
 from pathlib import Path
+
+import numpy as np
 
 from mmphase.errors import DataError
 
-__all__ = ["csv_lines", "csv_rows", "read_csv_rows", "read_text"]
+__all__ = ["check_times", "csv_lines", "csv_rows", "read_csv_rows", "read_text"]
 
 
 def read_text(path: Path) -> str:
@@ -63,3 +66,22 @@ def read_csv_rows(path: Path, what: str) -> list[tuple[int, list[str]]]:
     if not rows:
         raise DataError(f"{path}: empty {what}")
     return rows
+
+
+def check_times(
+    time_s: np.ndarray, source: str, rows: Sequence[int] | np.ndarray, what: str
+) -> None:
+    """Times (or frame numbers) finite and strictly increasing, or a DataError naming the
+    row of the first that is not (``rows``: the line number of each value)."""
+    bad = np.flatnonzero(~np.isfinite(time_s))
+    if bad.size:
+        raise DataError(f"{source}:{rows[bad[0]]}: {what} is missing or not finite")
+    step = np.diff(time_s)
+    back = np.flatnonzero(step <= 0)
+    if back.size:
+        k = back[0] + 1
+        word = "repeats" if step[back[0]] == 0 else "goes backwards"
+        raise DataError(
+            f"{source}:{rows[k]}: {what} {time_s[k]:g} {word} (previous {time_s[k - 1]:g}); "
+            "sort the file by time"
+        )

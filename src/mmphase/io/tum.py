@@ -31,6 +31,7 @@ import numpy as np
 
 from mmphase.errors import DataError
 from mmphase.files import atomic_path
+from mmphase.io.csv_rows import check_times
 
 __all__ = [
     "TumTrajectory",
@@ -153,18 +154,7 @@ def _parse_lines(text: str, src: str) -> tuple[np.ndarray, np.ndarray]:
 
 def _check_poses(time_s: np.ndarray, q: np.ndarray, src: str, lines: np.ndarray) -> None:
     """Finite, strictly increasing times and unit quaternions, or a DataError naming the line."""
-    bad = np.flatnonzero(~np.isfinite(time_s))
-    if bad.size:
-        raise DataError(f"{src}:{lines[bad[0]]}: timestamp is missing or not finite")
-    step = np.diff(time_s)
-    back = np.flatnonzero(step <= 0)
-    if back.size:
-        k = back[0] + 1
-        word = "repeats" if step[back[0]] == 0 else "goes backwards"
-        raise DataError(
-            f"{src}:{lines[k]}: timestamp {time_s[k]:g} {word} (previous {time_s[k - 1]:g}); "
-            "sort the file by time"
-        )
+    check_times(time_s, src, lines, "timestamp")
     norm = np.linalg.norm(q, axis=1)
     off = np.flatnonzero(~(np.abs(norm - 1) <= UNIT_TOLERANCE))
     if off.size:

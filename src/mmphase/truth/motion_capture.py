@@ -39,7 +39,7 @@ import numpy as np
 
 from mmphase.errors import DataError
 from mmphase.files import atomic_path
-from mmphase.io.csv_rows import csv_lines, csv_rows, read_text
+from mmphase.io.csv_rows import check_times, csv_lines, csv_rows, read_text
 from mmphase.io.tum import read_tum
 from mmphase.velocity.results import ForwardVelocity
 
@@ -146,22 +146,6 @@ def _number(cell: str, where: str) -> float:
         return float(text)
     except ValueError:
         raise DataError(f"{where}: {cell!r} is not a number") from None
-
-
-def _check_time(time_s: np.ndarray, source: str, rows: Sequence[int], what: str) -> None:
-    """Strictly increasing and finite, or a DataError naming the row."""
-    bad = np.flatnonzero(~np.isfinite(time_s))
-    if bad.size:
-        raise DataError(f"{source}:{rows[bad[0]]}: {what} is missing or not finite")
-    step = np.diff(time_s)
-    back = np.flatnonzero(step <= 0)
-    if back.size:
-        k = back[0] + 1
-        word = "repeats" if step[back[0]] == 0 else "goes backwards"
-        raise DataError(
-            f"{source}:{rows[k]}: {what} {time_s[k]:g} {word} (previous {time_s[k - 1]:g}); "
-            "sort the file by time"
-        )
 
 
 def read_vicon_csv(path: str | os.PathLike[str]) -> Trajectory:
@@ -334,7 +318,7 @@ def _vicon_rows(
     if not frames:
         raise DataError(f"{src}:{data_start + 1}: no data rows in the Trajectories section")
     frame_no = np.asarray(frames)
-    _check_time(frame_no, src, line_numbers, "frame number")
+    check_times(frame_no, src, line_numbers, "frame number")
     pos = np.asarray(values, dtype=float).reshape(len(frames), len(x_cols), 3)
     return frame_no, line_numbers, pos
 
@@ -412,7 +396,7 @@ def read_xyz_csv(path: str | os.PathLike[str]) -> Trajectory:
     if not times:
         raise DataError(f"{src}: no data rows after the header")
     t = np.asarray(times)
-    _check_time(t, src, numbers, "time")
+    check_times(t, src, numbers, "time")
     return Trajectory(t - t[0], np.asarray(pos)[:, None, :], ("body",), src, "csv", None)
 
 
@@ -486,7 +470,7 @@ def read_truth_csv(path: str | os.PathLike[str]) -> FrameTruth:
         )
         numbers.append(n)
     t = np.asarray(time_s, dtype=float)
-    _check_time(t, src, numbers, "time_s")
+    check_times(t, src, numbers, "time_s")
     return FrameTruth(np.asarray(frame, dtype=int), t, np.asarray(vel, dtype=float), src)
 
 
