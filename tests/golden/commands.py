@@ -26,30 +26,20 @@ import numpy as np
 GOLDEN = Path(__file__).with_name("outputs.json")
 REPO = Path(__file__).resolve().parents[2]  # the checkout: the shipped model's path names it
 
-# values that name the machine or the moment, not the result
-VOLATILE_KEYS = (
-    "elapsed",
-    "wall",
-    "cpu_s",
-    "created",
-    "date",
-    "duration_s",
-    "seconds",
-    "version",
-    "host",
-    "python",
-    "numpy",
-    "mtime",
-    "latency",
-    "started",
-    "finished",
-    "sha256_inputs",
-    "inputs",
-    "timings",
-    "run_time_s",
-    "compile_s",
-    "ms_per_frame",
-    "workers",
+# keys whose values name the machine or the moment, not the result (exact names)
+VOLATILE_KEYS = frozenset(
+    {
+        "timings",  # campaign runs: seconds per stage, worker ids
+        "timings_s",  # the demo's stages
+        "run_time_s",
+        "wall_s",
+        "compile_s",  # the learned model's JIT
+        "heatmap_ms_per_frame",
+        "network_ms_per_frame",
+        "created",  # a Studio JSON's or a card's creation time
+        "createdOn",
+        "mtime_ns",  # a campaign input's modification time (its size and hash are kept)
+    }
 )
 # a run's temporary directory, a wall time, a moment: masked inside strings
 MASKS = (
@@ -188,8 +178,7 @@ def _number(text: str) -> Any:
 
 
 def _volatile(key: str) -> bool:
-    low = key.lower()
-    return any(word in low for word in VOLATILE_KEYS)
+    return key in VOLATILE_KEYS
 
 
 def _clean(value: Any, root: str) -> Any:
