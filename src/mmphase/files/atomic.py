@@ -65,25 +65,10 @@ def cleanup_temp_files() -> list[Path]:
     return removed
 
 
-@contextlib.contextmanager
-def atomic_path(path: str | os.PathLike[str], suffix: str = ".tmp") -> Iterator[Path]:
-    """Yield a temporary path; on success move it to ``path``, on any exception remove it."""
-    out = Path(path)
-    tmp = temp_path(out, suffix)
-    try:
-        yield tmp
-        os.replace(tmp, out)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            tmp.unlink()
-        raise
-    finally:
-        _PENDING.discard(tmp)
-
-
 class PendingFile:
-    """An :func:`atomic_path` held open across calls: ``commit()`` moves the temporary file
-    to ``path``, ``discard()`` removes it; each at most once (later calls do nothing).
+    """A file being written under a temporary name beside its final one (``PATH.tmp``,
+    registered for :func:`cleanup_temp_files`): ``commit()`` moves it to ``path``,
+    ``discard()`` removes it; each at most once (later calls do nothing).
 
     Parameters
     ----------
@@ -105,27 +90,38 @@ class PendingFile:
 
     def __init__(self, path: str | os.PathLike[str], suffix: str = ".tmp") -> None:
         self.path = Path(path)
-        self._context: contextlib.AbstractContextManager[Path] | None = atomic_path(path, suffix)
-        self.tmp: Path = self._context.__enter__()
-
-    @property
-    def done(self) -> bool:
-        """True once committed or discarded."""
-        return self._context is None
+        self.tmp: Path = temp_path(self.path, suffix)
+        self.done = False  # True once committed or discarded
 
     def commit(self) -> None:
         """Move the temporary file to its final name (removed if that fails)."""
-        context, self._context = self._context, None
-        if context is not None:
-            context.__exit__(None, None, None)
+        if self.done:
+            return
+        try:
+            os.replace(self.tmp, self.path)
+        except BaseException:
+            self.discard()
+            raise
+        self.done = True
+        _PENDING.discard(self.tmp)
 
     def discard(self) -> None:
         """Remove the temporary file."""
-        context, self._context = self._context, None
-        if context is not None:
-            error = _Discarded(str(self.path))
-            context.__exit__(_Discarded, error, None)
+        if self.done:
+            return
+        self.done = True
+        with contextlib.suppress(OSError):
+            self.tmp.unlink()
+        _PENDING.discard(self.tmp)
 
 
-class _Discarded(Exception):
-    """Thrown into :func:`atomic_path` by :meth:`PendingFile.discard` (never escapes)."""
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike[str], suffix: str = ".tmp") -> Iterator[Path]:
+    """Yield a temporary path; on success move it to ``path``, on any exception remove it."""
+    pending = PendingFile(path, suffix)
+    try:
+        yield pending.tmp
+    except BaseException:
+        pending.discard()
+        raise
+    pending.commit()
