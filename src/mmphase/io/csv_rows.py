@@ -14,13 +14,15 @@ from mmphase.errors import DataError
 __all__ = ["check_times", "csv_lines", "csv_rows", "read_csv_rows", "read_text"]
 
 
-def read_text(path: Path) -> str:
-    """The text of a file (UTF-8, a BOM dropped); DataError naming the file when missing or
-    unreadable."""
+def read_text(path: Path, what: str = "file") -> str:
+    """The text of a file (UTF-8, a BOM dropped); DataError naming the file (a ``what``,
+    e.g. ``trajectory file``, when it is missing) when missing or unreadable."""
     try:
         return path.read_text(encoding="utf-8-sig")
     except FileNotFoundError:
-        raise DataError(f"{path}: file not found") from None
+        raise DataError(f"{path}: {what} not found") from None
+    except IsADirectoryError:
+        raise DataError(f"{path}: is a directory") from None
     except UnicodeDecodeError:
         raise DataError(f"{path}: not a text file") from None
     except OSError as exc:

@@ -31,7 +31,7 @@ import numpy as np
 
 from mmphase.errors import DataError
 from mmphase.files import atomic_path
-from mmphase.io.csv_rows import check_times
+from mmphase.io.csv_rows import check_times, read_text
 
 __all__ = [
     "TumTrajectory",
@@ -118,19 +118,6 @@ class TumTrajectory:
         return self.time_s, self.position_m, self.yaw_rad
 
 
-def _read_text(path: Path) -> str:
-    try:
-        return path.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise DataError(f"{path}: trajectory file not found") from None
-    except IsADirectoryError:
-        raise DataError(f"{path}: is a directory") from None
-    except UnicodeDecodeError:
-        raise DataError(f"{path}: not a text file") from None
-    except OSError as exc:
-        raise DataError(f"{path}: cannot read: {exc.strerror}") from None
-
-
 def _parse_lines(text: str, src: str) -> tuple[np.ndarray, np.ndarray]:
     """The poses of TUM text as rows of 8 numbers ``(n, 8)`` and their line numbers ``(n,)``."""
     rows, numbers = [], []
@@ -182,7 +169,7 @@ def read_tum(path: str | os.PathLike[str]) -> TumTrajectory:
     """
     p = Path(path)
     src = str(p)
-    table, lines = _parse_lines(_read_text(p), src)
+    table, lines = _parse_lines(read_text(p, "trajectory file"), src)
     if not len(table):
         raise DataError(f"{src}: no trajectory lines")
     t, q = table[:, 0], table[:, 4:8]
