@@ -96,19 +96,6 @@ def _checked_rows(reader, path, start: int):
         no += 1
 
 
-def format_from_path(path: str | os.PathLike[str], default: str = "csv") -> str:
-    """``csv``, ``jsonl`` or ``parquet`` from a file name (``.json``/``.ndjson`` are jsonl)."""
-    suffix = Path(path).suffix.lower()
-    return {
-        ".csv": "csv",
-        ".jsonl": "jsonl",
-        ".ndjson": "jsonl",
-        ".json": "jsonl",
-        ".parquet": "parquet",
-        ".pq": "parquet",
-    }.get(suffix, default)
-
-
 ROS_FORMATS = ("mcap", "rosbag2")
 """Bag formats of :func:`open_estimate_writer` (written by :mod:`mmphase.io.bag`)."""
 
@@ -122,6 +109,13 @@ _SUFFIX_FORMATS = {
     ".mcap": "mcap",
     ".db3": "rosbag2",
 }
+
+
+def format_from_path(path: str | os.PathLike[str], default: str = "csv") -> str:
+    """``csv``, ``jsonl`` or ``parquet`` from a file name (``.json``/``.ndjson`` are jsonl);
+    ``default`` for any other suffix."""
+    fmt = _SUFFIX_FORMATS.get(Path(path).suffix.lower())
+    return fmt if fmt in FORMATS else default
 
 
 def output_format(path: str | os.PathLike[str], format: str | None = None) -> str:
