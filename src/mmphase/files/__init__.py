@@ -2,7 +2,8 @@
 
 :mod:`mmphase.files.checks` refuses outputs that would fail or overwrite an input before a
 command does any work; :mod:`mmphase.files.atomic` writes every file of record atomically
-and cleans up after itself. Every writer of the project uses them.
+and cleans up after itself; :mod:`mmphase.files.text` makes text from data safe to show in a
+terminal or in Markdown. Every writer of the project uses them.
 """
 
 from mmphase.files.atomic import (
@@ -14,6 +15,7 @@ from mmphase.files.atomic import (
     temp_path,
 )
 from mmphase.files.checks import check_outputs
+from mmphase.files.text import markdown_text, printable
 
 __all__ = [
     "STDOUT",
@@ -22,5 +24,7 @@ __all__ = [
     "check_outputs",
     "cleanup_temp_files",
     "is_stdout",
+    "markdown_text",
+    "printable",
     "temp_path",
 ]
