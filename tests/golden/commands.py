@@ -305,7 +305,20 @@ def collect(work: Path) -> dict[str, Any]:
     return {"exit": statuses, "stdout": stdout, "files": snapshot(work, str(work))}
 
 
-def compare(expected: Any, actual: Any, where: str = "", rtol: float = 1e-9) -> list[str]:
+# Floats agree to float32 arithmetic, not to the bit: numpy's SIMD loops and OpenBLAS pick
+# their kernels by CPU (AVX2 or AVX-512), which changes the order of sums in the float32
+# stages (the Doppler FFTs, calibration fits, the learned network). Measured between the
+# recording machine and an AMD EPYC with AVX2 only (2764 values differ): largest relative
+# difference 7.9e-5 on a value near zero, largest absolute difference beyond 1e-6 relative
+# 1.5e-6 (a correlation; 6-decimal CSV cells flip their last digit). Integers, strings,
+# columns and exit statuses must be equal.
+RTOL = 1e-5
+ATOL = 2e-6  # one unit in the last digit of a 6-decimal CSV cell, flipped by such a difference
+
+
+def compare(
+    expected: Any, actual: Any, where: str = "", rtol: float = RTOL, atol: float = ATOL
+) -> list[str]:
     """Differences between two collections, as lines naming where (empty: the same)."""
     diffs: list[str] = []
     if isinstance(expected, dict) and isinstance(actual, dict):
@@ -315,15 +328,15 @@ def compare(expected: Any, actual: Any, where: str = "", rtol: float = 1e-9) -> 
             elif key not in expected:
                 diffs.append(f"{where}/{key}: new")
             else:
-                diffs += compare(expected[key], actual[key], f"{where}/{key}", rtol)
+                diffs += compare(expected[key], actual[key], f"{where}/{key}", rtol, atol)
     elif isinstance(expected, list) and isinstance(actual, list):
         if len(expected) != len(actual):
             diffs.append(f"{where}: length {len(expected)} -> {len(actual)}")
         else:
             for i, (e, a) in enumerate(zip(expected, actual, strict=True)):
-                diffs += compare(e, a, f"{where}[{i}]", rtol)
+                diffs += compare(e, a, f"{where}[{i}]", rtol, atol)
     elif isinstance(expected, float) and isinstance(actual, float):
-        if not math.isclose(expected, actual, rel_tol=rtol, abs_tol=1e-12):
+        if not math.isclose(expected, actual, rel_tol=rtol, abs_tol=atol):
             diffs.append(f"{where}: {expected!r} -> {actual!r}")
     elif expected != actual:
         diffs.append(f"{where}: {str(expected)[:80]!r} -> {str(actual)[:80]!r}")
