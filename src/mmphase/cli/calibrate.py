@@ -46,7 +46,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     add_recording_arguments(parser)
     parser.add_argument(
-        "--out", "-o", type=output_path, required=True, metavar="CALIB", help="JSON"
+        "--out", "-o", type=output_path, required=True, metavar="CALIB", help="calibration (.json)"
     )
     how = parser.add_mutually_exclusive_group(required=True)
     how.add_argument(
@@ -82,6 +82,7 @@ def run(args: argparse.Namespace) -> int:
     single_threaded_blas()
     from mmphase.errors import CaptureError
     from mmphase.io.calibration import read_truth_velocity, save_calibration
+    from mmphase.io.tables import output_format
     from mmphase.radar.capture import open_capture
     from mmphase.radar.load import load_config
     from mmphase.velocity.calibration import calibrate_capture
@@ -93,6 +94,7 @@ def run(args: argparse.Namespace) -> int:
         [("--out", args.out)],
         [("RECORDING", p) for p in paths] + [("--config", config_path), ("--truth", args.truth)],
     )
+    output_format(args.out, None, ("json",), "--out")  # a calibration is one JSON document
     config = load_config(config_path, layout=args.layout)
     truth = read_truth_velocity(args.truth) if args.truth is not None else None
     options = phase_options({"split_directions": False})

@@ -278,12 +278,14 @@ def method_options(args: argparse.Namespace) -> dict:
 
 def _check_output_format(args: argparse.Namespace) -> str | None:
     """The format of ``--out`` (None for stdout), checked before any work."""
-    from mmphase.io.tables import ROS_FORMATS, output_format
+    from mmphase.io.tables import ROS_FORMATS, TABLE_FORMATS, output_format
 
     if args.out is None or str(args.out) == "-":
         fmt = args.format
     else:
-        fmt = output_format(args.out, args.format)
+        fmt = output_format(args.out, args.format, TABLE_FORMATS + ROS_FORMATS, "--out")
+    if args.reflectors is not None:
+        output_format(args.reflectors, None, TABLE_FORMATS, "--reflectors")
     check_stamp_options(args, fmt in ROS_FORMATS)
     if fmt in ROS_FORMATS:
         if not args.frame_id or any(c.isspace() for c in args.frame_id):

@@ -40,7 +40,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=output_path,
         required=True,
         metavar="OUT.csv",
-        help="frame,time_s,velocity_mps with --config, else time_s,velocity_mps",
+        help="frame,time_s,velocity_mps with --config, else time_s,velocity_mps: .csv, "
+        ".jsonl/.ndjson or .parquet/.pq (- for CSV on stdout)",
     )
     add_config_argument(parser, required=False)
     parser.add_argument(
@@ -95,6 +96,11 @@ def run(args: argparse.Namespace) -> int:
         [("IMU.csv", args.log), ("--config", args.config)],
         stdout=["--out"],
     )
+    out_format = None
+    if str(args.out) != "-":
+        from mmphase.io.tables import TABLE_FORMATS, output_format
+
+        out_format = output_format(args.out, None, TABLE_FORMATS, "--out")
     if args.frames is not None and args.config is None:
         from mmphase.errors import MmphaseError
 
@@ -140,7 +146,7 @@ def run(args: argparse.Namespace) -> int:
     if str(args.out) == "-":
         _write_csv_stdout(*columns)
     else:
-        write_velocity_csv(args.out, *columns)
+        write_velocity_csv(args.out, *columns, format=out_format)
         print(f"wrote {args.out}: {what}", file=sys.stderr)
     return 0
 

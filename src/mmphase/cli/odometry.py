@@ -54,7 +54,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--format",
         choices=TABLE_FORMATS,
         default=None,
-        help="format of --out (default: from its suffix; TUM when unknown)",
+        help="format of --out (default: from its suffix: .tum/.txt, .csv, .jsonl/.ndjson, "
+        ".parquet/.pq, .mcap, .db3; another suffix is refused)",
     )
     parser.add_argument(
         "--table",
@@ -115,17 +116,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _out_format(path: Path, given: str | None) -> str:
-    if given is not None:
-        return given
-    suffix = path.suffix.lower()
-    return {
-        ".csv": "csv",
-        ".jsonl": "jsonl",
-        ".ndjson": "jsonl",
-        ".parquet": "parquet",
-        ".mcap": "mcap",  # ROS 2 nav_msgs/Odometry + /tf (mmphase.io.bag)
-        ".db3": "rosbag2",
-    }.get(suffix, "tum")
+    """The format of ``--out``: ``--format``, else its suffix (refused when it names none)."""
+    from mmphase.io.tables import output_format
+
+    return output_format(path, given, TABLE_FORMATS, "--out")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -135,8 +129,6 @@ def run(args: argparse.Namespace) -> int:
         raise MmphaseError("--imu-still needs --imu")
     if args.output_frame == "platform" and args.mount is None:
         raise MmphaseError("--frame platform needs --mount FWD,LEFT[,YAW_DEG]")
-    fmt = _out_format(args.out, args.format)
-    check_stamp_options(args, fmt in ("mcap", "rosbag2"))
     check_outputs(
         args,
         [("--out", args.out), ("--table", args.table)],
@@ -147,6 +139,13 @@ def run(args: argparse.Namespace) -> int:
             ("--frame-times", args.frame_times),
         ],
     )
+    fmt = _out_format(args.out, args.format)
+    if args.table is not None:
+        from mmphase.io.tables import TABLE_FORMATS as TABLES
+        from mmphase.io.tables import output_format
+
+        output_format(args.table, None, TABLES, "--table")
+    check_stamp_options(args, fmt in ("mcap", "rosbag2"))
     for option, path in (("EST.csv", args.estimate), ("--imu", args.imu)):
         if path is not None and not path.is_file():
             what = "is a directory" if path.is_dir() else "not found"

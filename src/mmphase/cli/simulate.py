@@ -115,6 +115,10 @@ def run(args: argparse.Namespace) -> int:
         [("--config", args.config), ("--scenario", scenario_file)],
         directories=["DIR"],
     )
+    if scene_out is not None:
+        from mmphase.io.tables import output_format
+
+        output_format(scene_out, None, ("toml",), "--write-scenario")
     scenario = get_scenario(args.scenario)
     if args.snr_db is not None:
         scenario = scenario.replace(noise=dataclasses.replace(scenario.noise, snr_db=args.snr_db))

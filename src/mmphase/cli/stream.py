@@ -175,6 +175,10 @@ def run(args: argparse.Namespace) -> int:
         [("--config", args.config)],
         directories=["--record"],
     )
+    if args.out is not None and str(args.out) != "-":  # one flushed CSV line per frame
+        from mmphase.io.tables import output_format
+
+        output_format(args.out, None, ("csv",), "--out")
     if args.record is not None:
         from mmphase.live.recorder import check_output_dir
 

@@ -108,7 +108,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=output_path,
         required=True,
         metavar="OUT.csv",
-        help="frame,time_s,velocity_mps (- for stdout)",
+        help="frame,time_s,velocity_mps: a .csv file (- for stdout)",
     )
     add_truth_options(parser)
     add_align_options(parser, default=None)
@@ -181,6 +181,10 @@ def run(args: argparse.Namespace) -> int:
         ],
         stdout=["--out"],
     )
+    if str(args.out) != "-":  # the truth table is CSV: a suffix naming another format is refused
+        from mmphase.io.tables import output_format
+
+        output_format(args.out, None, ("csv",), "--out")
     config = load_config_from_args(args)
     if args.motion == "planar":
         return _run_planar(args, config)

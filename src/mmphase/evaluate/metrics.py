@@ -99,12 +99,14 @@ def write_velocity_csv(
     time_s: np.ndarray,
     velocity_mps: np.ndarray,
     frame: np.ndarray | None = None,
+    format: str | None = "csv",
 ) -> Path:
-    """Write ``[frame,]time_s,velocity_mps`` atomically (6 decimals; empty velocity for NaN)."""
+    """Write ``[frame,]time_s,velocity_mps`` atomically (CSV: 6 decimals; no velocity for
+    NaN); ``format`` None: from the suffix of ``path`` (csv, jsonl, parquet)."""
     from mmphase.io.tables import TableWriter
 
     columns = ("time_s", "velocity_mps") if frame is None else ("frame", "time_s", "velocity_mps")
-    with TableWriter(path, columns, "csv", float_format=".6f") as w:
+    with TableWriter(path, columns, format, float_format=".6f") as w:
         for k in range(len(time_s)):
             row = {"time_s": float(time_s[k]), "velocity_mps": float(velocity_mps[k])}
             if frame is not None:

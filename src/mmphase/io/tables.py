@@ -45,7 +45,9 @@ from mmphase.files import PendingFile
 from mmphase.velocity.columns import ESTIMATE_COLUMNS, estimate_columns
 
 __all__ = [
+    "OUTPUT_SUFFIXES",
     "REFLECTOR_COLUMNS",
+    "TABLE_FORMATS",
     "TableWriter",
     "csv_line",
     "estimates_to_array",
@@ -54,6 +56,7 @@ __all__ = [
     "output_format",
     "read_estimates",
     "reflector_rows",
+    "suffixes_of",
     "write_estimates",
     "write_reflectors",
 ]
@@ -99,41 +102,87 @@ def _checked_rows(reader, path, start: int):
 ROS_FORMATS = ("mcap", "rosbag2")
 """Bag formats of :func:`open_estimate_writer` (written by :mod:`mmphase.io.bag`)."""
 
-_SUFFIX_FORMATS = {
+OUTPUT_SUFFIXES: dict[str, str] = {
     ".csv": "csv",
     ".jsonl": "jsonl",
     ".ndjson": "jsonl",
-    ".json": "jsonl",
+    ".json": "json",
     ".parquet": "parquet",
     ".pq": "parquet",
     ".mcap": "mcap",
     ".db3": "rosbag2",
+    ".tum": "tum",
+    ".txt": "tum",
+    ".npz": "npz",
+    ".toml": "toml",
 }
+"""The one table of file-name suffixes and the format each names, for every output of
+every command (each command accepts some of the formats): ``.json`` is one JSON document
+(a calibration), never a table; JSON Lines is ``.jsonl``/``.ndjson``."""
+
+TABLE_FORMATS = FORMATS
+"""The formats of a table output (:class:`TableWriter`)."""
+
+
+def suffixes_of(formats: Iterable[str]) -> str:
+    """The suffixes that name ``formats``, comma-separated (``.csv, .jsonl, ...``)."""
+    wanted = tuple(formats)
+    return ", ".join(s for s, f in OUTPUT_SUFFIXES.items() if f in wanted)
 
 
 def format_from_path(path: str | os.PathLike[str], default: str = "csv") -> str:
-    """``csv``, ``jsonl`` or ``parquet`` from a file name (``.json``/``.ndjson`` are jsonl);
-    ``default`` for any other suffix."""
-    fmt = _SUFFIX_FORMATS.get(Path(path).suffix.lower())
+    """The table format of a file to read, from its suffix (:data:`OUTPUT_SUFFIXES`):
+    ``csv``, ``jsonl`` or ``parquet``; a ``.json`` table is read as JSON Lines (what
+    ``--out X.json`` wrote before it was refused); ``default`` for any other suffix."""
+    fmt = OUTPUT_SUFFIXES.get(Path(path).suffix.lower())
+    if fmt == "json":
+        return "jsonl"
     return fmt if fmt in FORMATS else default
 
 
-def output_format(path: str | os.PathLike[str], format: str | None = None) -> str:
-    """The format of an output: ``format`` when given, else from the suffix of ``path``
-    (tables: ``.csv``, ``.jsonl``/``.ndjson``/``.json``, ``.parquet``/``.pq``; ROS 2:
-    ``.mcap``, ``.db3`` = rosbag2). A suffix that names no format raises DataError."""
+def output_format(
+    path: str | os.PathLike[str],
+    format: str | None = None,
+    accepted: Iterable[str] = FORMATS + ROS_FORMATS,
+    what: str = "",
+) -> str:
+    """The format of an output: ``format`` when given (it wins over the suffix), else the
+    one the suffix of ``path`` names in :data:`OUTPUT_SUFFIXES`.
+
+    Parameters
+    ----------
+    path : path-like
+    format : str, optional
+    accepted : iterable of str
+        The formats this output can be written in.
+    what : str
+        Put before the path in a message (e.g. the option: ``--out``).
+
+    Raises
+    ------
+    DataError
+        ``format`` or the suffix names no format of ``accepted`` (the message lists the
+        accepted suffixes); checked before any work.
+    """
+    allowed = tuple(accepted)
+    where = f"{what} {path}" if what else str(path)
     if format is not None:
-        if format not in FORMATS + ROS_FORMATS:
-            raise DataError(f"{path}: unknown format {format!r}")
+        if format not in allowed:
+            raise DataError(f"{where}: unknown format {format!r}; use {', '.join(allowed)}")
         return format
     suffix = Path(path).suffix.lower()
-    fmt = _SUFFIX_FORMATS.get(suffix)
-    if fmt is None:
+    fmt = OUTPUT_SUFFIXES.get(suffix)
+    if fmt is not None and fmt in allowed:
+        return fmt
+    if fmt == "json" and "jsonl" in allowed:
         raise DataError(
-            f"{path}: the suffix {suffix or '(none)'!r} names no known format "
-            "(.csv, .jsonl, .parquet, .mcap, .db3); rename it or give the format"
+            f"{where}: .json is one JSON document, not a table; use .jsonl for JSON Lines "
+            "(one object per row)"
         )
-    return fmt
+    raise DataError(
+        f"{where}: the suffix {suffix or '(none)'!r} names no format of this output; "
+        f"use {suffixes_of(allowed)}"
+    )
 
 
 def open_estimate_writer(
@@ -223,10 +272,16 @@ class TableWriter:
         Default from the file name (CSV when unknown).
     float_format : str
         How CSV cells write floats (:func:`format` spec), default 10 significant digits.
+    required : sequence of str
+        Columns that must hold a finite value in every row (a row without one raises
+        DataError, and no file is left); default ``frame`` and ``time_s``.
 
     Notes
     -----
-    CSV and JSON Lines are flushed row by row; Parquet (needs ``pyarrow``, the
+    A number that is not finite is written as an empty cell (JSON ``null``); a row whose
+    ``status`` is ``ok`` but whose ``velocity_mps`` is not finite gets the status
+    ``non-finite`` (never an ``ok`` row without a value). CSV and JSON Lines are flushed
+    row by row; Parquet (needs ``pyarrow``, the
     ``parquet`` extra) collects the rows and writes them at ``close()``. Used as a
     context manager, an exception leaves no file behind.
     """
@@ -237,15 +292,13 @@ class TableWriter:
         columns: Iterable[str] = ESTIMATE_COLUMNS,
         format: str | None = None,
         float_format: str = DEFAULT_FLOAT_FORMAT,
+        required: Iterable[str] = ("frame", "time_s"),
     ) -> None:
         self.path = Path(path)
         self.float_format = float_format
         self.columns = tuple(columns)
-        self.format = format or format_from_path(self.path)
-        if self.format not in FORMATS:
-            raise DataError(
-                f"{self.path}: unknown table format {self.format!r}; use csv, jsonl or parquet"
-            )
+        self.required = tuple(c for c in required if c in self.columns)
+        self.format = output_format(self.path, format, FORMATS)
         if self.format == "parquet":
             try:
                 import pyarrow  # noqa: F401
@@ -268,8 +321,14 @@ class TableWriter:
                 self._fh.write(",".join(self.columns) + "\n")
 
     def write(self, item: Any) -> None:
-        """Append one row (a mapping, or an object with ``.row()``)."""
-        row = _row_of(item)
+        """Append one row (a mapping, or an object with ``.row()``).
+
+        Raises
+        ------
+        DataError
+            A :attr:`required` column without a finite value.
+        """
+        row = _checked_row(_row_of(item), self.required, f"{self.path}: row {self.count + 1}")
         self.count += 1
         if self.format == "parquet":
             self._rows.append({c: row.get(c) for c in self.columns})
@@ -312,6 +371,26 @@ class TableWriter:
             self.close()
         else:
             self.abort()
+
+
+def _finite(value: Any) -> bool:
+    if value is None or isinstance(value, str):
+        return False
+    try:
+        return math.isfinite(float(value))
+    except (TypeError, ValueError, OverflowError):
+        return False
+
+
+def _checked_row(row: dict[str, Any], required: tuple[str, ...], where: str) -> dict[str, Any]:
+    """``row`` with an ``ok`` status but no finite velocity marked ``non-finite``; a
+    DataError when a ``required`` cell has no finite value."""
+    for c in required:
+        if not _finite(row.get(c)):
+            raise DataError(f"{where}: {c} is {row.get(c)!r}; a finite value is required")
+    if row.get("status") == "ok" and "velocity_mps" in row and not _finite(row["velocity_mps"]):
+        row = {**row, "status": "non-finite"}
+    return row
 
 
 def _write_parquet(rows: list[dict[str, Any]], columns: tuple[str, ...], path: Path) -> None:
@@ -550,8 +629,9 @@ def _csv_records(p: Path) -> _Records:
 
 
 def _check_frames(records: list[dict[str, Any]], lines: list[str]) -> None:
-    """Every row has a frame number and they increase, or a DataError naming the line."""
-    last = None
+    """Every row has a frame number, the frame numbers increase and so do the times (where
+    given), or a DataError naming the line."""
+    last = last_t = None
     for r, where in zip(records, lines, strict=True):
         f = r.get("frame")
         if isinstance(f, str):
@@ -561,6 +641,19 @@ def _check_frames(records: list[dict[str, Any]], lines: list[str]) -> None:
         if last is not None and f <= last:
             raise DataError(f"{where}: frame {f} does not increase (previous {last})")
         last = f
+        t = r.get("time_s")
+        if isinstance(t, str):
+            t = _parse_cell(t, "time_s", where)
+        if not _finite(t):
+            continue
+        time_s = float(t)  # type: ignore[arg-type]  # _finite: a number
+        if last_t is not None and time_s <= last_t:
+            how = "repeats" if time_s == last_t else "goes back"
+            raise DataError(
+                f"{where}: time_s {t} {how} (previous {last_t}); the times of the frames "
+                "must increase"
+            )
+        last_t = time_s
 
 
 def _table_array(columns: list[str], records: list[dict[str, Any]], lines: list[str]) -> np.ndarray:
@@ -611,7 +704,8 @@ def read_estimates(path: str | os.PathLike[str], format: str | None = None) -> n
     ------
     DataError
         The file is missing, a required column is absent, a cell is malformed, a frame
-        number is empty or does not increase (the message names the file and line).
+        number is empty or does not increase, a time repeats or goes back (the message
+        names the file and line).
     """
     p = Path(path)
     fmt = format or format_from_path(p)
