@@ -36,6 +36,7 @@ Examples
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 from collections.abc import Sequence
@@ -69,6 +70,16 @@ ODOMETRY_COLUMNS = (
 """Columns of the odometry table (CSV, JSON Lines, Parquet)."""
 
 YAW_SOURCES = ("estimate", "imu", "diff-drive", "none")
+
+MAX_SPEED_MPS = 200.0
+"""A velocity component (or its std) beyond this, m/s, is no measurement of a platform the
+radar rides on: :func:`integrate` takes the frame as one without an estimate (bridged)."""
+
+MAX_YAW_RATE_RPS = 50.0
+"""The same bound for the yaw rate (and its std), rad/s (about 8 turns a second)."""
+
+MAX_TIME_S = 1e12
+"""Frame times beyond +-this, s, are refused (no clock; the products with them overflow)."""
 
 
 # ====================================================================== inputs
@@ -136,6 +147,12 @@ class FrameVelocities:
         t = self.time_s
         if not np.all(np.isfinite(t)):
             raise DataError(f"{self.source}: time_s must be given for every frame")
+        if np.any(np.abs(t) > MAX_TIME_S):
+            k = int(np.argmax(np.abs(t) > MAX_TIME_S))
+            raise DataError(
+                f"{self.source}: frame {int(self.frame[k])}: time_s {t[k]:g} is beyond "
+                f"+-{MAX_TIME_S:g} s"
+            )
         if np.any(np.diff(t) <= 0):
             raise DataError(f"{self.source}: time_s must increase")
 
@@ -438,6 +455,51 @@ class YawRateSource:
     grad: np.ndarray | None = None
 
 
+def _absurd(value: np.ndarray, bound: float) -> np.ndarray:
+    """Where ``value`` is infinite or beyond +-``bound`` (NaN is no value, not absurd)."""
+    with np.errstate(invalid="ignore"):
+        return np.isinf(value) | (np.abs(np.nan_to_num(value, nan=0.0)) > bound)
+
+
+def screen_velocities(v: FrameVelocities) -> tuple[FrameVelocities, str | None]:
+    """Frames whose velocity, yaw rate or std is infinite or beyond :data:`MAX_SPEED_MPS`
+    / :data:`MAX_YAW_RATE_RPS` made frames without an estimate (NaN: bridged), and one
+    warning line naming how many and the first; ``v`` itself when there are none."""
+    speeds = (v.vx, v.vy, v.vz, v.vx_std, v.vy_std, v.vz_std)
+    rates = (v.yaw_rate, v.yaw_rate_std)
+    bad = np.zeros(len(v.frame), dtype=bool)
+    for a in speeds:
+        bad |= _absurd(np.asarray(a, dtype=float), MAX_SPEED_MPS)
+    for a in rates:
+        bad |= _absurd(np.asarray(a, dtype=float), MAX_YAW_RATE_RPS)
+    if not bad.any():
+        return v, None
+
+    def blank(a, keep_zero: bool = False):
+        a = np.asarray(a, dtype=float).copy()
+        a[bad] = 0.0 if keep_zero else np.nan
+        return a
+
+    screened = dataclasses.replace(
+        v,
+        vx=blank(v.vx),
+        vy=blank(v.vy, keep_zero=not v.has_vy),
+        vz=blank(v.vz, keep_zero=not v.has_vz),
+        yaw_rate=blank(v.yaw_rate),
+        vx_std=blank(v.vx_std),
+        vy_std=blank(v.vy_std),
+        vz_std=blank(v.vz_std),
+        yaw_rate_std=blank(v.yaw_rate_std),
+    )
+    first = int(v.frame[int(np.argmax(bad))])
+    warning = (
+        f"{v.source}: {int(bad.sum())} frame(s) with a velocity beyond +-{MAX_SPEED_MPS:g} m/s, "
+        f"a yaw rate beyond +-{MAX_YAW_RATE_RPS:g} rad/s or an infinite value (first: frame "
+        f"{first}) taken as without an estimate: bridged"
+    )
+    return screened, warning
+
+
 def _check_options(platform: str, sample_offset_s: float, substeps: int) -> None:
     if platform not in ("holonomic", "diff-drive"):
         raise MmphaseError(f"platform must be holonomic or diff-drive, got {platform!r}")
@@ -613,8 +675,8 @@ def integrate(
         Poses at every frame's ``time_s``.
     """
     _check_options(platform, sample_offset_s, substeps)
-    v = velocities
-    warnings: list[str] = []
+    v, screened = screen_velocities(velocities)
+    warnings: list[str] = [] if screened is None else [screened]
     t = v.time_s
     ts = t + sample_offset_s
     vel = bridge_velocities(v, ts, warnings)
@@ -743,7 +805,8 @@ def write_table(odo: Odometry, path: str | os.PathLike[str], format: str | None 
     """Write the trajectory with its covariance as CSV, JSON Lines or Parquet."""
     from mmphase.io.tables import TableWriter
 
-    with TableWriter(path, ODOMETRY_COLUMNS, format) as w:
+    required = (*ODOMETRY_COLUMNS[:10], "bridged")  # the pose: the std may be unknown
+    with TableWriter(path, ODOMETRY_COLUMNS, format, required=required) as w:
         for row in odo.rows():
             w.write(row)
     return Path(path)
@@ -788,6 +851,9 @@ def end_point_error(
 
 
 __all__: Sequence[str] = (
+    "MAX_SPEED_MPS",
+    "MAX_TIME_S",
+    "MAX_YAW_RATE_RPS",
     "ODOMETRY_COLUMNS",
     "TUM_COMMENT",
     "FrameVelocities",
@@ -800,6 +866,7 @@ __all__: Sequence[str] = (
     "platform_trajectory",
     "read_frame_velocities",
     "rebase",
+    "screen_velocities",
     "write_table",
     "write_tum",
 )
