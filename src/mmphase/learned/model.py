@@ -228,13 +228,30 @@ def load_model(path: str | os.PathLike[str]) -> tuple[MilliEgo, dict[str, Any]]:
     # shapes only: initialising the layers runs (and compiles) op by op, 15 s on a busy CPU
     skeleton = eqx.filter_eval_shape(MilliEgo, spec, key=jax.random.PRNGKey(0))
     params, static = eqx.partition(skeleton, lambda x: isinstance(x, jax.ShapeDtypeStruct))
-    leaves, treedef = jax.tree_util.tree_flatten(params)
-    if len(stored) != len(leaves):
-        raise MmphaseError(f"{p}: {len(stored)} arrays, the model needs {len(leaves)}")
+    with_paths, treedef = jax.tree_util.tree_flatten_with_path(params)
+    if len(stored) != len(with_paths):
+        raise MmphaseError(f"{p}: {len(stored)} arrays, the model needs {len(with_paths)}")
     new = []
-    for i, leaf in enumerate(leaves):
-        a = stored[f"p{i:03d}"]
-        if a.shape != leaf.shape:
-            raise MmphaseError(f"{p}: array {i} has shape {a.shape}, expected {leaf.shape}")
-        new.append(jnp.asarray(a, dtype=leaf.dtype))
+    for i, (key, leaf) in enumerate(with_paths):
+        a = stored.get(f"p{i:03d}")
+        if a is None or a.shape != leaf.shape:
+            got = "none" if a is None else f"shape {a.shape}"
+            raise MmphaseError(f"{p}: array {i} has {got}, expected shape {leaf.shape}")
+        new.append(_finite_weights(p, f"p{i:03d}", jax.tree_util.keystr(key), a, leaf.dtype))
     return eqx.combine(jax.tree_util.tree_unflatten(treedef, new), static), card
+
+
+def _finite_weights(path: Path, array: str, name: str, values: np.ndarray, dtype: Any) -> Any:
+    """``values`` as a jax array of ``dtype``; a MmphaseError naming the file and the
+    parameter when they are not numbers or not finite (also after the cast: 1e300 in a
+    float32 parameter is inf)."""
+    if not np.issubdtype(values.dtype, np.number):
+        raise MmphaseError(f"{path}: parameter {name} ({array}) holds {values.dtype}, not numbers")
+    cast = np.asarray(values).astype(dtype)
+    bad = int(np.size(cast) - np.count_nonzero(np.isfinite(cast)))
+    if bad:
+        raise MmphaseError(
+            f"{path}: parameter {name} ({array}) has {bad} non-finite weight(s) (NaN or inf); "
+            "the model file is broken: train it again or use another"
+        )
+    return jnp.asarray(cast)
