@@ -279,8 +279,8 @@ class TableWriter:
     Notes
     -----
     A number that is not finite is written as an empty cell (JSON ``null``); a row whose
-    ``status`` is ``ok`` but whose ``velocity_mps`` is not finite gets the status
-    ``non-finite`` (never an ``ok`` row without a value). CSV and JSON Lines are flushed
+    ``status`` is ``ok`` (or ``ok-...``) but whose ``velocity_mps`` is not finite gets the
+    status ``non-finite`` (never an ``ok`` row without a value). CSV and JSON Lines are flushed
     row by row; Parquet (needs ``pyarrow``, the
     ``parquet`` extra) collects the rows and writes them at ``close()``. Used as a
     context manager, an exception leaves no file behind.
@@ -388,7 +388,9 @@ def _checked_row(row: dict[str, Any], required: tuple[str, ...], where: str) -> 
     for c in required:
         if not _finite(row.get(c)):
             raise DataError(f"{where}: {c} is {row.get(c)!r}; a finite value is required")
-    if row.get("status") == "ok" and "velocity_mps" in row and not _finite(row["velocity_mps"]):
+    status = row.get("status")
+    ok = status == "ok" or (isinstance(status, str) and status.startswith("ok-"))
+    if ok and "velocity_mps" in row and not _finite(row["velocity_mps"]):
         row = {**row, "status": "non-finite"}
     return row
 

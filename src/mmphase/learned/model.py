@@ -247,7 +247,8 @@ def _finite_weights(path: Path, array: str, name: str, values: np.ndarray, dtype
     float32 parameter is inf)."""
     if not np.issubdtype(values.dtype, np.number):
         raise MmphaseError(f"{path}: parameter {name} ({array}) holds {values.dtype}, not numbers")
-    cast = np.asarray(values).astype(dtype)
+    with np.errstate(over="ignore", invalid="ignore"):  # an overflow is reported below
+        cast = np.asarray(values).astype(dtype)
     bad = int(np.size(cast) - np.count_nonzero(np.isfinite(cast)))
     if bad:
         raise MmphaseError(
