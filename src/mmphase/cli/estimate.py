@@ -450,6 +450,7 @@ def _write_rows(
         ROS_FORMATS,
         TableWriter,
         csv_line,
+        marked_row,
         open_estimate_writer,
         reflector_rows,
     )
@@ -478,6 +479,7 @@ def _write_rows(
             refl_writer = TableWriter(args.reflectors, refl_columns)
         for est in rows:
             row = est.row() if arrivals is None else _with_arrival(est.row(), arrivals)
+            row = marked_row(row)  # an "ok" without a finite velocity says so, on stdout too
             if out_writer is not None:  # a ROS 2 writer takes the reflectors too
                 out_writer.write(est if out_format in ROS_FORMATS else row)
             else:
@@ -489,7 +491,8 @@ def _write_rows(
             if np.isfinite(est.velocity_mps):
                 n_good += 1
                 v_sum += est.velocity_mps
-            statuses[est.status] = statuses.get(est.status, 0) + 1
+            status = row.get("status", est.status)
+            statuses[status] = statuses.get(status, 0) + 1
     except BaseException:
         for w in (out_writer, refl_writer):
             if w is not None:

@@ -45,6 +45,7 @@ from mmphase.files import PendingFile
 from mmphase.velocity.columns import ESTIMATE_COLUMNS, estimate_columns
 
 __all__ = [
+    "NON_FINITE",
     "OUTPUT_SUFFIXES",
     "REFLECTOR_COLUMNS",
     "TABLE_FORMATS",
@@ -52,6 +53,7 @@ __all__ = [
     "csv_line",
     "estimates_to_array",
     "format_from_path",
+    "marked_row",
     "open_estimate_writer",
     "output_format",
     "read_estimates",
@@ -382,17 +384,27 @@ def _finite(value: Any) -> bool:
         return False
 
 
-def _checked_row(row: dict[str, Any], required: tuple[str, ...], where: str) -> dict[str, Any]:
-    """``row`` with an ``ok`` status but no finite velocity marked ``non-finite``; a
-    DataError when a ``required`` cell has no finite value."""
-    for c in required:
-        if not _finite(row.get(c)):
-            raise DataError(f"{where}: {c} is {row.get(c)!r}; a finite value is required")
+NON_FINITE = "non-finite"
+"""The status of a row that said ``ok`` without a finite ``velocity_mps``."""
+
+
+def marked_row(row: dict[str, Any]) -> dict[str, Any]:
+    """``row``, or a copy with the status :data:`NON_FINITE` when its status is ``ok`` (or
+    ``ok-...``) but its ``velocity_mps`` is not a finite number (never an ``ok`` row
+    without a value)."""
     status = row.get("status")
     ok = status == "ok" or (isinstance(status, str) and status.startswith("ok-"))
     if ok and "velocity_mps" in row and not _finite(row["velocity_mps"]):
-        row = {**row, "status": "non-finite"}
+        return {**row, "status": NON_FINITE}
     return row
+
+
+def _checked_row(row: dict[str, Any], required: tuple[str, ...], where: str) -> dict[str, Any]:
+    """:func:`marked_row`; a DataError when a ``required`` cell has no finite value."""
+    for c in required:
+        if not _finite(row.get(c)):
+            raise DataError(f"{where}: {c} is {row.get(c)!r}; a finite value is required")
+    return marked_row(row)
 
 
 def _write_parquet(rows: list[dict[str, Any]], columns: tuple[str, ...], path: Path) -> None:
