@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from mmphase.cli import main
-from mmphase.errors import DataError
+from mmphase.errors import DataError, MmphaseError
 from mmphase.io.tables import TableWriter, read_estimates
 from mmphase.io.tum import read_tum
 from mmphase.odometry.integrate import (
@@ -136,3 +136,31 @@ def test_an_ok_row_without_a_finite_velocity_is_marked(tmp_path):
     assert list(t["status"]) == ["ok", "non-finite"]
     assert t["velocity_mps"][0] == 0.25 and np.isnan(t["velocity_mps"][1])
     assert "inf" not in out.read_text()
+
+
+# ---------------------------------------------------------------- the other writers
+def test_a_calibration_with_a_non_finite_factor_is_not_written(tmp_path, tiny_config):
+    from mmphase.io.calibration import save_calibration
+
+    n = len(tiny_config.tx_indices) * len(tiny_config.rx_indices)
+    factors = np.ones(n, complex)
+    factors[2] = complex(np.nan, 0.0)
+    out = tmp_path / "calib.json"
+    with pytest.raises(MmphaseError, match=r"calib\.json: the calibration factor of channel 2"):
+        save_calibration(out, factors, tiny_config)
+    assert list(tmp_path.iterdir()) == []
+    factors[2] = 1j
+    save_calibration(out, factors, tiny_config)
+    assert "NaN" not in out.read_text() and "Infinity" not in out.read_text()
+
+
+def test_a_velocity_table_never_holds_inf_or_nan_text(tmp_path):
+    from mmphase.evaluate.metrics import write_velocity_csv
+
+    v = np.array([0.1, np.inf, np.nan, -np.inf, 0.2])
+    out = write_velocity_csv(tmp_path / "imu.jsonl", 0.1 * np.arange(5), v, np.arange(5), None)
+    text = out.read_text()
+    assert "Infinity" not in text and "NaN" not in text
+    assert [r["velocity_mps"] for r in map(__import__("json").loads, text.splitlines())] == [
+        0.1, None, None, None, 0.2
+    ]

@@ -47,8 +47,14 @@ def save_calibration(
     extra: dict[str, Any] | None = None,
 ) -> None:
     """Write the factors (``config.tx_indices`` x ``config.rx_indices`` order) as JSON,
-    atomically (``PATH.tmp`` renamed)."""
+    atomically (``PATH.tmp`` renamed); a factor that is not finite raises ConfigError
+    (nothing written)."""
     g = np.asarray(factors, dtype=np.complex128).reshape(-1)
+    if not np.all(np.isfinite(g)):
+        k = int(np.argmin(np.isfinite(g)))
+        raise ConfigError(
+            f"{path}: the calibration factor of channel {k} is {g[k]}, not finite; not written"
+        )
     chans = []
     i = 0
     for t in config.tx_indices:
