@@ -118,6 +118,8 @@ REFUSED = [
     ("estimate {rec} -q --out {ws}/e.json", "--out", "use .jsonl"),
     ("estimate {rec} -q --out {ws}/e.txt", "--out", ".csv, .jsonl"),
     ("estimate {rec} -q --out {ws}/e", "--out", "'(none)'"),
+    ("estimate {rec} -q --out {ws}/e.parquet --format csv", "--out", "contradicts the suffix"),
+    ("odometry {ws}/est.csv --out {ws}/t.csv --format tum", "--out", "contradicts the suffix"),
     ("estimate {rec} -q --out {ws}/e.csv --reflectors {ws}/r.json", "--reflectors", "use .jsonl"),
     ("estimate {rec} -q --out {ws}/e.csv --reflectors {ws}/r.mcap", "--reflectors", ".parquet"),
     ("truth {rec}/vicon.csv --config {rec}/radar.cfg --out {ws}/t.parquet", "--out", "use .csv"),
@@ -156,4 +158,5 @@ def test_the_one_table_lists_every_suffix_a_message_offers():
     with pytest.raises(DataError, match=r"use \.jsonl"):
         output_format("x.JSON")
     assert output_format("x.CSV") == "csv" and output_format("x.db3") == "rosbag2"
-    assert output_format("x.anything", "parquet") == "parquet"  # --format wins
+    assert output_format("x.anything", "parquet") == "parquet"  # a name without a format
+    assert output_format("traj.txt", "csv") == "csv"  # .txt is TUM unless told otherwise

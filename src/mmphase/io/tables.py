@@ -45,6 +45,7 @@ from mmphase.files import PendingFile
 from mmphase.velocity.columns import ESTIMATE_COLUMNS, estimate_columns
 
 __all__ = [
+    "GENERIC_SUFFIXES",
     "NON_FINITE",
     "OUTPUT_SUFFIXES",
     "REFLECTOR_COLUMNS",
@@ -122,6 +123,10 @@ OUTPUT_SUFFIXES: dict[str, str] = {
 every command (each command accepts some of the formats): ``.json`` is one JSON document
 (a calibration), never a table; JSON Lines is ``.jsonl``/``.ndjson``."""
 
+GENERIC_SUFFIXES = frozenset({".txt"})
+"""Suffixes that name a format by default only: a given format may override them
+(``--out traj.txt --format csv``); any other suffix must agree with a given format."""
+
 TABLE_FORMATS = FORMATS
 """The formats of a table output (:class:`TableWriter`)."""
 
@@ -148,8 +153,9 @@ def output_format(
     accepted: Iterable[str] = FORMATS + ROS_FORMATS,
     what: str = "",
 ) -> str:
-    """The format of an output: ``format`` when given (it wins over the suffix), else the
-    one the suffix of ``path`` names in :data:`OUTPUT_SUFFIXES`.
+    """The format of an output: the one the suffix of ``path`` names in
+    :data:`OUTPUT_SUFFIXES`, or ``format`` when given (for a name without a known suffix,
+    or a :data:`GENERIC_SUFFIXES` one: it must agree with any other).
 
     Parameters
     ----------
@@ -164,16 +170,21 @@ def output_format(
     ------
     DataError
         ``format`` or the suffix names no format of ``accepted`` (the message lists the
-        accepted suffixes); checked before any work.
+        accepted suffixes), or they contradict each other; checked before any work.
     """
     allowed = tuple(accepted)
     where = f"{what} {path}" if what else str(path)
+    suffix = Path(path).suffix.lower()
+    fmt = OUTPUT_SUFFIXES.get(suffix)
     if format is not None:
         if format not in allowed:
             raise DataError(f"{where}: unknown format {format!r}; use {', '.join(allowed)}")
+        if fmt is not None and fmt != format and suffix not in GENERIC_SUFFIXES:
+            raise DataError(
+                f"{where}: the format {format!r} contradicts the suffix {suffix!r} ({fmt}); "
+                "rename the file or give no format"
+            )
         return format
-    suffix = Path(path).suffix.lower()
-    fmt = OUTPUT_SUFFIXES.get(suffix)
     if fmt is not None and fmt in allowed:
         return fmt
     if fmt == "json" and "jsonl" in allowed:
