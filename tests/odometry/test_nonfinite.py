@@ -164,3 +164,17 @@ def test_a_velocity_table_never_holds_inf_or_nan_text(tmp_path):
     assert [r["velocity_mps"] for r in map(__import__("json").loads, text.splitlines())] == [
         0.1, None, None, None, 0.2
     ]
+
+
+def test_tum_text_never_holds_a_pose_that_is_not_finite():
+    from mmphase.io.tum import tum_text
+
+    t, pos = np.array([0.0, 0.1, 0.2]), np.zeros((3, 3))
+    assert tum_text(t, pos, yaw_rad=np.zeros(3)).count("\n") == 3
+    pos[2, 1] = np.inf
+    with pytest.raises(DataError, match=r"^pose 2: a TUM trajectory needs finite"):
+        tum_text(t, pos, yaw_rad=np.zeros(3))
+    q = np.tile([0.0, 0.0, 0.0, 1.0], (3, 1))
+    q[0, 3] = np.nan
+    with pytest.raises(DataError, match=r"^pose 0: "):
+        tum_text(t, np.zeros((3, 3)), q)

@@ -26,6 +26,7 @@ import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -216,6 +217,7 @@ def tum_text(
         raise ValueError("give quaternion_xyzw or yaw_rad, not both")
     lines = [f"# {line}" for line in (comment or "").splitlines()]
     n = len(time_s)
+    _check_finite(time_s, position_m, quaternion_xyzw if yaw_rad is None else yaw_rad)
     if yaw_rad is not None:
         for k in range(n):
             x, y, z = position_m[k]
@@ -230,6 +232,18 @@ def tum_text(
             cells = [f"{time_s[k]:.9f}"] + [_g(v) for v in position_m[k]] + [_g(v) for v in q[k]]
             lines.append(" ".join(cells))
     return "".join(line + "\n" for line in lines)
+
+
+def _check_finite(time_s: Any, position_m: Any, orientation: Any) -> None:
+    """A DataError naming the first pose whose time, position or orientation is not finite
+    (TUM has no empty cell: such a pose is never written)."""
+    n = len(time_s)
+    arrays = [np.asarray(a, dtype=np.float64).reshape(n, -1)
+              for a in (time_s, position_m, orientation) if a is not None]  # fmt: skip
+    finite = np.all(np.concatenate([np.isfinite(a) for a in arrays], axis=1), axis=1)
+    if not finite.all():
+        k = int(np.argmin(finite))
+        raise DataError(f"pose {k}: a TUM trajectory needs finite times, positions, quaternions")
 
 
 def _checked_poses(
