@@ -278,12 +278,14 @@ def method_options(args: argparse.Namespace) -> dict:
 
 def _check_output_format(args: argparse.Namespace) -> str | None:
     """The format of ``--out`` (None for stdout), checked before any work."""
-    from mmphase.io.tables import ROS_FORMATS, output_format
+    from mmphase.io.tables import ROS_FORMATS, TABLE_FORMATS, output_format
 
     if args.out is None or str(args.out) == "-":
         fmt = args.format
     else:
-        fmt = output_format(args.out, args.format)
+        fmt = output_format(args.out, args.format, TABLE_FORMATS + ROS_FORMATS, "--out")
+    if args.reflectors is not None:
+        output_format(args.reflectors, None, TABLE_FORMATS, "--reflectors")
     check_stamp_options(args, fmt in ROS_FORMATS)
     if fmt in ROS_FORMATS:
         if not args.frame_id or any(c.isspace() for c in args.frame_id):
@@ -448,6 +450,7 @@ def _write_rows(
         ROS_FORMATS,
         TableWriter,
         csv_line,
+        marked_row,
         open_estimate_writer,
         reflector_rows,
     )
@@ -476,6 +479,7 @@ def _write_rows(
             refl_writer = TableWriter(args.reflectors, refl_columns)
         for est in rows:
             row = est.row() if arrivals is None else _with_arrival(est.row(), arrivals)
+            row = marked_row(row)  # an "ok" without a finite velocity says so, on stdout too
             if out_writer is not None:  # a ROS 2 writer takes the reflectors too
                 out_writer.write(est if out_format in ROS_FORMATS else row)
             else:
@@ -487,7 +491,8 @@ def _write_rows(
             if np.isfinite(est.velocity_mps):
                 n_good += 1
                 v_sum += est.velocity_mps
-            statuses[est.status] = statuses.get(est.status, 0) + 1
+            status = row.get("status", est.status)
+            statuses[status] = statuses.get(status, 0) + 1
     except BaseException:
         for w in (out_writer, refl_writer):
             if w is not None:
