@@ -181,10 +181,10 @@ def test_resync_when_the_board_restarts():
     _feed(asm, dgrams[:60])  # restart from seq 1, byte count 0
     asm.flush()
     assert asm.stats.resyncs == 1
-    # the first 15 packets of the restarted stream look like duplicates of old ones
-    assert asm.stats.duplicates == 15
-    # the 16th decides: the stream restarts at its frame (5), whole frames from there
-    assert [f.index for f in asm.ready] == list(range(40)) + list(range(5, 20))
+    # the first 16 packets of the restarted stream agree: the 16th decides, and the 16
+    # are placed (none lost, none a duplicate): the stream restarts at frame 0
+    assert asm.stats.duplicates == 0 and asm.stats.packets == 120 + 60
+    assert [f.index for f in asm.ready] == list(range(40)) + list(range(20))
     assert all(f.complete for f in asm.ready)
 
 

@@ -279,7 +279,8 @@ def test_silence_is_warned_about_and_ctrl_c_leaves_no_empty_recording(source, tm
     rec.wait_for("warning: no packet on 127.0.0.1:", timeout=15)
     rec.p.send_signal(signal.SIGINT)
     rc, _, err = rec.finish(timeout=20)
-    assert rc == 0 and "interrupted" in err and "Traceback" not in err
+    # an interrupted recording exits 130 (it was cut short), with no traceback
+    assert rc == 130 and "mmphase record: interrupted" in err and "Traceback" not in err
     assert not out.exists()  # ...and removed when none came
 
 

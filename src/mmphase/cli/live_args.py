@@ -12,8 +12,10 @@ def add_host_argument(parser) -> None:
     parser.add_argument(
         "--host",
         type=host,
-        default="0.0.0.0",
-        help="local address to listen on (default 0.0.0.0; the DCA1000 sends to 192.168.33.30)",
+        default="127.0.0.1",
+        help="local address to listen on, data and config port (default 127.0.0.1: loopback "
+        "only, for `mmphase replay`); a real DCA1000 (192.168.33.180) sends to the host at "
+        "192.168.33.30: pass --host 192.168.33.30 (or 0.0.0.0 for every interface)",
     )
 
 
@@ -42,7 +44,8 @@ def add_timeout_arguments(parser) -> None:
         type=finite_float(min=0, min_exclusive=True),
         default=None,
         metavar="S",
-        help="stop when no packet came for S s (after the first)",
+        help="stop when no data packet came for S s (counted from the last one, or from "
+        "the start while none came; garbage datagrams do not count)",
     )
 
 

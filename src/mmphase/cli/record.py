@@ -27,7 +27,8 @@ from mmphase.cli.radar import add_radar_arguments
 
 EPILOG = """\
 examples:
-  mmphase record rec1 --config radar.cfg --seconds 10 --control --radar-port /dev/ttyACM0
+  mmphase record rec1 --config radar.cfg --seconds 10 --host 192.168.33.30 --control \
+      --radar-port /dev/ttyACM0
   mmphase record rec2 --config radar.cfg --frames 100 --host 127.0.0.1 --data-port 4098
   mmphase estimate rec1 --out rec1.csv
 """
@@ -92,15 +93,16 @@ def _warn(message: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import json
-
     from mmphase.errors import StreamError
-    from mmphase.live.bench import BenchSession, start_dca1000
+    from mmphase.live.bench import BenchSession, check_board_reachable, start_dca1000
+    from mmphase.live.control import parse_address
     from mmphase.live.loop import LiveStream, StreamOptions
     from mmphase.live.recorder import check_output_dir
 
     check_outputs(args, [("OUT_DIR", args.out_dir)], [("--config", args.config)], ["OUT_DIR"])
     check_output_dir(args.out_dir, (args.config,))
+    if args.control:  # before anything is bound or created
+        check_board_reachable(args.host, parse_address(args.board, 4096))
     config = load_config_from_args(args)
     for warning in config.warnings():
         _warn(warning)
@@ -121,6 +123,7 @@ def run(args: argparse.Namespace) -> int:
     recorder = bench.recorder
     assert recorder is not None
     status = "failed"
+    interrupt: KeyboardInterrupt | None = None
     client = stream = None
     dca_started = False
     try:
@@ -147,8 +150,8 @@ def run(args: argparse.Namespace) -> int:
                 if max_frames is not None and stream.assembler.stats.frames >= max_frames:
                     break
             status = "complete"
-        except KeyboardInterrupt:
-            status = "interrupted"
+        except KeyboardInterrupt as exc:  # SIGINT, or SIGTERM (cli.Terminated)
+            status, interrupt = "interrupted", exc
     finally:
         bench.stop_radar()
         if stream is not None:
@@ -163,7 +166,21 @@ def run(args: argparse.Namespace) -> int:
         if stream is not None:
             stream.close()
         bench.close(stream, status)
-    print("stream stats: " + json.dumps(stream.stats()), file=sys.stderr)
-    if status == "interrupted":
-        print("mmphase record: interrupted", file=sys.stderr)
+    _print_summary(stream.stats())
+    if interrupt is not None:
+        # what arrived is written and finalized; the caller says "interrupted" and
+        # exits 130 (143 for SIGTERM)
+        raise interrupt
     return 0
+
+
+def _print_summary(stats: dict) -> None:
+    """The datagrams used and discarded, and the counters as JSON, on stderr."""
+    import json
+
+    print(
+        f"{stats['packets']} packets, {stats['discarded']} datagrams discarded "
+        f"({stats['duplicates']} duplicate, {stats['late']} late, {stats['garbage']} garbage)",
+        file=sys.stderr,
+    )
+    print("stream stats: " + json.dumps(stats), file=sys.stderr)

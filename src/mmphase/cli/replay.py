@@ -48,6 +48,10 @@ def _rate(text: str) -> float:
 _rate.__name__ = "rate"
 
 
+FLAGS = {"dest": "--dest"}
+"""Parameter names of library errors, as this command's flags."""
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "replay",
@@ -182,10 +186,12 @@ def run(args: argparse.Namespace) -> int:
 
     from mmphase.errors import StreamError
     from mmphase.live.control import parse_address
-    from mmphase.live.emulator import DCA1000Emulator, Impairments, StreamSender
+    from mmphase.live.emulator import DCA1000Emulator, Impairments, StreamSender, check_destination
     from mmphase.radar.capture import open_capture
 
     config = load_config_from_args(args)
+    dest = parse_address(args.dest, 4098)
+    check_destination(dest)  # before anything is read
     recording = args.recording
     if recording.is_dir():
         recording = recording / "adc_data.bin"
@@ -215,7 +221,6 @@ def run(args: argparse.Namespace) -> int:
         drop=args.drop,
         seed=args.seed,
     )
-    dest = parse_address(args.dest, 4098)
 
     def make_sender() -> StreamSender:
         return StreamSender.for_config(
@@ -259,6 +264,8 @@ def run(args: argparse.Namespace) -> int:
                         pass
                 except KeyboardInterrupt:
                     pass
+            if emulator.error is not None:
+                raise emulator.error
             recordings = emulator.recordings
     finally:
         capture.close()

@@ -179,6 +179,11 @@ def run(args: argparse.Namespace) -> int:
         from mmphase.live.recorder import check_output_dir
 
         check_output_dir(args.record, (args.config, args.out))
+    if args.control:  # before anything is bound or created
+        from mmphase.live.bench import check_board_reachable
+        from mmphase.live.control import parse_address
+
+        check_board_reachable(args.host, parse_address(args.board, 4096))
     config = load_config_from_args(args)
     check_memory((args.queue + 8) * 2 * config.frame_bytes, f"--queue {args.queue}")
     for warning in config.warnings():

@@ -15,9 +15,10 @@ every frame of the stream comes out once. Duplicates (same sequence number) are 
 packets for frames already finished are counted as ``late`` and dropped; datagrams of the
 wrong length, with an odd or absurd byte count (more than ``max_ahead_frames`` beyond the
 newest frame, or past the configured number of frames) are counted as ``garbage`` and
-dropped. When ``resync_packets`` consecutive packets all fall outside the window (the
-board restarted, or the receiver lost a long stretch), the assembler finishes what it has
-and starts again at the new position (``stats.resyncs``).
+dropped. When ``resync_packets`` packets that agree among themselves fall outside the window
+with no packet of the stream in between (the board restarted, or the receiver lost a long
+stretch), the assembler finishes what it has and starts again at the new position
+(``stats.resyncs``).
 
 The stream is anchored on agreement, not on the first plausible datagram: packets are
 held until ``anchor_packets`` of them agree (sequence number and byte count advancing
@@ -29,6 +30,18 @@ the agreement (one or two packets) is anchored on its best group at the timeout 
 sequence number and byte count). Sequence numbers are compared modulo 2**32 (they
 wrap). Every datagram that is not placed is counted once: ``duplicates + late + garbage``
 (``stats.discarded``).
+
+The anchor is provisional until the stream shows that it keeps going: it is confirmed at
+once when it starts like a recording (RECORD_START: small sequence numbers from byte
+count 0), else once its packets have spanned ``confirm_s`` (a stale burst, flushed from a
+buffer, arrives at once; the board's stream lasts), or when it has finished
+``max_pending`` frames, or at :meth:`flush`. Until then its finished frames are held back,
+not emitted. Out-of-window packets that agree among themselves are a rival stream: when
+``anchor_packets`` of them agree (``resync_packets`` once the anchor is confirmed) and no
+packet of the anchored stream came in between, the rival takes over. A provisional
+stream that loses is discarded (its packets counted as garbage, none of its frames
+emitted); a confirmed one is finished (``stats.resyncs``) and the rival is placed from
+its first packet on, none of its packets lost.
 
 The per-packet path does a header unpack, a few integer comparisons, one dict look-up
 and one memoryview slice copy; no numpy call and no object per packet.
@@ -58,6 +71,18 @@ def _agree(a: list, b: list) -> bool:
     if ds >= _SEQ_MOD // 2:
         a, b, ds = b, a, _SEQ_MOD - ds
     return ds <= 64 and b[2] - a[2] == ds * (len(a[0]) - HEADER_BYTES)
+
+
+def _stream_key(seq: int, offset: int, payload: int) -> tuple[int, int]:
+    """The same for the packets of one stream with ``payload``-byte payloads: byte count
+    minus sequence number x payload (invariant when the sequence number wraps)."""
+    return payload, (offset - seq * payload) % (_SEQ_MOD * max(payload, 1))
+
+
+def _uncount(keys: dict, key) -> None:
+    keys[key] -= 1
+    if not keys[key]:
+        del keys[key]
 
 
 @dataclass
@@ -206,14 +231,20 @@ class FrameAssembler:
     payload_bytes : int
         Largest payload accepted (1456).
     resync_packets : int
-        Consecutive out-of-window packets that make the assembler restart there.
+        Out-of-window packets that agree among themselves (and no packet of the stream
+        in between) that make the assembler restart there.
     dedupe_window : int
         Sequence numbers remembered for duplicate detection (a power of two).
     anchor_packets : int
         Packets that must agree (sequence and byte count advancing together) before the
         stream is anchored; at most ``hold_packets`` datagrams are held meanwhile.
     hold_packets : int
-        Datagrams held before the anchor; beyond, the oldest is dropped as garbage.
+        Datagrams held before the anchor (and out-of-window datagrams kept as a rival
+        stream); beyond, the oldest is dropped.
+    confirm_s : float
+        Time span of its packets that confirms a provisional anchor, s.
+    max_pending : int
+        Frames a provisional anchor may finish before it is confirmed anyway (memory).
     """
 
     frame_bytes: int
@@ -228,6 +259,8 @@ class FrameAssembler:
     dedupe_window: int = 1 << 18
     anchor_packets: int = 3
     hold_packets: int = 64
+    confirm_s: float = 0.02
+    max_pending: int = 16
     stats: StreamStats = field(default_factory=StreamStats)
     ready: list[AssembledFrame] = field(default_factory=list)
 
@@ -249,12 +282,22 @@ class FrameAssembler:
         self._newest = -1  # newest frame touched
         self._pass_at = 0  # stream end offset that finishes frame self._next
         self._last_time = 0.0
-        self._outside = 0  # consecutive out-of-window packets
-        self._outside_seq = -1  # sequence number of the last of them
         self._min_len = HEADER_BYTES + 2
         self._max_len = HEADER_BYTES + self.payload_bytes
         # before the anchor: held datagrams [bytes, seq, offset, time, agreeing count]
         self._held: list[list[Any]] = []
+        self._held_keys: dict[tuple[int, int], int] = {}  # held datagrams per stream key
+        self._held_ids: set[tuple[int, int]] = set()  # (seq, byte count) held
+        # after it: out-of-window datagrams [bytes, seq, offset, time, stream key, counted
+        # as]; per stream key (see _stream_key) how many of them
+        self._rival: list[list[Any]] = []
+        self._rival_keys: dict[tuple[int, int], int] = {}
+        self._rival_seqs: set[int] = set()
+        self._confirmed = False
+        self._pending: list[AssembledFrame] = []  # finished, held back until confirmed
+        self._stream_t0 = 0.0  # arrival of the anchored stream's first packet
+        self._stream_packets = self._stream_bytes = 0
+        self._max_seq_before = 0
 
     # ------------------------------------------------------------------ per packet
     def add(self, datagram: bytes | bytearray | memoryview, n: int, now: float) -> None:
@@ -288,26 +331,26 @@ class FrameAssembler:
         slot = seq & self._mask
         tag = (seq >> self._shift) % 255 + 1  # 1..255: 0 is "never seen", wraps safely
         if first > self._newest + self.max_ahead_frames or (end - 1) // fb < self._next:
-            # a resync needs a run of out-of-window packets with nearly consecutive
-            # sequence numbers (a restarted board), not random garbage
-            near = 0 < (seq - self._outside_seq) % _SEQ_MOD <= 4
-            self._outside = self._outside + 1 if near else 1
-            self._outside_seq = seq
-            if self._outside < self.resync_packets:
-                if first > self._newest:
-                    stats.garbage += 1
-                elif self._seen[slot] == tag:
-                    stats.duplicates += 1
-                else:
-                    stats.late += 1
-                return
-            self._resync(first, now)
+            if first > self._newest:
+                kind = "garbage"
+            elif self._seen[slot] == tag:
+                kind = "duplicates"
+            else:
+                kind = "late"
+            setattr(stats, kind, getattr(stats, kind) + 1)
+            self._add_rival([bytes(datagram[:n]), seq, offset, now, 0, kind])
+            return
         if self._seen[slot] == tag:
             stats.duplicates += 1
             return
         self._seen[slot] = tag
-        self._outside = 0
+        if self._rival:  # the anchored stream goes on: the rival was not a stream
+            self._clear_rival()
         self._last_time = now
+        self._stream_packets += 1
+        self._stream_bytes += end - offset
+        if not self._confirmed and now - self._stream_t0 >= self.confirm_s:
+            self._confirm()
         if 0 < (seq - stats.max_seq) % _SEQ_MOD < _SEQ_MOD // 2 or not stats.packets:
             stats.max_seq = seq
         stats.packets += 1
@@ -351,56 +394,123 @@ class FrameAssembler:
 
     # ------------------------------------------------------------------ anchoring
     def _hold(self, data: bytes, seq: int, offset: int, now: float) -> None:
-        """Hold a datagram before the anchor; anchor when enough of them agree."""
-        held = self._held
-        for h in held:
-            if h[1] == seq and h[2] == offset:
-                self.stats.duplicates += 1
-                return
-        entry: list[Any] = [data, seq, offset, now, 0]
-        best = None
-        for h in held:
-            if _agree(h, entry):
-                h[4] += 1
-                entry[4] += 1
-                if h[4] + 1 >= self.anchor_packets and best is None:
-                    best = h
-        held.append(entry)
-        if best is None and entry[4] + 1 >= self.anchor_packets:
-            best = entry
-        if best is not None:
-            self._anchor(best)
+        """Hold a datagram before the anchor (a bounded window, O(1) per datagram);
+        anchor when enough of them are of one stream."""
+        ids = self._held_ids
+        if (seq, offset) in ids:
+            self.stats.duplicates += 1
+            return
+        key = _stream_key(seq, offset, len(data) - HEADER_BYTES)
+        held, keys = self._held, self._held_keys
+        held.append([data, seq, offset, now, key])
+        ids.add((seq, offset))
+        count = keys[key] = keys.get(key, 0) + 1
+        if count >= self.anchor_packets:
+            self._anchor(key)
         elif len(held) > self.hold_packets:
-            held.pop(0)
+            old = held.pop(0)
+            ids.discard((old[1], old[2]))
+            _uncount(keys, old[4])
             self.stats.garbage += 1
-            for h in held:  # recount without the dropped one
-                h[4] = sum(_agree(h, o) for o in held if o is not h)
 
-    def _anchor(self, ref: list | None = None) -> None:
-        """Start the stream at the group of held packets that agree with ``ref`` (default:
-        the largest group) and place them; the rest of the held datagrams are garbage."""
-        held, self._held = self._held, []
+    def _anchor(self, key: tuple[int, int] | None = None) -> None:
+        """Start the stream at the held packets of stream ``key`` (default: the largest
+        group) and place them; the rest of the held datagrams are garbage."""
+        held, keys = self._held, self._held_keys
+        self._held, self._held_keys, self._held_ids = [], {}, set()
         if not held:
             return
-        if ref is None:
-            ref = max(held, key=lambda h: h[4])  # first of the largest group on a tie
+        if key is None:
+            key = max(keys, key=keys.__getitem__)  # the oldest of the largest groups
+            ref = next(h for h in held if h[4] == key)
             start_like = ref[1] <= self.resync_packets and (
                 ref[2] // self.frame_bytes <= self.max_ahead_frames
             )
-            if ref[4] == 0 and not start_like:
+            lone = keys[key] == 1 and not any(_agree(ref, h) for h in held if h is not ref)
+            if lone and not start_like:
                 # one lone datagram that nothing confirms: not a stream
                 self.stats.garbage += len(held)
                 return
-        group = [h for h in held if h is ref or _agree(ref, h)]
+        ref = next(h for h in held if h[4] == key)
+        # a stream's last, shorter payload has a key of its own: the agreement finds it
+        group = [h for h in held if h[4] == key or _agree(ref, h)]
         self.stats.garbage += len(held) - len(group)
+        self._place(group)
+
+    def _place(self, group: list[list]) -> None:
+        """Start the stream at the first of ``group`` (datagrams of one stream) and place
+        them all."""
         first_packet = min(group, key=lambda h: h[2])
         first = first_packet[2] // self.frame_bytes
         # the first packets after RECORD_START (small sequence numbers) may come
         # reordered: start at frame 0 then; a stream joined later starts where it is
         early = first_packet[1] <= self.resync_packets and first <= self.max_ahead_frames
         self._start_at(0 if early else first)
-        for data, seq, offset, now, _ in group:
-            self._accept(data, len(data), now, seq, offset)
+        self._confirmed = False
+        self._stream_t0 = min(h[3] for h in group)
+        self._stream_packets = self._stream_bytes = 0
+        self._max_seq_before = self.stats.max_seq
+        for h in group:
+            self._accept(h[0], len(h[0]), h[3], h[1], h[2])
+        if early and not self._confirmed:
+            self._confirm()  # RECORD_START: the board's own stream
+
+    # ------------------------------------------------------------------ rival stream
+    def _add_rival(self, entry: list) -> None:
+        """Keep an out-of-window datagram (a bounded window, O(1) per datagram); switch
+        when enough of them are of one stream."""
+        seq = entry[1]
+        if seq in self._rival_seqs:
+            return  # a duplicate within the rival: it proves nothing
+        key = entry[4] = _stream_key(seq, entry[2], len(entry[0]) - HEADER_BYTES)
+        rival, keys = self._rival, self._rival_keys
+        rival.append(entry)
+        self._rival_seqs.add(seq)
+        count = keys[key] = keys.get(key, 0) + 1
+        if count >= (self.resync_packets if self._confirmed else self.anchor_packets):
+            self._switch(key)
+        elif len(rival) > self.hold_packets:
+            old = rival.pop(0)
+            self._rival_seqs.discard(old[1])
+            _uncount(keys, old[4])
+
+    def _clear_rival(self) -> None:
+        self._rival = []
+        self._rival_keys.clear()
+        self._rival_seqs.clear()
+
+    def _switch(self, key: tuple[int, int]) -> None:
+        """The rival stream of ``key`` takes over: finish (confirmed) or discard
+        (provisional) the anchored stream, then anchor on the rival's packets."""
+        stats = self.stats
+        rival = self._rival
+        self._clear_rival()
+        group = [h for h in rival if h[4] == key]
+        for h in group:  # counted as discarded when they came; placed now
+            setattr(stats, h[5], getattr(stats, h[5]) - 1)
+        if self._confirmed:
+            self.flush()
+            stats.resyncs += 1
+            f = min(h[2] for h in group) // self.frame_bytes
+            if f > self._next:
+                stats.skipped_frames += f - self._next
+        else:
+            stats.packets -= self._stream_packets
+            stats.bytes -= self._stream_bytes
+            stats.garbage += self._stream_packets
+            stats.max_seq = self._max_seq_before
+            self._pending.clear()
+        self._open.clear()
+        self._seen = bytearray(self.dedupe_window)
+        self._next = self._newest = -1
+        self._place(group)
+
+    def _confirm(self) -> None:
+        """The anchored stream is the board's: emit the frames held back."""
+        self._confirmed = True
+        pending, self._pending = self._pending, []
+        for frame in pending:
+            self._emit(frame)
 
     # ------------------------------------------------------------------ housekeeping
     def poll(self, now: float) -> None:
@@ -411,8 +521,8 @@ class FrameAssembler:
         """
         if self._next < 0 and self._held and now - self._held[-1][3] >= self.timeout_s:
             self._anchor()  # a short stream that never reached the agreement
-        if self._next < 0 or now - self._last_time < self.timeout_s:
-            return
+        if self._next < 0 or now - self._last_time < self.timeout_s or not self._confirmed:
+            return  # a provisional stream waits: for a rival, its confirmation or flush
         last = max(self._open) if self._open else -1
         if self.expected_frames:
             last = max(last, self.expected_frames - 1)
@@ -423,6 +533,8 @@ class FrameAssembler:
         """Finish every open frame now (end of stream)."""
         if self._next < 0:
             self._anchor()
+        if self._next >= 0 and not self._confirmed:
+            self._confirm()  # the end: nothing came to contradict it
         if self._open:
             self._finish_through(max(self._open), "flush")
 
@@ -438,47 +550,52 @@ class FrameAssembler:
 
     @property
     def open_frames(self) -> int:
-        """Frames being filled (1 while datagrams are held before the anchor)."""
-        return len(self._open) + bool(self._held)
+        """Frames being filled or held back (1 while datagrams are held before the
+        anchor)."""
+        return len(self._open) + len(self._pending) + bool(self._held)
+
+    @property
+    def confirmed(self) -> bool:
+        """The anchored stream is confirmed (False before the anchor)."""
+        return self._next >= 0 and self._confirmed
 
     def _start_at(self, frame: int) -> None:
         self._next = frame
         self._newest = frame
         self._pass_at = (frame + 1) * self.frame_bytes + self.reorder_bytes
 
-    def _resync(self, frame: int, now: float) -> None:
-        self.flush()
-        self.stats.resyncs += 1
-        if frame > self._next:
-            self.stats.skipped_frames += frame - self._next
-        self._open.clear()
-        self._seen = bytearray(self.dedupe_window)
-        self._outside = 0
-        self._start_at(frame)
+    def _emit(self, done: AssembledFrame) -> None:
+        """Count a finished frame and hand it out."""
+        stats = self.stats
+        if not done.received_bytes:
+            stats.frames_empty += 1
+        if done.complete:
+            stats.frames_complete += 1
+        else:
+            stats.frames_incomplete += 1
+            stats.missing_bytes += done.missing_bytes
+        assert self.emit is not None  # set in __post_init__
+        self.emit(done)
 
     def _finish_through(self, last: int, reason: str) -> None:
         """Finish frames ``self._next .. last`` in order."""
         fb = self.frame_bytes
-        stats = self.stats
-        emit = self.emit
-        assert emit is not None  # set in __post_init__
         nan = float("nan")
         for f in range(self._next, last + 1):
             frame = self._open.pop(f, None)
             if frame is None:
                 done = AssembledFrame(f, np.zeros(fb, dtype=np.uint8), 0, 0, nan, nan, reason)
-                stats.frames_empty += 1
             else:
                 why = "complete" if frame.received >= fb else reason
                 done = AssembledFrame(
                     f, frame.array, frame.received, frame.packets, frame.first, frame.last, why
                 )
-            if done.complete:
-                stats.frames_complete += 1
+            if self._confirmed:
+                self._emit(done)
             else:
-                stats.frames_incomplete += 1
-                stats.missing_bytes += done.missing_bytes
-            emit(done)
+                self._pending.append(done)
+        if not self._confirmed and len(self._pending) > self.max_pending:
+            self._confirm()  # a long stream, not a burst (and memory stays bounded)
         if last + 1 > self._next:
             self._next = last + 1
             self._pass_at = (self._next + 1) * fb + self.reorder_bytes

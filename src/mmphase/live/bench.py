@@ -96,6 +96,31 @@ class RadarPortOptions:
         _check_positive("timeout_s", self.timeout_s)
 
 
+def check_board_reachable(host: str, board: tuple[str, int]) -> None:
+    """Refuse a loopback ``host`` for a board that is not on loopback (nothing could
+    reach it: the default 127.0.0.1 is for `mmphase replay` on this machine).
+
+    Raises
+    ------
+    ConfigError
+        ``host`` is a loopback address and ``board`` is not.
+    """
+    import ipaddress
+
+    def loopback(text: str) -> bool:
+        try:
+            return ipaddress.ip_address(text).is_loopback
+        except ValueError:
+            return text == "localhost"
+
+    if loopback(host) and not loopback(board[0]):
+        raise ConfigError(
+            f"the DCA1000 at {board[0]}:{board[1]} is not on loopback but the local address "
+            f"is {host}: listen on this PC's address on the board's subnet, 192.168.33.30, "
+            "or on 0.0.0.0 (--host)"
+        )
+
+
 def start_dca1000(config, control: ControlOptions, host: str):
     """Connect to the DCA1000, configure it for ``config`` and start recording.
 
@@ -104,8 +129,10 @@ def start_dca1000(config, control: ControlOptions, host: str):
     """
     from mmphase.live.control import DCA1000Client, FpgaConfig, PacketConfig, parse_address
 
+    board = parse_address(control.board, 4096)
+    check_board_reachable(host, board)
     client = DCA1000Client(
-        parse_address(control.board, 4096),
+        board,
         bind=(host, control.config_port),
         timeout_s=control.timeout_s,
     )
@@ -241,7 +268,15 @@ class BenchSession:
             stream.assembler.flush()
         summary = self.recorder.close(status)
         self.recorder = None
+        if summary.get("removed"):
+            self.note(f"no frame arrived: {summary['out']} removed")
+            return
         self.note(
             f"recorded {summary['frames']} frames ({summary['frames_incomplete']} incomplete) "
             f"into {summary['out']}"
         )
+        if summary.get("frames_missing_at_end"):
+            self.warn(
+                f"{summary['frames_missing_at_end']} frames never arrived after the last "
+                "one recorded: not written (frames_missing_at_end in recording.json)"
+            )

@@ -268,7 +268,8 @@ class DCA1000Client:
     board : (str, int)
         The board's address, default (192.168.33.180, 4096).
     bind : (str, int)
-        Local address to bind, default ("0.0.0.0", 4096): the board answers to port 4096.
+        Local address to bind, default ("127.0.0.1", 4096): the board answers to port
+        4096; a real board needs the host's address on its subnet, ("192.168.33.30", 4096).
         Use port 0 for an ephemeral port (an emulator answers to the sender).
     timeout_s : float
         How long to wait for each answer, s.
@@ -290,7 +291,7 @@ class DCA1000Client:
         self,
         board: tuple[str, int] = (DEFAULT_BOARD_IP, DEFAULT_CONFIG_PORT),
         *,
-        bind: tuple[str, int] = ("0.0.0.0", DEFAULT_CONFIG_PORT),
+        bind: tuple[str, int] = ("127.0.0.1", DEFAULT_CONFIG_PORT),
         timeout_s: float = 1.0,
         retries: int = 1,
     ) -> None:

@@ -25,11 +25,12 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     import numpy as np
 
+from mmphase.errors import StreamError
 from mmphase.live.control import (
     Command,
     FpgaConfig,
@@ -167,6 +168,74 @@ class SendOptions:
             raise ConfigError(f"payload_bytes must be >= 1, got {self.payload_bytes}")
 
 
+def check_destination(dest: tuple[str, int]) -> None:
+    """Refuse a destination no DCA1000 sends to: multicast, broadcast, unspecified.
+
+    The board sends to one host (192.168.33.30); a datagram to 255.255.255.255, to a
+    multicast group or to 0.0.0.0 would reach every host or none.
+
+    Raises
+    ------
+    StreamError
+        ``dest`` does not resolve, is a multicast, broadcast, unspecified or reserved
+        address, or the kernel refuses to send there (a local subnet's broadcast).
+    """
+    import ipaddress
+
+    host, port = dest
+    try:
+        infos = socket.getaddrinfo(host, port, socket.AF_INET, socket.SOCK_DGRAM)
+    except (OSError, UnicodeError):
+        raise StreamError(f"dest {host}:{port}: cannot resolve {host!r} (IPv4)") from None
+    for info in infos:
+        address = ipaddress.IPv4Address(info[4][0])
+        kind = (
+            "a multicast"
+            if address.is_multicast
+            else "the broadcast"
+            if address == ipaddress.IPv4Address("255.255.255.255")
+            else "the unspecified"
+            if address.is_unspecified
+            else "a reserved"
+            if address.is_reserved
+            else None
+        )
+        if kind is not None:
+            raise StreamError(
+                f"dest {host}:{port}: {address} is {kind} address; send to one host "
+                "(127.0.0.1 here, the receiving PC's address otherwise)"
+            )
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        try:  # a UDP connect sends nothing; the kernel refuses a broadcast address here
+            probe.connect((host, port))
+        except OSError as exc:
+            raise StreamError(
+                f"dest {host}:{port}: cannot send there: {exc.strerror or exc} "
+                "(a broadcast address of this host's network?)"
+            ) from None
+
+
+def _sender(send: Callable[[Any], Any], dest: tuple[str, int]) -> Callable[[Any], None]:
+    """``send`` of a connected socket that waits while the buffer is full and ignores a
+    refusal (nobody listening yet: the board does not care either)."""
+
+    def _send(data) -> None:
+        while True:
+            try:
+                send(data)
+                return
+            except ConnectionRefusedError:
+                return
+            except BlockingIOError:
+                time.sleep(0.0001)
+            except OSError as exc:  # no route, a broadcast address: nothing arrives
+                raise StreamError(
+                    f"dest {dest[0]}:{dest[1]}: cannot send there: {exc.strerror or exc}"
+                ) from None
+
+    return _send
+
+
 class StreamSender:
     """Send frames as DCA1000 raw-data datagrams.
 
@@ -229,7 +298,14 @@ class StreamSender:
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         with contextlib.suppress(OSError):
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, self.sndbuf_bytes)
-        sock.connect(self.dest)
+        try:
+            sock.connect(self.dest)
+        except OSError as exc:
+            sock.close()
+            raise StreamError(
+                f"dest {self.dest[0]}:{self.dest[1]}: cannot send there: {exc.strerror or exc} "
+                "(a broadcast address of this host's network?)"
+            ) from None
         try:
             self._run(sock, stop)
         finally:
@@ -294,15 +370,7 @@ class StreamSender:
                 stats.garbage += 1
                 stats.datagrams += 1
 
-        def _send(data) -> None:
-            while True:
-                try:
-                    send(data)
-                    return
-                except ConnectionRefusedError:  # nobody listening (yet): the board does not care
-                    return
-                except BlockingIOError:
-                    time.sleep(0.0001)
+        _send = _sender(send, self.dest)
 
         seq = 1
         offset = 0
@@ -405,7 +473,9 @@ class DCA1000Emulator:
         self.packet_config: PacketConfig | None = None
         self.recordings: list[SendStats] = []
         self.stopped = threading.Event()
-        """Set after a RECORD_STOP (or when closed)."""
+        """Set after a RECORD_STOP (or when closed, or when sending failed)."""
+        self.error: StreamError | None = None
+        """Why sending failed (the destination refused), if it did."""
         self.finished = threading.Event()
         """Set when a recording has been sent entirely."""
         self._sender: StreamSender | None = None
@@ -483,7 +553,11 @@ class DCA1000Emulator:
         self.finished.clear()
 
         def run(sender: StreamSender = self._sender, stop: threading.Event = self._sender_stop):
-            self.recordings.append(sender.run(stop))
+            try:
+                self.recordings.append(sender.run(stop))
+            except StreamError as exc:  # reported by the owner (``error``)
+                self.error = exc
+                self.stopped.set()
             self.finished.set()
 
         self._sender_thread = threading.Thread(target=run, name="dca1000-data", daemon=True)

@@ -27,7 +27,7 @@ from typing import Any, TextIO
 
 from mmphase.live.assembler import AssembledFrame, FrameAssembler
 from mmphase.live.clock import WallClock, utc_iso
-from mmphase.live.receiver import DEFAULT_DATA_PORT, FrameQueue, UdpReceiver
+from mmphase.live.receiver import DEFAULT_DATA_PORT, DEFAULT_HOST, FrameQueue, UdpReceiver
 from mmphase.radar.packets import PAYLOAD_BYTES
 
 CSV_COLUMNS = (
@@ -257,7 +257,7 @@ class LiveStream:
     def __init__(
         self,
         config,
-        host: str = "0.0.0.0",
+        host: str = DEFAULT_HOST,
         port: int = DEFAULT_DATA_PORT,
         options: StreamOptions | None = None,
         *,
@@ -282,6 +282,7 @@ class LiveStream:
         self._sink = self.assembler if recorder is None else recorder.wrap(self.assembler, gap_s)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self._started = time.perf_counter()
         self.error: BaseException | None = None
 
     @property
@@ -304,13 +305,22 @@ class LiveStream:
             finally:
                 self.queue.close()
 
+        self._started = time.perf_counter()
         self._thread = threading.Thread(target=run, name="dca1000-receiver", daemon=True)
         self._thread.start()
         return self
 
+    def idle_s(self, now: float | None = None) -> float:
+        """Seconds since the last data packet placed (since :meth:`start` before the
+        first): garbage, stray and discarded datagrams do not count."""
+        now = time.perf_counter() if now is None else now
+        last = self.assembler.last_packet_time if self.assembler.stats.packets else 0.0
+        return now - max(last, self._started)
+
     def frames(self, idle_exit_s: float | None = None) -> Iterator[AssembledFrame]:
-        """Finished frames, in stream order, until :meth:`stop` (or ``idle_exit_s`` of
-        silence after the first packet)."""
+        """Finished frames, in stream order, until :meth:`stop` (or ``idle_exit_s``
+        without a data packet, counted from the last one, or from the start while none
+        came: the receiver then stops and the frames still open are finished)."""
         while True:
             frame = self.queue.get(timeout=0.05)
             if frame is not None:
@@ -320,10 +330,12 @@ class LiveStream:
                 if self.error is not None:
                     raise self.error
                 return
-            if idle_exit_s and self.assembler.stats.datagrams and not self.assembler.open_frames:
-                idle = time.perf_counter() - self.assembler.last_packet_time
-                if idle > idle_exit_s:
-                    return
+            if idle_exit_s and self.idle_s() > idle_exit_s:
+                self.stop()
+                self.assembler.flush()  # the receiver thread has ended: safe here
+                while (frame := self.queue.get(timeout=0)) is not None:
+                    yield frame
+                return
 
     def stats(self) -> dict[str, Any]:
         """Counters of the stream: the assembler's, plus frames dropped by a slow consumer."""

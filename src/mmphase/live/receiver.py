@@ -29,6 +29,11 @@ from mmphase.live.assembler import AssembledFrame, FrameAssembler
 DEFAULT_DATA_PORT = 4098
 """UDP port the DCA1000 sends raw ADC data to."""
 
+DEFAULT_HOST = "127.0.0.1"
+"""Local address listened on when nothing else is said: loopback only. A real DCA1000
+sends to 192.168.33.30 (the host's address on the board's subnet): pass that, or
+"0.0.0.0" for every interface."""
+
 DEFAULT_RCVBUF_BYTES = 8 << 20
 """Receive buffer asked for when nothing else is said (8 MiB)."""
 
@@ -43,8 +48,8 @@ class UdpReceiver:
     Parameters
     ----------
     host : str
-        Local address to bind ("0.0.0.0" = every interface; the DCA1000 sends to
-        192.168.33.30 by default).
+        Local address to bind (default 127.0.0.1, loopback only; the DCA1000 sends to
+        192.168.33.30, "0.0.0.0" = every interface).
     port : int
         Local port (4098; 0 = an ephemeral port, see :attr:`address`).
     rcvbuf_bytes : int
@@ -61,7 +66,7 @@ class UdpReceiver:
 
     def __init__(
         self,
-        host: str = "0.0.0.0",
+        host: str = DEFAULT_HOST,
         port: int = DEFAULT_DATA_PORT,
         *,
         rcvbuf_bytes: int = DEFAULT_RCVBUF_BYTES,

@@ -33,6 +33,7 @@ from mmphase.live.bench import (
     ControlOptions,
     Message,
     RadarPortOptions,
+    check_board_reachable,
     print_note,
     print_warning,
     start_dca1000,
@@ -49,6 +50,7 @@ from mmphase.live.loop import (
     vector_columns,
     warm_up,
 )
+from mmphase.live.receiver import DEFAULT_HOST
 
 
 @dataclass(frozen=True)
@@ -58,7 +60,8 @@ class LiveOptions:
     Parameters
     ----------
     host, data_port : str, int
-        Local address of the UDP data stream (port 0: any free one).
+        Local address of the UDP data stream (default 127.0.0.1: loopback only; a real
+        DCA1000 sends to 192.168.33.30; port 0: any free one).
     frames : int, optional
         Stop after this many frames (None: the config's number of frames; endless when
         that is 0).
@@ -79,7 +82,8 @@ class LiveOptions:
     stream : StreamOptions
         The receiver's queue, timeout and socket buffer.
     idle_exit_s : float, optional
-        Stop when no packet came for this long, s (after the first).
+        Stop when no data packet came for this long, s (from the last one, or from the
+        start while none came; garbage does not count).
     record : Path, optional
         Also write the raw stream into this recording directory.
     control : ControlOptions, optional
@@ -88,7 +92,7 @@ class LiveOptions:
         Configure, start and stop the radar over its UART (None: not).
     """
 
-    host: str = "0.0.0.0"
+    host: str = DEFAULT_HOST
     data_port: int = 4098
     frames: int | None = None
     out: Path | None = None
@@ -215,6 +219,8 @@ class LiveSession:
         from mmphase.live.control import parse_address
 
         o = self.options
+        if o.control is not None:  # before anything is bound or created
+            check_board_reachable(o.host, parse_address(o.control.board, 4096))
         if o.publish:
             self.publisher = UdpPublisher(parse_address(o.publish, 0))
         view_address = None
