@@ -330,6 +330,29 @@ def _recording_extras(args: argparse.Namespace) -> tuple[dict | None, str | None
     return arrivals, recording_layout(paths[0])
 
 
+def _recorded_holes(args: argparse.Namespace):
+    """The frames a recording directory's ``frames.csv`` marks incomplete (they get the
+    status ``incomplete``, no velocity from zeros); None for other captures."""
+    paths = list(args.recording)
+    if len(paths) != 1 or not paths[0].is_dir():
+        return None
+    from mmphase.live.recorder import LOG_NAME, read_frame_holes
+
+    log = paths[0] / LOG_NAME
+    return read_frame_holes(log) if log.is_file() else None
+
+
+def _skipping(holes, config, method: str, options: dict):
+    """The estimator of ``method``, which gives the frames in ``holes`` no estimate
+    (None without a frame log: ``estimate_capture`` makes its own)."""
+    if holes is None:
+        return None
+    from mmphase.velocity import make_estimator
+    from mmphase.velocity.api import SkipFrames
+
+    return SkipFrames(make_estimator(config, method, options), holes)
+
+
 def _with_arrival(row: dict, arrivals: dict) -> dict:
     utc, unix = arrivals.get(int(row["frame"]), ("", float("nan")))
     return {**row, "arrival_utc": utc, "arrival_unix_s": unix}
@@ -360,6 +383,7 @@ def run(args: argparse.Namespace) -> int:
     out_format = _check_output_format(args)
     # a directory written by `mmphase record`: its layout and per-frame arrival times
     arrivals, recorded_layout = _recording_extras(args)
+    holes = _recorded_holes(args)  # frames that did not arrive whole: no estimate
     config = load_config(config_path, layout=args.layout or recorded_layout)
     # a frame as int16, as complex128 and a few FFT outputs of that size
     check_memory(8 * 4 * config.frame_bytes, "one frame of this config")
@@ -413,6 +437,7 @@ def run(args: argparse.Namespace) -> int:
                 progress=not args.quiet,
                 start=args.start,
                 stop=stop,
+                estimator=_skipping(holes, config, args.method, options),
             )
         to_stdout = args.out is None or str(args.out) == "-"
         tally = _write_rows(args, rows, columns, out_format, arrivals, ros_options)

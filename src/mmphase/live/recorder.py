@@ -4,7 +4,12 @@ A recording directory holds
 
 - ``adc_data.bin``: the ADC byte stream in the board's byte order (little-endian int16, the
   DCA1000's own layout, FORMATS.md section 1), frame after frame, lost bytes zero-filled;
-  exactly what ``DCA1000EVM_CLI_Record`` writes for a loss-free capture;
+  exactly what ``DCA1000EVM_CLI_Record`` writes for a loss-free capture. Only frames that
+  arrived are written: from the first frame with data to the last one, the holes between
+  them zero-filled (so that frame ``k`` of the file stays frame ``k`` of the stream, at
+  ``k`` x frame period), nothing after the last one (frames the stream ended without, or
+  that an interrupt cut off, are counted in ``recording.json`` as
+  ``frames_missing_at_end``, not written) and nothing for a resync's jump;
 - the configuration beside it: ``radar.cfg`` (an SDK ``.cfg``) or ``radar.mmwave.json``
   (a Studio JSON; a ``*.setup.json`` contributes the mmwave.json it points to);
 - ``frames.csv``, one row per frame (:data:`FRAME_LOG_COLUMNS`): ``frame`` (index in the
@@ -16,9 +21,12 @@ A recording directory holds
   ``packets_duplicated``, ``packets_reordered`` (arrived after a higher sequence number;
   both counted when they come before the frame is written: a duplicate of a frame's last
   packet may come later, it is then only in the stream's totals),
-  ``finished_by`` (``complete``, ``passed``, ``timeout``, ``flush``, or ``skipped``:
-  frames jumped over by a resync, written as zeros);
-- ``recording.json``: when, what, how much (written at the start, rewritten at the end).
+  ``finished_by`` (``complete``, ``passed``, ``timeout``, ``flush``), ``complete`` (1 when
+  every byte arrived, else 0: ``mmphase estimate`` gives such a frame the status
+  ``incomplete`` and no velocity);
+- ``recording.json``: when, what, how much (written at the start, rewritten at the end);
+  ``status`` ``recording``, ``complete``, ``incomplete`` (the stream ended without its
+  last ``frames_missing_at_end`` frames), ``interrupted`` or ``failed``.
 
 Frames are written by a writer thread (the receive loop never waits for the disk) and
 the data and the log are flushed and ``fsync``-ed every ``sync_every_s`` (1 s), so a crash
@@ -64,6 +72,7 @@ FRAME_LOG_COLUMNS = (
     "packets_duplicated",
     "packets_reordered",
     "finished_by",
+    "complete",
 )
 """Columns of ``frames.csv``."""
 
@@ -222,7 +231,8 @@ class Recorder:
         self.error: BaseException | None = None
         self.done = threading.Event()
         self._created = not out.exists()
-        self._next_stream_frame: int | None = None
+        self._holes: list[tuple[int, str]] = []  # empty frames not written (yet)
+        self.frames_missing_at_end = 0
         self._queue: queue.Queue[AssembledFrame | None] = queue.Queue()
         self._queued_warned = False
         try:
@@ -290,14 +300,18 @@ class Recorder:
     _stop_requested = False
 
     def _write(self, frame: AssembledFrame) -> None:
+        """Write a frame with data, after the holes before it; keep an empty one back
+        (it is a hole only if a frame with data follows)."""
         if self.done.is_set():
             return
-        if self._next_stream_frame is None:
-            self._next_stream_frame = frame.index
-        if frame.index < self._next_stream_frame:
-            return  # cannot happen with the assembler (frames come once, in order)
-        while frame.index > self._next_stream_frame and not self.done.is_set():
-            self._row_and_data(self._next_stream_frame, None, "skipped")
+        if not frame.received_bytes:
+            self._holes.append((frame.index, frame.finished_by))
+            return
+        holes, self._holes = self._holes, []
+        for index, why in holes:
+            if self.done.is_set():
+                return
+            self._row_and_data(index, None, why)
         if not self.done.is_set():
             self._row_and_data(frame.index, frame, frame.finished_by)
 
@@ -326,12 +340,12 @@ class Recorder:
                 dup,
                 reo,
                 why,
+                int(missing == 0),
             )
         )
         self.frames_written += 1
         self.bytes_missing += missing
         self.frames_incomplete += missing > 0
-        self._next_stream_frame = stream_frame + 1
         if self.max_frames is not None and self.frames_written >= self.max_frames:
             self.done.set()
 
@@ -353,6 +367,7 @@ class Recorder:
             "frame_period_s": c.frame_period_s,
             "frames": self.frames_written,
             "frames_incomplete": self.frames_incomplete,
+            "frames_missing_at_end": self.frames_missing_at_end,
             "bytes_missing": self.bytes_missing,
         }
         with atomic_path(self.out / META_NAME) as tmp, open(tmp, "w", encoding="utf-8") as fh:
@@ -372,10 +387,14 @@ class Recorder:
         """
         self._stop_requested = True
         self._thread.join()
+        self.frames_missing_at_end, self._holes = len(self._holes), []
+        if status == "complete" and self.frames_missing_at_end:
+            status = "incomplete"  # the stream ended without its last frames
         summary = {
             "out": str(self.out),
             "frames": self.frames_written,
             "frames_incomplete": self.frames_incomplete,
+            "frames_missing_at_end": self.frames_missing_at_end,
             "bytes_missing": self.bytes_missing,
         }
         try:
@@ -440,6 +459,60 @@ def read_frame_log(path: Path) -> dict[int, tuple[str, float]]:
     except OSError as exc:
         raise CaptureError(f"{path}: cannot read: {exc.strerror or exc}") from None
     return out
+
+
+class FrameHoles:
+    """The frames of a recording that are not known to be whole: ``frames.csv`` rows
+    with ``complete`` 0 (``bytes_missing`` > 0 in a log without that column) and every
+    frame past its last row (a recording cut off before its log was synced).
+
+    ``k in holes`` for a frame index of ``adc_data.bin``; ``len(holes)`` counts the
+    logged ones.
+    """
+
+    def __init__(self, logged: set[int], rows: int) -> None:
+        self.logged = logged
+        self.rows = rows
+
+    def __contains__(self, frame: object) -> bool:
+        return isinstance(frame, int) and (frame in self.logged or frame >= self.rows)
+
+    def __len__(self) -> int:
+        return len(self.logged)
+
+
+def read_frame_holes(path: Path) -> FrameHoles:
+    """The incomplete frames of a ``frames.csv`` (see :class:`FrameHoles`).
+
+    Raises
+    ------
+    DataError
+        The file lacks the columns or has a malformed row.
+    CaptureError
+        It cannot be read.
+    """
+    path = Path(path)
+    holes: set[int] = set()
+    rows = 0
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            reader = csv.DictReader(fh)
+            names = set(reader.fieldnames or ())
+            column = "complete" if "complete" in names else "bytes_missing"
+            if not {"frame", column} <= names:
+                raise DataError(f"{path}: not a frame log (needs frame and complete)")
+            for line_no, row in enumerate(reader, start=2):
+                try:
+                    frame = int(row["frame"])
+                    value = int(row[column] or "")
+                except (TypeError, ValueError):
+                    raise DataError(f"{path}:{line_no}: malformed row") from None
+                if (value == 0) if column == "complete" else (value > 0):
+                    holes.add(frame)
+                rows = max(rows, frame + 1)
+    except OSError as exc:
+        raise CaptureError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    return FrameHoles(holes, rows)
 
 
 def recording_layout(directory: Path) -> str | None:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import sys
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Container, Iterable, Iterator, Mapping
 from typing import Any
 
 import numpy as np
@@ -15,7 +15,7 @@ from mmphase.velocity.doppler import DopplerEstimator
 from mmphase.velocity.names import METHODS
 from mmphase.velocity.options import DopplerOptions, PhaseOptions, estimator_options
 from mmphase.velocity.phase import PhaseEstimator
-from mmphase.velocity.results import FrameEstimate
+from mmphase.velocity.results import INCOMPLETE, FrameEstimate
 
 Options = PhaseOptions | DopplerOptions | Mapping[str, Any] | None
 """What :func:`make_estimator` takes: the method's options, or a flat keyword mapping of them
@@ -79,6 +79,43 @@ def estimate_frames(
     est = make_estimator(config, method, options)
     for i, cube in enumerate(frames, start):
         yield est.process(cube, i)
+
+
+class SkipFrames:
+    """An estimator that gives ``frames`` the status ``"incomplete"`` and no estimate,
+    without showing them to ``estimator`` (whose tracks zeros would disturb); every
+    other frame and attribute is the estimator's own.
+
+    Parameters
+    ----------
+    estimator : Estimator
+    frames : container of int
+        Frame indices that did not arrive whole (a recording's holes, zero-filled).
+    """
+
+    def __init__(self, estimator: Estimator, frames: Container[int]) -> None:
+        self.estimator = estimator
+        self.frames = frames
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.estimator, name)
+
+    def _skipped(self, index: int) -> FrameEstimate:
+        est = self.estimator
+        nan = float("nan")
+        time_s = index * est.config.frame_period_s
+        motion = getattr(est, "motion", "forward")
+        return FrameEstimate(index, time_s, nan, nan, 0, INCOMPLETE, [], est.method, motion)
+
+    def process_raw(self, values: Any, index: int) -> FrameEstimate:
+        if index in self.frames:
+            return self._skipped(index)
+        return self.estimator.process_raw(values, index)
+
+    def process(self, cube: Any, index: int) -> FrameEstimate:
+        if index in self.frames:
+            return self._skipped(index)
+        return self.estimator.process(cube, index)
 
 
 def estimate_capture(

@@ -13,6 +13,9 @@ OK = "ok"
 NO_REFLECTORS = "no-reflectors"
 NO_CONSENSUS = "no-consensus"
 BAD_FRAME = "bad-frame"
+INCOMPLETE = "incomplete"
+"""Status of a frame whose bytes did not all arrive (a recording's ``frames.csv`` says
+so): it gets no estimate and the estimator never sees it."""
 
 
 @dataclass
@@ -93,7 +96,7 @@ class FrameEstimate:
         Reflectors fused.
     status : str
         ``"ok"`` or the reason there is no estimate (``"no-reflectors"``,
-        ``"no-consensus"``, ``"bad-frame"``).
+        ``"no-consensus"``, ``"bad-frame"``, ``"incomplete"``).
     reflectors : list of ReflectorEstimate
         Per-reflector details.
     method : str
