@@ -240,18 +240,37 @@ def test_a_stale_burst_before_the_live_stream_takes_nothing_over(config, frames)
     assert stats["garbage"] == 1 + len(burst) and stats["frames_empty"] == 0
 
 
-def test_a_short_stream_comes_out_at_the_idle_exit(config, frames):
-    """A stream of one frame that no packet confirms (joined mid-way, no later frame)
-    still comes out when --idle-exit ends the session."""
+def test_a_lone_stale_burst_makes_no_frame_and_does_not_hold_the_session(config, frames):
+    """A full frame's worth of stale packets (seq 777.., frame 300) and nothing after it:
+    it never gets confirmed, so --idle-exit counts from the start and the burst is
+    dropped as garbage at the end: no frame of stale bytes comes out."""
     fb = config.frame_bytes
-    real = _datagrams(frames[0], 777, 300 * fb)
+    burst = _datagrams(frames[0], 777, 300 * fb)
     options = StreamOptions(timeout_s=0.1)
     with LiveStream(config, "127.0.0.1", 0, options, warn=lambda m: None) as stream:
         stream.start()
-        _send_later(stream.address, real, 0.0).join()
+        t0 = time.perf_counter()
+        _send_later(stream.address, burst, 0.3).join()
+        out = list(stream.frames(idle_exit_s=0.6))
+        elapsed = time.perf_counter() - t0
+        stats = stream.stats()
+    assert out == []
+    assert 0.6 <= elapsed < 0.3 + 0.6  # not 0.6 s after the burst
+    assert stats["packets"] == 0 and stats["garbage"] == len(burst)
+
+
+def test_a_one_frame_recording_start_comes_out_at_the_idle_exit(config, frames):
+    """One frame from RECORD_START (sequence 1, byte count 0) is the board's stream
+    however short: it comes out, byte-exact (and, the config saying 5 frames, the 4
+    that never came come out empty once the stream has been idle for the timeout)."""
+    options = StreamOptions(timeout_s=0.1, queue_size=N_FRAMES)
+    with LiveStream(config, "127.0.0.1", 0, options, warn=lambda m: None) as stream:
+        stream.start()
+        _send_later(stream.address, _datagrams(frames[0]), 0.0).join()
         out = list(stream.frames(idle_exit_s=0.4))
-    assert [f.index for f in out] == [300] and out[0].complete
-    np.testing.assert_array_equal(out[0].values(), frames[0])
+    _check_exact(out[:1], frames[:1])
+    assert [f.index for f in out] == list(range(N_FRAMES))
+    assert [f.received_bytes for f in out[1:]] == [0] * (N_FRAMES - 1)
 
 
 # -- where the live commands listen ----------------------------------------------------

@@ -282,6 +282,7 @@ class FrameAssembler:
         self._newest = -1  # newest frame touched
         self._pass_at = 0  # stream end offset that finishes frame self._next
         self._last_time = 0.0
+        self._stream_time = 0.0  # the last packet placed of a confirmed stream
         self._min_len = HEADER_BYTES + 2
         self._max_len = HEADER_BYTES + self.payload_bytes
         # before the anchor: held datagrams [bytes, seq, offset, time, agreeing count]
@@ -347,6 +348,8 @@ class FrameAssembler:
         if self._rival:  # the anchored stream goes on: the rival was not a stream
             self._clear_rival()
         self._last_time = now
+        if self._confirmed:
+            self._stream_time = now
         self._stream_packets += 1
         self._stream_bytes += end - offset
         if not self._confirmed and now - self._stream_t0 >= self.confirm_s:
@@ -495,19 +498,28 @@ class FrameAssembler:
             if f > self._next:
                 stats.skipped_frames += f - self._next
         else:
-            stats.packets -= self._stream_packets
-            stats.bytes -= self._stream_bytes
-            stats.garbage += self._stream_packets
-            stats.max_seq = self._max_seq_before
-            self._pending.clear()
+            self._drop_provisional()
         self._open.clear()
         self._seen = bytearray(self.dedupe_window)
         self._next = self._newest = -1
         self._place(group)
 
+    def _drop_provisional(self) -> None:
+        """Discard the provisional stream: its packets become garbage, its frames go."""
+        stats = self.stats
+        stats.packets -= self._stream_packets
+        stats.bytes -= self._stream_bytes
+        stats.garbage += self._stream_packets
+        stats.max_seq = self._max_seq_before
+        self._stream_packets = self._stream_bytes = 0
+        self._pending.clear()
+        self._open.clear()
+        self._next = self._newest = -1
+
     def _confirm(self) -> None:
         """The anchored stream is the board's: emit the frames held back."""
         self._confirmed = True
+        self._stream_time = self._last_time
         pending, self._pending = self._pending, []
         for frame in pending:
             self._emit(frame)
@@ -529,12 +541,20 @@ class FrameAssembler:
         if last >= self._next:
             self._finish_through(last, "timeout")
 
-    def flush(self) -> None:
-        """Finish every open frame now (end of stream)."""
+    def flush(self, provisional: bool = True) -> None:
+        """Finish every open frame now (end of stream).
+
+        A provisional stream (not confirmed yet, see the module) is confirmed then, or,
+        with ``provisional=False``, discarded as garbage unless it starts like a
+        recording: a live session that ends on one has seen no more than a burst.
+        """
         if self._next < 0:
             self._anchor()
         if self._next >= 0 and not self._confirmed:
-            self._confirm()  # the end: nothing came to contradict it
+            if provisional:
+                self._confirm()  # the end: nothing came to contradict it
+            else:
+                self._drop_provisional()
         if self._open:
             self._finish_through(max(self._open), "flush")
 
@@ -542,6 +562,12 @@ class FrameAssembler:
     def next_frame(self) -> int:
         """Index of the next frame to be finished (-1 before the first packet)."""
         return self._next
+
+    @property
+    def last_stream_time(self) -> float:
+        """``perf_counter()`` of the last data packet placed in a confirmed stream (0
+        before the first): what ``--idle-exit`` counts from."""
+        return self._stream_time
 
     @property
     def last_packet_time(self) -> float:

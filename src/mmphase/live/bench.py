@@ -265,7 +265,7 @@ class BenchSession:
             return
         if stream is not None:
             stream.stop()
-            stream.assembler.flush()
+            stream.assembler.flush(provisional=False)  # an unconfirmed burst: not recorded
         summary = self.recorder.close(status)
         self.recorder = None
         if summary.get("removed"):

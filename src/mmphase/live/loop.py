@@ -311,11 +311,11 @@ class LiveStream:
         return self
 
     def idle_s(self, now: float | None = None) -> float:
-        """Seconds since the last data packet placed (since :meth:`start` before the
-        first): garbage, stray and discarded datagrams do not count."""
+        """Seconds since the last data packet of a confirmed stream (since :meth:`start`
+        before the first): garbage, stray, discarded datagrams and a stale burst do not
+        count."""
         now = time.perf_counter() if now is None else now
-        last = self.assembler.last_packet_time if self.assembler.stats.packets else 0.0
-        return now - max(last, self._started)
+        return now - max(self.assembler.last_stream_time, self._started)
 
     def frames(self, idle_exit_s: float | None = None) -> Iterator[AssembledFrame]:
         """Finished frames, in stream order, until :meth:`stop` (or ``idle_exit_s``
@@ -332,7 +332,9 @@ class LiveStream:
                 return
             if idle_exit_s and self.idle_s() > idle_exit_s:
                 self.stop()
-                self.assembler.flush()  # the receiver thread has ended: safe here
+                # the receiver thread has ended: safe here; a stream still provisional
+                # is a burst that nothing confirmed (see FrameAssembler): dropped
+                self.assembler.flush(provisional=False)
                 while (frame := self.queue.get(timeout=0)) is not None:
                     yield frame
                 return
