@@ -178,11 +178,13 @@ def test_resync_when_the_board_restarts():
     dgrams = _datagrams(data)
     asm = FrameAssembler(fb, resync_packets=16)
     _feed(asm, dgrams)  # 40 frames
-    _feed(asm, dgrams[:60])  # restart from seq 1, byte count 0
+    for k, d in enumerate(dgrams[:60]):  # restart from seq 1, byte count 0, 1 ms apart
+        asm.add(d, len(d), 1.0 + k * 1e-3)
     asm.flush()
     assert asm.stats.resyncs == 1
-    # the first 16 packets of the restarted stream agree: the 16th decides, and the 16
-    # are placed (none lost, none a duplicate): the stream restarts at frame 0
+    # the restarted stream's packets agree: once 16 of them have spanned 20 ms (confirm_s)
+    # it takes over, and they are all placed (none lost, none a duplicate): the stream
+    # restarts at frame 0
     assert asm.stats.duplicates == 0 and asm.stats.packets == 120 + 60
     assert [f.index for f in asm.ready] == list(range(40)) + list(range(20))
     assert all(f.complete for f in asm.ready)

@@ -121,9 +121,10 @@ def test_a_stale_burst_before_the_stream_is_dropped(config, frames, where):
     assert stats.discarded == stats.datagrams - stats.packets
 
 
-def test_a_stale_burst_in_a_pause_of_the_stream_is_dropped_when_it_goes_on(config, frames):
-    """A burst longer than ``resync_packets`` in a pause of a confirmed stream makes it
-    resync, provisionally: when the stream goes on, the burst is discarded."""
+def test_a_stale_burst_in_a_pause_of_the_stream_is_dropped(config, frames):
+    """A burst longer than ``resync_packets`` in a pause of a confirmed stream does not
+    displace it (a burst arrives at once; a restarted board's stream lasts): the burst is
+    garbage, the stream goes on byte-exact."""
     fb = config.frame_bytes
     real = _datagrams(np.concatenate(frames))
     cut = 2 * fb // PAYLOAD_BYTES + 1  # in frame 2
@@ -140,14 +141,8 @@ def test_a_stale_burst_in_a_pause_of_the_stream_is_dropped_when_it_goes_on(confi
         t += 1e-3
         asm.add(d, len(d), t)
     asm.flush()
-    indices = [f.index for f in asm.ready]
-    assert all(i < N_FRAMES for i in indices)  # nothing of the burst
-    assert indices[:2] == [0, 1] and indices[-2:] == [N_FRAMES - 2, N_FRAMES - 1]
-    assert all(not f.data.all() or f.complete for f in asm.ready)
-    for f in asm.ready:
-        if f.complete:
-            np.testing.assert_array_equal(f.values(), frames[f.index])
-    assert asm.stats.garbage >= len(burst) - 1
+    _check_exact(asm.ready, frames)
+    assert asm.stats.garbage == len(burst) and asm.stats.resyncs == 0
 
 
 def test_a_rival_never_costs_more_than_its_window():

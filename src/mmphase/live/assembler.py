@@ -15,10 +15,10 @@ every frame of the stream comes out once. Duplicates (same sequence number) are 
 packets for frames already finished are counted as ``late`` and dropped; datagrams of the
 wrong length, with an odd or absurd byte count (more than ``max_ahead_frames`` beyond the
 newest frame, or past the configured number of frames) are counted as ``garbage`` and
-dropped. When ``resync_packets`` packets that agree among themselves fall outside the window
-with no packet of the stream in between (the board restarted, or the receiver lost a long
-stretch), the assembler finishes what it has and starts again at the new position
-(``stats.resyncs``).
+dropped. When ``resync_packets`` packets that agree among themselves fall outside the
+window over ``confirm_s`` or more with no packet of the stream in between (the board
+restarted, or the receiver lost a long stretch), the assembler finishes what it has and
+starts again at the new position (``stats.resyncs``).
 
 The stream is anchored on agreement, not on the first plausible datagram: packets are
 held until ``anchor_packets`` of them agree (sequence number and byte count advancing
@@ -37,8 +37,9 @@ count 0), else once its packets have spanned ``confirm_s`` (a stale burst, flush
 buffer, arrives at once; the board's stream lasts), or when it has finished
 ``max_pending`` frames, or at :meth:`flush`. Until then its finished frames are held back,
 not emitted. Out-of-window packets that agree among themselves are a rival stream: when
-``anchor_packets`` of them agree (``resync_packets`` once the anchor is confirmed) and no
-packet of the anchored stream came in between, the rival takes over. A provisional
+``anchor_packets`` of them agree (once the anchor is confirmed: ``resync_packets``, over
+at least ``confirm_s``) and no packet of the anchored stream came in between, the rival
+takes over. A provisional
 stream that loses is discarded (its packets counted as garbage, none of its frames
 emitted); a confirmed one is finished (``stats.resyncs``) and the rival is placed from
 its first packet on, none of its packets lost.
@@ -231,8 +232,9 @@ class FrameAssembler:
     payload_bytes : int
         Largest payload accepted (1456).
     resync_packets : int
-        Out-of-window packets that agree among themselves (and no packet of the stream
-        in between) that make the assembler restart there.
+        Out-of-window packets that agree among themselves, over at least ``confirm_s``
+        and with no packet of the stream in between, that make the assembler restart
+        there.
     dedupe_window : int
         Sequence numbers remembered for duplicate detection (a power of two).
     anchor_packets : int
@@ -294,6 +296,7 @@ class FrameAssembler:
         self._rival: list[list[Any]] = []
         self._rival_keys: dict[tuple[int, int], int] = {}
         self._rival_seqs: set[int] = set()
+        self._rival_since: dict[tuple[int, int], float] = {}  # first arrival per key
         self._confirmed = False
         self._pending: list[AssembledFrame] = []  # finished, held back until confirmed
         self._stream_t0 = 0.0  # arrival of the anchored stream's first packet
@@ -461,26 +464,36 @@ class FrameAssembler:
     # ------------------------------------------------------------------ rival stream
     def _add_rival(self, entry: list) -> None:
         """Keep an out-of-window datagram (a bounded window, O(1) per datagram); switch
-        when enough of them are of one stream."""
+        when enough of them are of one stream: ``anchor_packets`` against a provisional
+        anchor; ``resync_packets`` spanning ``confirm_s`` against a confirmed one (a stale
+        burst arrives at once: it never displaces the board's stream)."""
         seq = entry[1]
         if seq in self._rival_seqs:
             return  # a duplicate within the rival: it proves nothing
         key = entry[4] = _stream_key(seq, entry[2], len(entry[0]) - HEADER_BYTES)
-        rival, keys = self._rival, self._rival_keys
+        rival, keys, since = self._rival, self._rival_keys, self._rival_since
         rival.append(entry)
         self._rival_seqs.add(seq)
         count = keys[key] = keys.get(key, 0) + 1
-        if count >= (self.resync_packets if self._confirmed else self.anchor_packets):
+        since.setdefault(key, entry[3])
+        if not self._confirmed:
+            switch = count >= self.anchor_packets
+        else:
+            switch = count >= self.resync_packets and entry[3] - since[key] >= self.confirm_s
+        if switch:
             self._switch(key)
         elif len(rival) > self.hold_packets:
             old = rival.pop(0)
             self._rival_seqs.discard(old[1])
             _uncount(keys, old[4])
+            if old[4] not in keys:
+                del since[old[4]]
 
     def _clear_rival(self) -> None:
         self._rival = []
         self._rival_keys.clear()
         self._rival_seqs.clear()
+        self._rival_since.clear()
 
     def _switch(self, key: tuple[int, int]) -> None:
         """The rival stream of ``key`` takes over: finish (confirmed) or discard
