@@ -321,6 +321,7 @@ def test_control_of_a_real_board_needs_a_host_on_its_subnet(workspace, capsys, c
     ("dest", "words"),
     [
         ("255.255.255.255:4098", "broadcast"),
+        ("192.168.33.255:4098", "broadcast"),  # the DCA1000 subnet's, wherever we are
         ("224.0.0.1:4098", "multicast"),
         ("0.0.0.0:4098", "unspecified"),
         ("240.0.0.1:4098", "reserved"),

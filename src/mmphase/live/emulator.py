@@ -18,6 +18,7 @@ CONFIG_EEPROM. With ``answer=False`` it plays a board that never answers.
 from __future__ import annotations
 
 import contextlib
+import ipaddress
 import math
 import random
 import socket
@@ -168,6 +169,11 @@ class SendOptions:
             raise ConfigError(f"payload_bytes must be >= 1, got {self.payload_bytes}")
 
 
+_BROADCASTS = frozenset(ipaddress.IPv4Address(a) for a in ("255.255.255.255", "192.168.33.255"))
+"""The limited broadcast, and the broadcast of the DCA1000's subnet 192.168.33.0/24
+(refused even on a host without that subnet, where the kernel would route it)."""
+
+
 def check_destination(dest: tuple[str, int]) -> None:
     """Refuse a destination no DCA1000 sends to: multicast, broadcast, unspecified.
 
@@ -180,8 +186,6 @@ def check_destination(dest: tuple[str, int]) -> None:
         ``dest`` does not resolve, is a multicast, broadcast, unspecified or reserved
         address, or the kernel refuses to send there (a local subnet's broadcast).
     """
-    import ipaddress
-
     host, port = dest
     try:
         infos = socket.getaddrinfo(host, port, socket.AF_INET, socket.SOCK_DGRAM)
@@ -193,7 +197,7 @@ def check_destination(dest: tuple[str, int]) -> None:
             "a multicast"
             if address.is_multicast
             else "the broadcast"
-            if address == ipaddress.IPv4Address("255.255.255.255")
+            if address in _BROADCASTS
             else "the unspecified"
             if address.is_unspecified
             else "a reserved"
