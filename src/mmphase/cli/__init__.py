@@ -7,21 +7,27 @@ does the work and returns the exit status. Heavy imports happen inside ``run`` s
 
 User errors (:class:`mmphase.errors.MmphaseError`) become one line on stderr and exit
 status 2; argparse errors are one line too (``mmphase CMD: error: argument --X: ...``) and
-exit 2. SIGTERM is turned into an exception (exit 143) so that every ``finally`` block runs
-and no temporary output file is left behind (:func:`mmphase.files.cleanup_temp_files`).
-Python warnings (numpy, matplotlib) are printed as one ``warning:`` line each.
+exit 2. SIGTERM and SIGHUP are turned into an exception (exit 143 and 129) so that every
+``finally`` block runs and no temporary output file or directory is left behind
+(:func:`mmphase.files.cleanup_temp_files`). An ``OSError`` (a full disk, a file gone) is one
+line with the path and the reason, exit 2. Python warnings (numpy, matplotlib) are printed
+as one ``warning:`` line each. Every line goes through :func:`mmphase.files.text.printable`.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import errno
+import gc
 import importlib
+import os
 import signal
 import sys
 import threading
 import warnings
 from collections.abc import Sequence
+from types import FrameType
 
 from mmphase import __version__
 from mmphase.errors import MmphaseError
@@ -49,7 +55,16 @@ COMMANDS = (
 
 
 class Terminated(KeyboardInterrupt):
-    """SIGTERM, raised in the main thread so that clean-up runs (exit status 143)."""
+    """SIGTERM or SIGHUP, raised in the main thread so that clean-up runs (exit status
+    128 + the signal's number: 143, 129)."""
+
+    def __init__(self, signum: int = signal.SIGTERM) -> None:
+        super().__init__(signum)
+        self.signum = int(signum)
+
+    @property
+    def name(self) -> str:
+        return signal.Signals(self.signum).name
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -83,29 +98,130 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _on_sigterm(signum: int, frame: object) -> None:
-    raise Terminated()
+SIGNAL_AWARE = frozenset({"stream", "record", "replay"})
+"""Commands that catch Ctrl-C and SIGTERM themselves and finish their outputs (a live
+recording's summary): for the others a signal is noted as well as raised, so that an
+exception a library swallows still stops the command (no output moved into place, exit
+status 128 + the signal's number)."""
+
+_NOTING = True
+
+
+def _swallowing(frame: FrameType | None) -> bool:
+    """True when ``frame`` runs inside a garbage-collector callback or a ``__del__``,
+    where Python prints an exception and drops it ("Exception ignored in ..."): JAX's
+    ``_xla_gc_callback`` would swallow a SIGTERM there."""
+    codes = {getattr(cb, "__code__", None) for cb in gc.callbacks}
+    while frame is not None:
+        if frame.f_code in codes or frame.f_code.co_name == "__del__":
+            return True
+        frame = frame.f_back
+    return False
+
+
+def _deliver_later(signum: int) -> None:
+    """Send ``signum`` to this process again in a few milliseconds (from a thread)."""
+    timer = threading.Timer(0.005, os.kill, (os.getpid(), signum))
+    timer.daemon = True
+    timer.start()
+
+
+def _on_sigterm(signum: int, frame: FrameType | None) -> None:
+    from mmphase.files.atomic import note_signal
+
+    if _NOTING:
+        note_signal(signum)
+    if _swallowing(frame):
+        _deliver_later(signum)
+        return
+    raise Terminated(signum)
+
+
+def _on_sigint(signum: int, frame: FrameType | None) -> None:
+    from mmphase.files.atomic import note_signal
+
+    if _NOTING:
+        note_signal(signum)
+    if _swallowing(frame):
+        _deliver_later(signum)
+        return
+    raise KeyboardInterrupt
+
+
+TERMINATING = tuple(getattr(signal, n) for n in ("SIGTERM", "SIGHUP") if hasattr(signal, n))
+"""The signals :func:`main` turns into :class:`Terminated`."""
+
+
+def _say(line: str, file=None) -> None:
+    """Print one line to stderr with control characters escaped."""
+    from mmphase.files.text import printable
+
+    print(printable(line), file=sys.stderr if file is None else file)
 
 
 def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
     text = " ".join(str(message).split())
-    print(f"warning: {text}", file=sys.stderr if file is None else file)
+    _say(f"warning: {text}", file)
 
 
 @contextlib.contextmanager
-def _process_guards():
-    """SIGTERM as an exception and one-line warnings, restored afterwards."""
-    previous = None
+def _process_guards(noting: bool = True):
+    """SIGTERM and SIGHUP as an exception (and SIGINT, never dropped by a garbage-collector
+    callback) and one-line warnings, restored afterwards."""
+    from mmphase.files.atomic import note_signal
+
+    global _NOTING
+    _NOTING = noting
+    note_signal(None)
+    previous = {}
     if threading.current_thread() is threading.main_thread():
-        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+        previous = {s: signal.signal(s, _on_sigterm) for s in TERMINATING}
+        if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+            previous[signal.SIGINT] = signal.signal(signal.SIGINT, _on_sigint)
     show = warnings.showwarning
     warnings.showwarning = _one_line_warning
     try:
         yield
     finally:
         warnings.showwarning = show
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+        note_signal(None)
+
+
+OS_REASONS = {
+    errno.ENOSPC: "no space left on device",
+    errno.EDQUOT: "disk quota exceeded",
+    errno.EFBIG: "file too large (a file-size limit)",
+}
+"""Reasons worded the same whatever the locale (the others are ``strerror``)."""
+
+
+def os_error_line(exc: OSError) -> str:
+    """An ``OSError`` as one line: the path(s) and the reason (``strerror``)."""
+    reason = OS_REASONS.get(exc.errno or 0) or exc.strerror or str(exc) or type(exc).__name__
+    reason = reason[:1].lower() + reason[1:]
+    names = [os.fsdecode(f) for f in (exc.filename, exc.filename2) if f is not None]
+    return f"{' -> '.join(names)}: {reason}" if names else reason
+
+
+def _stopped(prefix: str, signum: int | None) -> int:
+    """Say how a signal stopped the command; its exit status (0 for no signal)."""
+    if signum is None:
+        return 0
+    if signum == signal.SIGINT:
+        _say(f"{prefix}: interrupted")
+        return 130
+    _say(f"{prefix}: terminated ({signal.Signals(signum).name})")
+    return 128 + int(signum)
+
+
+def _working_directory_gone() -> bool:
+    try:
+        os.getcwd()
+    except FileNotFoundError:
+        return True
+    return False
 
 
 def worded_error(exc: MmphaseError, args: argparse.Namespace) -> str:
@@ -119,33 +235,38 @@ def worded_error(exc: MmphaseError, args: argparse.Namespace) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status (0 ok, 2 user error, 130 interrupt,
-    143 SIGTERM)."""
+    143 SIGTERM, 129 SIGHUP)."""
     from mmphase.files import cleanup_temp_files
+    from mmphase.files.atomic import noted_signal
 
     parser = build_parser()
     args = parser.parse_args(argv)  # a usage error: one line, SystemExit(2)
-    with _process_guards():
+    prefix = f"mmphase {args.command}"
+    if _working_directory_gone():
+        _say(f"{prefix}: error: the working directory no longer exists; cd to one that does")
+        return 2
+    with _process_guards(noting=args.command not in SIGNAL_AWARE):
         try:
-            return int(args.run(args) or 0)
+            status = int(args.run(args) or 0)
+            return _stopped(prefix, noted_signal()) or status  # a signal a library swallowed
         except MmphaseError as exc:
-            print(f"mmphase {args.command}: error: {worded_error(exc, args)}", file=sys.stderr)
+            _say(f"{prefix}: error: {worded_error(exc, args)}")
             return 2
-        except Terminated:
-            print(f"mmphase {args.command}: terminated", file=sys.stderr)
-            return 143
-        except KeyboardInterrupt:
-            print(f"mmphase {args.command}: interrupted", file=sys.stderr)
-            return 130
+        except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP
+            signum = exc.signum if isinstance(exc, Terminated) else noted_signal()
+            return _stopped(prefix, signum or signal.SIGINT)
         except BrokenPipeError:
             return 0
+        except OSError as exc:  # a full disk, a file removed meanwhile, ...
+            _say(f"{prefix}: error: {os_error_line(exc)}")
+            return 2
         except RecursionError:
-            print(f"mmphase {args.command}: error: input nested too deeply", file=sys.stderr)
+            _say(f"{prefix}: error: input nested too deeply")
             return 2
         except MemoryError:
-            print(
-                f"mmphase {args.command}: error: out of memory (the input or the options "
-                "ask for more than this machine has)",
-                file=sys.stderr,
+            _say(
+                f"{prefix}: error: out of memory (the input or the options ask for more "
+                "than this machine has)"
             )
             return 2
         finally:

@@ -390,12 +390,26 @@ def require(condition: bool, message: str) -> None:
         raise MmphaseError(message)
 
 
-def check_outputs(args: argparse.Namespace, outputs, inputs=(), directories=(), stdout=()) -> None:
+def check_outputs(
+    args: argparse.Namespace, outputs, inputs=(), directories=(), stdout=(), new_dirs=()
+) -> None:
     """:func:`mmphase.files.check_outputs` (imported lazily): outputs checked before any
-    work; ``stdout`` names the options that may be ``-``."""
+    work; ``stdout`` names the options that may be ``-``; ``new_dirs`` the directory
+    outputs that must be new or empty unless ``--force`` (:func:`add_force_argument`)."""
     from mmphase.files import check_outputs as check
 
-    check(outputs, inputs, directories=directories, stdout=stdout)
+    force = bool(getattr(args, "force", False))
+    check(outputs, inputs, directories=directories, stdout=stdout, new_dirs=new_dirs, force=force)
+
+
+def add_force_argument(parser: argparse.ArgumentParser, what: str = "DIR") -> None:
+    """``--force``: write into a non-empty output directory (see :func:`check_outputs`)."""
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help=f"write into {what} even if it is not empty: the files this command writes "
+        "replace their namesakes, every other file is kept (and named in a warning)",
+    )
 
 
 def available_memory_bytes() -> int | None:

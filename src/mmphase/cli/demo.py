@@ -6,7 +6,7 @@ import argparse
 import time
 from pathlib import Path
 
-from mmphase.cli.common import check_outputs, positive_int, seed_int
+from mmphase.cli.common import add_force_argument, check_outputs, positive_int, seed_int
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -31,6 +31,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="short holds at each speed (~32 frames): a first look in a few seconds",
     )
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    add_force_argument(parser)
     parser.set_defaults(run=run)
 
 
@@ -38,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
     from mmphase.pipeline.demo import DemoOptions, headline, run_demo
     from mmphase.sim import get_scenario
 
-    check_outputs(args, [("DIR", args.directory)], directories=["DIR"])
+    check_outputs(args, [("DIR", args.directory)], directories=["DIR"], new_dirs=["DIR"])
     get_scenario(args.scenario)  # an unknown scenario is refused before DIR is made
     t0 = time.perf_counter()
     options = DemoOptions(
@@ -47,6 +48,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         quick=args.quick,
         figures=not args.no_figures,
+        force=args.force,
     )
     result = run_demo(args.directory, options)
     print(headline(result))

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from mmphase.cli.common import (
     add_config_argument,
+    add_force_argument,
     check_outputs,
     finite_float,
     input_path,
@@ -71,6 +72,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="speed-band edges in m/s (default 0.1,0.3: low < 0.1 <= mid < 0.3 <= high)",
     )
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    add_force_argument(parser)
     planar = parser.add_argument_group(
         "planar motion: per-axis errors (when the truth CSV and an estimate have "
         "velocity_y_mps) and trajectory errors"
@@ -240,6 +242,7 @@ def run(args: argparse.Namespace) -> int:
         + [("--trajectory", path) for _, path in trajectories]
         + [("--truth-trajectory", args.truth_trajectory)],
         directories=["--out"],
+        new_dirs=["--out"],
     )
     config = load_config_from_args(args)
     estimates = []
@@ -265,7 +268,14 @@ def run(args: argparse.Namespace) -> int:
         max_offset_s=args.max_offset,
     )
     result = evaluate(estimates, truth, config, options, planar=planar)
-    write_outputs(result, args.out, figures=not args.no_figures, title=args.title)
+    write_outputs(
+        result,
+        args.out,
+        figures=not args.no_figures,
+        title=args.title,
+        whole=True,
+        force=args.force,
+    )
     print(alignment_line(result.alignment), file=sys.stderr)
     print_table(result.metrics)
     print_planar(result.metrics)

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from mmphase.cli.common import (
+    add_force_argument,
     add_recording_arguments,
     check_memory,
     check_outputs,
@@ -90,6 +91,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="loops used for the TDM compensation's Doppler FFT (default: 64)",
     )
     parser.add_argument("--quiet", "-q", action="store_true", help="no progress bar or summary")
+    add_force_argument(parser)
     parser.set_defaults(run=run)
 
 
@@ -136,6 +138,31 @@ def _save_png(path: Path, db, grid, title: str) -> None:
         plt.close(fig)
 
 
+def _write_heatmaps(out: Path, maps, grid, frames: range, period_s: float, png: int) -> list:
+    """``heatmaps.npz`` and up to ``png`` PNG figures into ``out``; returns the PNGs."""
+    import numpy as np
+
+    with atomic_path(out / "heatmaps.npz", ".tmp.npz") as tmp:
+        np.savez_compressed(
+            tmp,
+            heatmaps_db=maps,
+            range_m=grid.range_m,
+            azimuth_deg=grid.azimuth_deg,
+            frame=np.asarray(frames),
+            time_s=np.asarray(frames) * period_s,
+        )
+    written: list[Path] = []
+    n_png = min(png, len(frames))
+    if n_png:
+        picks = np.unique(np.linspace(0, len(frames) - 1, n_png).round().astype(int))
+        for k in picks:
+            f = frames[k]
+            path = out / f"heatmap_{f:05d}.png"
+            _save_png(path, maps[k], grid, f"frame {f}, t = {f * period_s:.2f} s")
+            written.append(path)
+    return written
+
+
 def run(args: argparse.Namespace) -> int:
     single_threaded_blas()
 
@@ -146,6 +173,7 @@ def run(args: argparse.Namespace) -> int:
         [("--out", args.out)],
         [("RECORDING", p) for p in paths] + [("--config", config_path)],
         directories=["--out"],
+        new_dirs=["--out"],
     )
 
     import numpy as np
@@ -177,32 +205,11 @@ def run(args: argparse.Namespace) -> int:
 
             it = tqdm(frames, desc="heatmap", unit="frame", file=sys.stderr, disable=None)
         maps = np.stack([range_azimuth_heatmap(capture.frame(i), config, grid) for i in it])
-    made_dir = not args.out.exists()
-    args.out.mkdir(exist_ok=True)
+    from mmphase.files import atomic_dir
+
     npz = args.out / "heatmaps.npz"
-    written: list[Path] = []
-    try:
-        with atomic_path(npz, ".tmp.npz") as tmp:  # removed on every exit path
-            np.savez_compressed(
-                tmp,
-                heatmaps_db=maps,
-                range_m=grid.range_m,
-                azimuth_deg=grid.azimuth_deg,
-                frame=np.asarray(frames),
-                time_s=np.asarray(frames) * config.frame_period_s,
-            )
-        n_png = min(args.png, len(frames))
-        if n_png:
-            picks = np.unique(np.linspace(0, len(frames) - 1, n_png).round().astype(int))
-            for k in picks:
-                f = frames[k]
-                png = args.out / f"heatmap_{f:05d}.png"
-                _save_png(png, maps[k], grid, f"frame {f}, t = {f * config.frame_period_s:.2f} s")
-                written.append(png)
-    except BaseException:
-        if made_dir and not any(args.out.iterdir()):
-            args.out.rmdir()  # no half-made output directory
-        raise
+    with atomic_dir(args.out, force=args.force) as tmp:  # removed on every exit path
+        written = _write_heatmaps(tmp, maps, grid, frames, config.frame_period_s, args.png)
     if not args.quiet:
         print(
             f"heatmap: {len(frames)} frames on a {grid.n_range} x {grid.n_azimuth} grid "

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from mmphase.cli.common import (
     add_config_argument,
+    add_force_argument,
     check_disk,
     check_memory,
     check_outputs,
@@ -82,6 +83,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="also write the (overridden) scenario as TOML to this path",
     )
     parser.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+    add_force_argument(parser)
     parser.set_defaults(run=run)
 
 
@@ -114,6 +116,7 @@ def run(args: argparse.Namespace) -> int:
         + ([] if in_dir and not args.directory.exists() else [("--write-scenario", scene_out)]),
         [("--config", args.config), ("--scenario", scenario_file)],
         directories=["DIR"],
+        new_dirs=["DIR"],
     )
     scenario = get_scenario(args.scenario)
     if args.snr_db is not None:
@@ -140,17 +143,19 @@ def run(args: argparse.Namespace) -> int:
     check_disk(args.directory, n_frames * config.frame_bytes, f"{n_frames} frames")
     # the synthesiser holds a few complex128 frame cubes and per-frame truth tables
     check_memory(8 * config.frame_values * 8, "one simulated frame")
-    if args.write_scenario is not None:
+    result = simulate(
+        scenario,
+        args.directory,
+        frames=args.frames,
+        seed=args.seed,
+        progress=not args.quiet,
+        force=args.force,
+    )
+    if args.write_scenario is not None:  # after DIR, which is built aside and moved whole
         from mmphase.files import atomic_path
 
-        if in_dir:
-            args.directory.mkdir(parents=True, exist_ok=True)
         with atomic_path(args.write_scenario) as tmp:
             tmp.write_text(scenario_to_toml(scenario), encoding="utf-8")
-
-    result = simulate(
-        scenario, args.directory, frames=args.frames, seed=args.seed, progress=not args.quiet
-    )
     if not args.quiet:
         v = result.velocity_mps
         c = result.config

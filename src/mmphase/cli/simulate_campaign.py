@@ -5,7 +5,14 @@ from __future__ import annotations
 import argparse
 import sys
 
-from mmphase.cli.common import check_outputs, int_range, output_path, require, seed_int
+from mmphase.cli.common import (
+    add_force_argument,
+    check_outputs,
+    int_range,
+    output_path,
+    require,
+    seed_int,
+)
 
 EPILOG = """\
 examples:
@@ -81,6 +88,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="runs of each planar scenario, each with its own seed (default 2)",
     )
     parser.add_argument("--quiet", action="store_true", help="no line per run")
+    add_force_argument(parser)
     parser.set_defaults(run=run)
 
 
@@ -107,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
         last_seed < 2**32,
         f"--seed {args.seed}: the last run's seed {last_seed} would pass 2**32-1",
     )
-    check_outputs(args, [("DIR", args.directory)], directories=["DIR"])
+    check_outputs(args, [("DIR", args.directory)], directories=["DIR"], new_dirs=["DIR"])
     if not args.directory.resolve().parent.is_dir():
         raise ConfigError(f"{args.directory}: parent directory does not exist")
 
@@ -127,6 +135,7 @@ def run(args: argparse.Namespace) -> int:
             frames=args.frames,
             seed=args.seed,
             progress=say,
+            force=args.force,
         )
     else:
         dirs = simulate_campaign(

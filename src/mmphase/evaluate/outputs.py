@@ -14,7 +14,7 @@ import numpy as np
 
 from mmphase.evaluate import plots, report
 from mmphase.evaluate.metrics import Evaluation
-from mmphase.files import atomic_path
+from mmphase.files import atomic_dir, atomic_path
 from mmphase.truth.motion_capture import write_truth_csv
 
 
@@ -63,12 +63,30 @@ def write_outputs(
     figures: bool = True,
     title: str = "mmphase evaluation",
     notes: Sequence[str] = (),
+    whole: bool = False,
+    force: bool = False,
 ) -> dict[str, Path]:
     """Write ``metrics.json``, ``truth_aligned.csv``, ``per_frame.csv`` (truth and every
-    estimate side by side), the figures and ``report.md`` into a directory."""
+    estimate side by side), the figures and ``report.md`` into a directory.
 
+    With ``whole`` the directory is built aside and moved into place when complete
+    (:func:`mmphase.files.atomic_dir`; a non-empty ``out_dir`` is refused unless
+    ``force``); otherwise each file is written atomically into ``out_dir``.
+    """
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    if not whole:
+        out.mkdir(parents=True, exist_ok=True)
+        return _write_outputs(result, out, figures, title, notes)
+    with atomic_dir(out, force=force) as tmp:
+        paths = _write_outputs(result, tmp, figures, title, notes)
+    paths = {key: out / p.relative_to(tmp) for key, p in paths.items()}
+    result.paths = paths
+    return paths
+
+
+def _write_outputs(
+    result: Evaluation, out: Path, figures: bool, title: str, notes: Sequence[str]
+) -> dict[str, Path]:
     paths: dict[str, Path] = {}
     paths["metrics"] = write_json(result.metrics, out / "metrics.json")
     paths["truth"] = write_truth_csv(result.truth, out / "truth_aligned.csv")

@@ -8,21 +8,27 @@ terminal or in Markdown. Every writer of the project uses them.
 
 from mmphase.files.atomic import (
     STDOUT,
+    PendingDir,
     PendingFile,
+    atomic_dir,
     atomic_path,
     cleanup_temp_files,
     is_stdout,
     temp_path,
 )
-from mmphase.files.checks import check_outputs
+from mmphase.files.checks import RECORDING_NAMES, check_outputs, is_recording_file
 from mmphase.files.text import markdown_text, printable
 
 __all__ = [
+    "RECORDING_NAMES",
     "STDOUT",
+    "PendingDir",
     "PendingFile",
+    "atomic_dir",
     "atomic_path",
     "check_outputs",
     "cleanup_temp_files",
+    "is_recording_file",
     "is_stdout",
     "markdown_text",
     "printable",

@@ -8,6 +8,13 @@ on every exit path (success, error, Ctrl-C, SIGTERM). :class:`PendingFile` is th
 a writer whose file stays open across calls (a table, a bag): it commits or discards
 through :func:`atomic_path`.
 
+A directory output is built the same way (:func:`atomic_dir`, :class:`PendingDir`): in a
+hidden temporary directory beside the final one (``.NAME.XXXXXXXX.tmp``, registered here),
+moved into place by one :func:`os.rename` when the target is absent or empty. With
+``force`` an existing non-empty target gets the new files in place of their namesakes and
+keeps every file mmphase did not write (named in one warning). SIGINT, SIGTERM and SIGHUP
+are held back during the renames, so the target is either as before or complete.
+
 Examples
 --------
 >>> import tempfile, os
@@ -22,13 +29,23 @@ from __future__ import annotations
 
 import contextlib
 import os
+import secrets
+import shutil
+import signal
+import threading
+import warnings
 from collections.abc import Iterator
 from pathlib import Path
 
+from mmphase.errors import MmphaseError
+
 __all__ = [
     "STDOUT",
+    "PendingDir",
     "PendingFile",
+    "atomic_dir",
     "atomic_path",
+    "blocked_signals",
     "cleanup_temp_files",
     "is_stdout",
     "temp_path",
@@ -38,6 +55,33 @@ STDOUT = "-"
 """The output name that means standard output."""
 
 _PENDING: set[Path] = set()
+_PENDING_DIRS: set[Path] = set()
+_SIGNALS: list[int] = []  # signals the command line's handlers saw (see note_signal)
+
+
+def note_signal(signum: int | None) -> None:
+    """Remember that a stopping signal arrived (``None`` forgets them all).
+
+    The command line's handlers call it before they raise: should a library swallow the
+    exception (an ``except BaseException`` during an import, a garbage-collector
+    callback), no output is moved into place afterwards (:func:`check_signals`).
+    """
+    if signum is None:
+        _SIGNALS.clear()
+    else:
+        _SIGNALS.append(int(signum))
+
+
+def noted_signal() -> int | None:
+    """The first signal :func:`note_signal` remembered, if any."""
+    return _SIGNALS[0] if _SIGNALS else None
+
+
+def check_signals() -> None:
+    """Raise :class:`KeyboardInterrupt` when a stopping signal was noted (an output is
+    then not committed)."""
+    if _SIGNALS:
+        raise KeyboardInterrupt(_SIGNALS[0])
 
 
 def is_stdout(path: str | os.PathLike[str] | None) -> bool:
@@ -54,7 +98,8 @@ def temp_path(path: str | os.PathLike[str], suffix: str = ".tmp") -> Path:
 
 
 def cleanup_temp_files() -> list[Path]:
-    """Remove every registered temporary file that still exists; returns those removed."""
+    """Remove every registered temporary file and directory that still exists; returns
+    those removed."""
     removed = []
     for tmp in list(_PENDING):
         with contextlib.suppress(OSError):
@@ -62,7 +107,237 @@ def cleanup_temp_files() -> list[Path]:
                 tmp.unlink()
                 removed.append(tmp)
         _PENDING.discard(tmp)
+    for tmp in sorted(_PENDING_DIRS, key=lambda p: len(p.parts), reverse=True):
+        if tmp.is_dir() and not tmp.is_symlink():
+            shutil.rmtree(tmp, ignore_errors=True)
+            removed.append(tmp)
+        _PENDING_DIRS.discard(tmp)
     return removed
+
+
+HELD_SIGNALS = frozenset(
+    s for s in (signal.SIGINT, signal.SIGTERM, getattr(signal, "SIGHUP", None)) if s is not None
+)
+"""The signals :func:`blocked_signals` holds back (delivered when it ends)."""
+
+
+@contextlib.contextmanager
+def blocked_signals() -> Iterator[None]:
+    """Hold SIGINT, SIGTERM and SIGHUP back (delivered when the block ends).
+
+    In the main thread their handlers are replaced by one that notes the signal (a signal
+    sent to the process may be taken by any other thread, whose mask is not ours) and the
+    noted ones are raised again afterwards; in every thread they are masked
+    (:func:`signal.pthread_sigmask`).
+    """
+    noted: list[int] = []
+    handlers = {}
+    if threading.current_thread() is threading.main_thread():
+        for signum in HELD_SIGNALS:
+            if signal.getsignal(signum) is None:  # set outside Python: left alone
+                continue
+            with contextlib.suppress(ValueError, OSError):
+                handlers[signum] = signal.signal(signum, lambda n, _frame: noted.append(n))
+    mask = None
+    if hasattr(signal, "pthread_sigmask"):
+        mask = signal.pthread_sigmask(signal.SIG_BLOCK, HELD_SIGNALS)
+    try:
+        yield
+    finally:
+        if mask is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+        for signum, handler in handlers.items():
+            signal.signal(signum, handler)
+        for signum in dict.fromkeys(noted):
+            signal.raise_signal(signum)
+
+
+def _is_real_dir(path: Path) -> bool:
+    return path.is_dir() and not path.is_symlink()
+
+
+def _tree_files(root: Path) -> set[str]:
+    """Every non-directory entry under ``root``, as paths relative to it."""
+    out = set()
+    for base, dirs, files in os.walk(root):
+        rel = os.path.relpath(base, root)
+        for name in files + [d for d in dirs if os.path.islink(os.path.join(base, d))]:
+            out.add(os.path.normpath(os.path.join(rel, name)))
+    return out
+
+
+def _clashes(src: Path, dst: Path) -> list[str]:
+    """Entries of ``src`` that cannot replace their namesakes in ``dst`` (a file where
+    there is a directory, or the other way round)."""
+    bad = []
+    for entry in sorted(src.iterdir()):
+        target = dst / entry.name
+        if not (target.exists() or target.is_symlink()):
+            continue
+        if _is_real_dir(entry) and _is_real_dir(target):
+            bad += [f"{entry.name}/{name}" for name in _clashes(entry, target)]
+        elif _is_real_dir(entry) or _is_real_dir(target):
+            bad.append(entry.name)
+    return bad
+
+
+def _merge(src: Path, dst: Path) -> None:
+    """Move every entry of ``src`` into ``dst`` (replacing namesakes; subdirectories
+    merged the same way), then remove ``src``."""
+    for entry in sorted(src.iterdir()):
+        target = dst / entry.name
+        if _is_real_dir(entry) and _is_real_dir(target):
+            _merge(entry, target)
+        else:
+            os.replace(entry, target)
+    os.rmdir(src)
+
+
+def _listed(names: list[str], most: int = 5) -> str:
+    shown = ", ".join(names[:most])
+    return shown + (f" and {len(names) - most} more" if len(names) > most else "")
+
+
+def not_empty(path: str | os.PathLike[str]) -> bool:
+    """True when ``path`` is a directory with anything in it."""
+    p = Path(path)
+    if not p.is_dir():
+        return False
+    with os.scandir(p) as it:
+        return any(True for _ in it)
+
+
+def refuse_not_empty(path: str | os.PathLike[str], where: str | None = None) -> None:
+    """Raise :class:`MmphaseError` when ``path`` is a non-empty directory (see ``--force``)."""
+    if not_empty(path):
+        raise MmphaseError(
+            f"{where or path}: directory exists and is not empty; give a new or empty "
+            "directory, or --force to replace the files mmphase writes (other files are kept)"
+        )
+
+
+class PendingDir:
+    """A directory being built under a hidden temporary name beside its final one.
+
+    ``commit()`` moves it into place: one :func:`os.rename` when ``path`` is absent or
+    empty; with ``force``, into a non-empty ``path`` (each new file replaces its namesake,
+    every other file is kept and named in one :class:`UserWarning`). ``discard()`` removes
+    it. The temporary directory is registered for :func:`cleanup_temp_files`.
+
+    Parameters
+    ----------
+    path : path-like
+        The final directory (its parent is created if missing).
+    force : bool
+        Write into a non-empty ``path``; otherwise that is refused, here (before any work)
+        and again at ``commit()``.
+
+    Raises
+    ------
+    MmphaseError
+        ``path`` is a non-empty directory and not ``force``, or exists and is not a
+        directory.
+
+    Examples
+    --------
+    >>> import tempfile, os
+    >>> d = tempfile.mkdtemp()
+    >>> pending = PendingDir(os.path.join(d, "run"))
+    >>> _ = (pending.tmp / "a.txt").write_text("x")
+    >>> pending.commit()
+    >>> sorted(os.listdir(d)), os.listdir(os.path.join(d, "run"))
+    (['run'], ['a.txt'])
+    """
+
+    def __init__(self, path: str | os.PathLike[str], *, force: bool = False) -> None:
+        self.path = Path(path)
+        self.force = force
+        self.done = False
+        if self.path.exists() and not self.path.is_dir():
+            raise MmphaseError(f"{self.path}: exists and is not a directory")
+        if not force:
+            refuse_not_empty(self.path)
+        parent = self.path.parent
+        parent.mkdir(parents=True, exist_ok=True)
+        while True:
+            tmp = parent / f".{self.path.name}.{secrets.token_hex(4)}.tmp"
+            try:
+                os.mkdir(tmp)
+            except FileExistsError:  # pragma: no cover - 2**32 names
+                continue
+            break
+        self.tmp = tmp
+        _PENDING_DIRS.add(tmp)
+
+    def commit(self) -> None:
+        """Move the directory into place (removed if that fails)."""
+        if self.done:
+            return
+        try:
+            kept = self._move()
+        except BaseException:
+            self.discard()
+            raise
+        self.done = True
+        _PENDING_DIRS.discard(self.tmp)
+        if kept:
+            warnings.warn(
+                f"{self.path}: kept {len(kept)} file(s) mmphase did not write: "
+                f"{_listed(kept)}",
+                UserWarning,
+                stacklevel=3,
+            )
+
+    def _move(self) -> list[str]:
+        """The renames (signals held back); returns the files kept in a non-empty target."""
+        check_signals()
+        if not not_empty(self.path):
+            with blocked_signals():
+                os.rename(self.tmp, self.path)
+            return []
+        if not self.force:
+            refuse_not_empty(self.path)
+        bad = _clashes(self.tmp, self.path)
+        if bad:
+            raise MmphaseError(
+                f"{self.path}: {_listed(bad)} would replace a directory by a file or a file "
+                "by a directory; move it away first"
+            )
+        kept = sorted(_tree_files(self.path) - _tree_files(self.tmp))
+        with blocked_signals():
+            _merge(self.tmp, self.path)
+        return kept
+
+    def discard(self) -> None:
+        """Remove the temporary directory and everything in it."""
+        if self.done:
+            return
+        self.done = True
+        shutil.rmtree(self.tmp, ignore_errors=True)
+        _PENDING_DIRS.discard(self.tmp)
+
+
+@contextlib.contextmanager
+def atomic_dir(path: str | os.PathLike[str], *, force: bool = False) -> Iterator[Path]:
+    """Yield a temporary directory; on success move it to ``path`` (see
+    :class:`PendingDir`), on any exception remove it.
+
+    Examples
+    --------
+    >>> import tempfile, os
+    >>> d = tempfile.mkdtemp()
+    >>> with atomic_dir(os.path.join(d, "out")) as tmp:
+    ...     _ = (tmp / "a.txt").write_text("x")
+    >>> os.listdir(os.path.join(d, "out"))
+    ['a.txt']
+    """
+    pending = PendingDir(path, force=force)
+    try:
+        yield pending.tmp
+    except BaseException:
+        pending.discard()
+        raise
+    pending.commit()
 
 
 class PendingFile:
@@ -94,10 +369,12 @@ class PendingFile:
         self.done = False  # True once committed or discarded
 
     def commit(self) -> None:
-        """Move the temporary file to its final name (removed if that fails)."""
+        """Move the temporary file to its final name (removed if that fails, or if a
+        stopping signal was noted)."""
         if self.done:
             return
         try:
+            check_signals()
             os.replace(self.tmp, self.path)
         except BaseException:
             self.discard()

@@ -8,7 +8,12 @@ when it
 - lies in a directory that does not exist or cannot be written;
 - exists but is write-protected (it is not replaced);
 - is the same file as one of the command's inputs or as another of its outputs
-  (compared with :func:`os.path.samefile`, so symbolic and hard links count).
+  (compared with :func:`os.path.samefile`, so symbolic and hard links count);
+- is a file of an input recording: a recording directory is one unit, so every file
+  :func:`is_recording_file` names in it is protected, whether the command was given the
+  directory or one file of it (new files of other names may be written into it);
+- is a directory output built aside and swapped in whole (``new_dirs``) that exists and
+  is not empty, unless ``force``.
 
 Writing them is :mod:`mmphase.files.atomic`'s job.
 
@@ -26,14 +31,56 @@ mmphase.errors.MmphaseError: --out ...in.csv: is the input TRUTH; choose another
 from __future__ import annotations
 
 import contextlib
+import fnmatch
 import os
 from collections.abc import Iterable
 from pathlib import Path
 
 from mmphase.errors import MmphaseError
-from mmphase.files.atomic import is_stdout
+from mmphase.files.atomic import is_stdout, refuse_not_empty
 
-__all__ = ["check_outputs"]
+__all__ = ["RECORDING_NAMES", "RECORDING_PATTERNS", "check_outputs", "is_recording_file"]
+
+RECORDING_NAMES = frozenset(
+    {
+        # the capture and its configs (sim/recording.py, live/recorder.py, resolve_recording)
+        "adc_data.bin",
+        "adc_data.cfg",
+        "radar.cfg",
+        "radar.mmwave.json",
+        # truth and sensors (sim/recording.py, io/datasets/recording.py)
+        "groundtruth.csv",
+        "groundtruth.tum",
+        "vicon.csv",
+        "imu.csv",
+        "truth.csv",
+        # metadata and frame times (sim/recording.py, live/recorder.py, io/datasets/)
+        "simulation.json",
+        "recording.json",
+        "dataset.json",
+        "frames.csv",
+        "frame_times.csv",
+        # ColoRadar calibration copied by io/datasets/coloradar.py
+        "waveform_cfg.txt",
+        "antenna_cfg.txt",
+        "coupling_calib.txt",
+    }
+)
+"""The names of the files of a recording directory (every writer and reader of one)."""
+
+RECORDING_PATTERNS = ("*.bin", "*.cfg", "*.mmwave.json", "*.setup.json", "*.lua")
+"""Name patterns of a recording's files besides :data:`RECORDING_NAMES` (captures such as
+``*_Raw_0.bin``, SDK and Studio configurations, Studio Lua scripts)."""
+
+
+def is_recording_file(name: str | os.PathLike[str]) -> bool:
+    """True when a file of this name is part of a recording directory.
+
+    >>> is_recording_file("rec/vicon.csv"), is_recording_file("estimates.csv")
+    (True, False)
+    """
+    base = Path(name).name
+    return base in RECORDING_NAMES or any(fnmatch.fnmatchcase(base, p) for p in RECORDING_PATTERNS)
 
 def _writable(path: Path) -> bool:
     """Writable by us and not write-protected (no write bit at all, even for root)."""
@@ -60,12 +107,29 @@ def _input_files(path: Path) -> list[Path]:
     return [path]
 
 
+def _recording_siblings(path: Path) -> list[Path]:
+    """The other files of the recording a file input belongs to (none for a directory or
+    a file that is not a recording file)."""
+    if path.is_dir() or not is_recording_file(path.name):
+        return []
+    parent = path.parent if str(path.parent) else Path(".")
+    with contextlib.suppress(OSError):
+        return [
+            p
+            for p in parent.iterdir()
+            if p.name != path.name and is_recording_file(p.name) and p.is_file()
+        ]
+    return []
+
+
 def check_outputs(
     outputs: Iterable[tuple[str, str | os.PathLike[str] | None]],
     inputs: Iterable[tuple[str, str | os.PathLike[str] | None]] = (),
     *,
     directories: Iterable[str] = (),
     stdout: Iterable[str] = (),
+    new_dirs: Iterable[str] = (),
+    force: bool = False,
 ) -> None:
     """Refuse outputs that would fail or destroy data, before any work.
 
@@ -82,6 +146,11 @@ def check_outputs(
     stdout : iterable of str
         Options of ``outputs`` that may be ``-`` (standard output); ``-`` for any other
         is refused (it would otherwise create a file named ``-``).
+    new_dirs : iterable of str
+        Options of ``directories`` built aside and swapped in whole
+        (:func:`mmphase.files.atomic_dir`): refused when they exist and are not empty...
+    force : bool
+        ... unless ``force`` (the new files then replace their namesakes; others are kept).
 
     Raises
     ------
@@ -90,8 +159,10 @@ def check_outputs(
     """
     dir_options = set(directories)
     stdout_options = set(stdout)
+    fresh_options = set(new_dirs)
     ins = [(opt, Path(p)) for opt, p in inputs if p is not None and not is_stdout(p)]
     in_files = [(opt, f) for opt, p in ins for f in _input_files(p) if f.exists()]
+    siblings = [(opt, f) for opt, p in ins for f in _recording_siblings(p)]
     seen: list[tuple[str, Path]] = []
     for option, value in outputs:
         if is_stdout(value) and option not in stdout_options:
@@ -115,7 +186,7 @@ def check_outputs(
             raise MmphaseError(f"{where}: directory {parent} is not writable")
         if not is_dir_output and out.exists() and not _writable(out):
             raise MmphaseError(f"{where}: exists and is write-protected; not replaced")
-        for in_option, f in in_files:
+        for in_option, f in in_files + (siblings if is_dir_output else []):
             if is_dir_output:
                 clash = out.is_dir() and _same(f.parent, out)
                 if clash and f.name in _DIR_OUTPUT_NAMES:
@@ -125,11 +196,19 @@ def check_outputs(
                     )
             elif _same(out, f):
                 raise MmphaseError(f"{where}: is the input {in_option}; choose another file")
+        for in_option, f in [] if is_dir_output or not out.exists() else siblings:
+            if _same(out, f):
+                raise MmphaseError(
+                    f"{where}: is a file of the input recording {f.parent} ({in_option}); "
+                    "choose another file"
+                )
         for other_option, other in seen:
             if _same(out, other):
                 raise MmphaseError(
                     f"{where}: is also {other_option}; give each output its own file"
                 )
+        if option in fresh_options and not force:  # after the clashes: they say more
+            refuse_not_empty(out, where)
         seen.append((option, out))
 
 

@@ -41,7 +41,7 @@ from pathlib import Path
 from typing import Any
 
 from mmphase.errors import ConfigError
-from mmphase.files import atomic_path
+from mmphase.files import atomic_dir, atomic_path
 from mmphase.velocity.names import METHODS
 
 LEARNED_MISSING = "learned row left out: it needs pip install 'mmphase[learned]'"
@@ -152,6 +152,10 @@ class DemoOptions:
     progress : bool
         Progress bars on stderr (quiet when not a terminal).
     figures : bool
+    force : bool
+        Write into a non-empty ``DIR`` (the demo's files replace their namesakes, every
+        other file is kept); False refuses it. ``DIR`` is built aside and moved into place
+        when complete either way.
     """
 
     scenario: str = "paper"
@@ -162,6 +166,7 @@ class DemoOptions:
     learned: bool | None = None
     progress: bool = True
     figures: bool = True
+    force: bool = True
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "methods", tuple(self.methods))
@@ -192,7 +197,6 @@ def run_demo(
     """
     from mmphase.errors import MmphaseError
     from mmphase.evaluate.outputs import write_json
-    from mmphase.sim import simulate
 
     o = options
     t_start = time.perf_counter()
@@ -200,8 +204,33 @@ def run_demo(
     if o.learned and missing:
         raise MmphaseError(missing)
     learned_info: dict[str, Any] = {"included": o.learned is not False and missing is None}
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    final = Path(out_dir)
+    with atomic_dir(final, force=o.force) as out:
+        result, exact, summary = _run_demo(o, out, learned_info, t_start, log)
+        summary = _final_paths(summary, out, final)
+        write_json(summary, out / "demo.json")
+    report = _final_paths(result.paths["report"], out, final)
+    return DemoResult(final, report, result.metrics, exact.metrics, summary)
+
+
+def _final_paths(obj: Any, work: Path, final: Path) -> Any:
+    """``obj`` (a path, or JSON-ready data holding paths as text) with the paths into the
+    directory being built (``work``) made paths into the ``final`` one."""
+    if isinstance(obj, dict):
+        return {k: _final_paths(v, work, final) for k, v in obj.items()}
+    if isinstance(obj, Path):
+        return final / obj.relative_to(work) if obj.is_relative_to(work) else obj
+    if isinstance(obj, str) and Path(obj).is_relative_to(work):
+        return str(final / Path(obj).relative_to(work))
+    return obj
+
+
+def _run_demo(
+    o: DemoOptions, out: Path, learned_info: dict[str, Any], t_start: float, log: Any
+) -> tuple[Any, Any, dict[str, Any]]:
+    """The demo's steps into ``out``; returns the evaluation, the exact one, the summary."""
+    from mmphase.sim import simulate
+
     scen, default_frames = demo_scenario(o.scenario, quick=o.quick)
     n_frames = int(o.frames) if o.frames is not None else default_frames
 
@@ -235,9 +264,7 @@ def run_demo(
     summary = _summary(scen, o, n_frames, sim, result, exact, learned_info, turn)
     summary["run_time_s"] = time.perf_counter() - t_start
     summary["timings_s"] = timings
-    summary = {k: summary[k] for k in SUMMARY_KEYS}
-    write_json(summary, out / "demo.json")
-    return DemoResult(out, result.paths["report"], result.metrics, exact.metrics, summary)
+    return result, exact, {k: summary[k] for k in SUMMARY_KEYS}
 
 
 SUMMARY_KEYS = (

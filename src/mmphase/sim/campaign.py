@@ -27,7 +27,7 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 from mmphase.errors import ConfigError
-from mmphase.files import atomic_path
+from mmphase.files import atomic_dir, atomic_path
 
 BAND_SPEEDS_MPS: Mapping[str, Sequence[float]] = {
     "low": (0.03, 0.06),
@@ -87,13 +87,14 @@ def simulate_planar_campaign(
     frames: int | None = None,
     seed: int = 0,
     progress: Callable[[str], None] | None = None,
+    force: bool = True,
 ) -> list[Path]:
     """Write a planar campaign (see the module notes): runs and ``campaign.toml``.
 
     Parameters
     ----------
     directory : path-like
-        Created if needed; one sub-directory per run and the manifest.
+        One sub-directory per run and the manifest.
     scenarios : sequence of str
         Built-in scenario names or TOML files (each run keeps its scenario's motion).
     runs_per_scenario : int
@@ -103,13 +104,17 @@ def simulate_planar_campaign(
         Seed of the first run; the others count up.
     progress : callable, optional
         Called with a line per run.
+    force : bool
+        Write into a non-empty ``directory`` (the campaign's files replace their
+        namesakes, every other file is kept); False refuses it. The directory is built
+        aside and moved into place when complete either way.
 
     Returns
     -------
     list of Path
         The run directories.
     """
-    from mmphase.sim import get_scenario, simulate
+    from mmphase.sim import get_scenario
 
     if runs_per_scenario < 1:
         raise ConfigError(f"runs per scenario must be >= 1, got {runs_per_scenario}")
@@ -121,10 +126,32 @@ def simulate_planar_campaign(
     names = [b.name for b in bases]
     if len(set(names)) != len(names):
         raise ConfigError(f"a scenario repeats: {', '.join(names)}")
-    out = Path(directory)
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"{out}: exists and is not a directory")
-    out.mkdir(parents=True, exist_ok=True)
+    final = Path(directory)
+    if final.exists() and not final.is_dir():
+        raise ConfigError(f"{final}: exists and is not a directory")
+    with atomic_dir(final, force=force) as out:
+        lines = _planar_runs(bases, out, final, runs_per_scenario, frames, seed, progress)
+        with atomic_path(out / PLANAR_MANIFEST) as tmp:
+            tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return [final / name for name in _planar_names(bases, runs_per_scenario)]
+
+
+def _planar_names(bases: Sequence, runs_per_scenario: int) -> list[str]:
+    return [f"{b.name}-{k + 1:02d}" for b in bases for k in range(runs_per_scenario)]
+
+
+def _planar_runs(
+    bases: Sequence,
+    out: Path,
+    final: Path,
+    runs_per_scenario: int,
+    frames: int | None,
+    seed: int,
+    progress: Callable[[str], None] | None,
+) -> list[str]:
+    """Simulate the planar runs into ``out``; returns the manifest's lines."""
+    from mmphase.sim import simulate
+
     lines = [
         "# A planar campaign written by `mmphase simulate-campaign --motion planar`: each run's",
         "# truth is the radar's TUM poses, its phase method the planar motion model on its",
@@ -134,7 +161,6 @@ def simulate_planar_campaign(
         'truth_motion = "planar"',
         'align = "none"',
     ]
-    dirs = []
     n = 0
     for base in bases:
         options = planar_platform(base)
@@ -143,7 +169,6 @@ def simulate_planar_campaign(
             run_seed = seed + n
             n += 1
             simulate(base, out / name, frames=frames or base.frames, seed=run_seed)
-            dirs.append(out / name)
             lines += [
                 "",
                 "[[run]]",
@@ -156,13 +181,10 @@ def simulate_planar_campaign(
             if progress is not None:
                 shown = ", ".join(f"{key} {v}" for key, v in options.items() if key != "motion")
                 progress(
-                    f"{out / name}: {base.name}, seed {run_seed}, {frames or base.frames} "
+                    f"{final / name}: {base.name}, seed {run_seed}, {frames or base.frames} "
                     f"frames ({shown})"
                 )
-    manifest = out / PLANAR_MANIFEST
-    with atomic_path(manifest) as tmp:
-        tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    return dirs
+    return lines
 
 
 def simulate_campaign(
@@ -173,13 +195,14 @@ def simulate_campaign(
     seed: int = 0,
     scenario: str = "paper",
     progress: Callable[[str], None] | None = None,
+    force: bool = True,
 ) -> list[Path]:
     """Write the simulated campaign (see the module notes).
 
     Parameters
     ----------
     directory : path-like
-        Created if needed; one sub-directory per run.
+        One sub-directory per run.
     runs_per_band : int
     frames : int
         Frames per run (>= 5).
@@ -189,21 +212,40 @@ def simulate_campaign(
         Scene and waveform (built-in name or TOML); the speed profile is replaced.
     progress : callable, optional
         Called with a line per run.
+    force : bool
+        Write into a non-empty ``directory`` (the campaign's files replace their
+        namesakes, every other file is kept); False refuses it. The directory is built
+        aside and moved into place when complete either way.
 
     Returns
     -------
     list of Path
         The run directories.
     """
-    from mmphase.sim import SpeedProfile, get_scenario, simulate
+    from mmphase.sim import get_scenario
 
     if frames < 5:
         raise ConfigError(f"frames per run must be >= 5, got {frames}")
     base = get_scenario(scenario)
-    out = Path(directory)
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"{out}: exists and is not a directory")
-    out.mkdir(parents=True, exist_ok=True)
+    final = Path(directory)
+    if final.exists() and not final.is_dir():
+        raise ConfigError(f"{final}: exists and is not a directory")
+    with atomic_dir(final, force=force) as out:
+        return _forward_runs(base, out, final, runs_per_band, frames, seed, progress)
+
+
+def _forward_runs(
+    base,
+    out: Path,
+    final: Path,
+    runs_per_band: int,
+    frames: int,
+    seed: int,
+    progress: Callable[[str], None] | None,
+) -> list[Path]:
+    """Simulate the forward campaign's runs into ``out``; returns their final paths."""
+    from mmphase.sim import SpeedProfile, simulate
+
     period = base.config.frame_period_s
     duration = frames * period
     still = STILL_FRACTION * duration
@@ -223,7 +265,7 @@ def simulate_campaign(
             motion=motion,
         )
         simulate(scen, out / name, frames=frames, seed=run_seed)
-        dirs.append(out / name)
+        dirs.append(final / name)
         if progress is not None:
-            progress(f"{out / name}: {speed:g} m/s, seed {run_seed}, {frames} frames")
+            progress(f"{final / name}: {speed:g} m/s, seed {run_seed}, {frames} frames")
     return dirs

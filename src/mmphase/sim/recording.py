@@ -4,8 +4,9 @@ Files (the "Recording directory" contract): ``adc_data.bin`` (headerless xWR18xx
 complex int16, written frame by frame with :func:`mmphase.radar.capture_writer.write_capture`),
 ``radar.cfg`` and ``radar.mmwave.json`` (:mod:`mmphase.radar.config_writers`),
 ``groundtruth.csv``, ``groundtruth.tum``, ``vicon.csv``, ``imu.csv``
-(:mod:`mmphase.sim.sensors`) and ``simulation.json`` (metadata). Every file is written as
-``NAME.tmp`` and renamed (:func:`mmphase.files.atomic_path`).
+(:mod:`mmphase.sim.sensors`) and ``simulation.json`` (metadata). The directory is built
+aside and moved into place whole (:func:`mmphase.files.atomic_dir`): interrupted, it is
+as before.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ import numpy as np
 
 from mmphase import __version__
 from mmphase.errors import MmphaseError
-from mmphase.files import atomic_path
+from mmphase.files import PendingDir, atomic_path
 from mmphase.radar.capture_writer import write_capture
 from mmphase.radar.config import RadarConfig
 from mmphase.radar.config_writers import to_mmwave_json, to_sdk_cfg
@@ -182,6 +183,7 @@ def simulate(
     frames: int | None = None,
     seed: int = 0,
     progress: bool = False,
+    force: bool = True,
 ) -> SimulationResult:
     """Simulate ``scenario`` and write a recording directory.
 
@@ -190,13 +192,16 @@ def simulate(
     scenario : Scenario
         What to simulate (its ``config.iq_swap`` sets the I/Q order of the file).
     out_dir : path-like
-        Created if needed; existing files of the same names are replaced.
+        Created (built aside and moved into place whole when complete).
     frames : int, optional
         Number of frames (default ``scenario.frames``).
     seed : int
         Seed of the reflection phases and of every noise.
     progress : bool
         Show a progress bar on stderr (quiet when stderr is not a terminal).
+    force : bool
+        Write into a non-empty ``out_dir``: the recording's files replace their namesakes,
+        every other file is kept (named in a warning); when False that is refused.
 
     Returns
     -------
@@ -215,25 +220,19 @@ def simulate(
     n_frames = scenario.frames
     config = scenario.config.replace(num_frames=n_frames)
     out = Path(out_dir)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise MmphaseError(f"{out}: cannot create the output directory: {exc.strerror}") from None
-    paths = {key: out / name for key, name in FILE_NAMES.items()}
     timing = sensor_timing(scenario)
     synth = Synthesizer(scenario, seed=seed)
-
-    # small files first, so a reader can look at the truth while the capture is written
-    comment = f"mmphase simulate: scenario {scenario.name}, seed {seed}, {n_frames} frames"
-    _write_text(paths["cfg"], to_sdk_cfg(config, comment=comment))
-    _write_text(paths["mmwave_json"], json.dumps(to_mmwave_json(config), indent=2) + "\n")
-    truth = _write_truth(scenario, paths, synth.path, timing, seed)
-
-    frames_iter = _progress(synth.frames(0, n_frames), n_frames, progress, "simulate")
-    write_capture(paths["adc"], frames_iter, config)
-
-    meta = simulation_metadata(scenario, config, synth, timing, seed, truth.velocity, paths)
-    _write_text(paths["metadata"], json.dumps(meta, indent=2) + "\n")
+    try:
+        pending = PendingDir(out, force=force)
+    except OSError as exc:
+        raise MmphaseError(f"{out}: cannot create the output directory: {exc.strerror}") from None
+    try:
+        truth = _write_recording(scenario, config, synth, timing, pending.tmp, seed, progress)
+    except BaseException:
+        pending.discard()
+        raise
+    pending.commit()
+    paths = {key: out / name for key, name in FILE_NAMES.items()}
     return SimulationResult(
         directory=out,
         paths=paths,
@@ -247,6 +246,32 @@ def simulate(
         velocity_xyz_mps=truth.vectors,
         yaw_rate_rps=truth.yaw_rate,
     )
+
+
+def _write_recording(
+    scenario: Scenario,
+    config: RadarConfig,
+    synth: Synthesizer,
+    timing: SensorTiming,
+    out: Path,
+    seed: int,
+    progress: bool,
+) -> _Truth:
+    """Write every file of :data:`FILE_NAMES` into ``out``; returns the truth."""
+    n_frames = scenario.frames
+    paths = {key: out / name for key, name in FILE_NAMES.items()}
+    # small files first, so a reader can look at the truth while the capture is written
+    comment = f"mmphase simulate: scenario {scenario.name}, seed {seed}, {n_frames} frames"
+    _write_text(paths["cfg"], to_sdk_cfg(config, comment=comment))
+    _write_text(paths["mmwave_json"], json.dumps(to_mmwave_json(config), indent=2) + "\n")
+    truth = _write_truth(scenario, paths, synth.path, timing, seed)
+
+    frames_iter = _progress(synth.frames(0, n_frames), n_frames, progress, "simulate")
+    write_capture(paths["adc"], frames_iter, config)
+
+    meta = simulation_metadata(scenario, config, synth, timing, seed, truth.velocity, paths)
+    _write_text(paths["metadata"], json.dumps(meta, indent=2) + "\n")
+    return truth
 
 
 def simulation_metadata(
