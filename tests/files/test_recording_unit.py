@@ -112,14 +112,13 @@ def test_an_input_recording_as_directory_output_is_refused(workspace: Path, caps
         "evaluate --estimate {ws}/est.csv --truth {rec}/groundtruth.csv --config "
         "{rec}/radar.cfg --out {rec} --no-figures"
     )
-    status, err = run(argv, workspace, capsys)
-    assert status == 2 and len(err) == 1
-    assert "directory exists and is not empty" in err[0] and "--force" in err[0]
-    status, err = run(argv + " --force", workspace, capsys)  # the truth is in that directory
-    assert status == 2 and len(err) == 1 and "would overwrite the input --truth" in err[0]
+    for forced in ("", " --force"):  # the truth is in that directory: refused either way
+        status, err = run(argv + forced, workspace, capsys)
+        assert status == 2 and len(err) == 1 and "would overwrite the input --truth" in err[0]
     forced = "simulate {rec} --frames 2 --quiet --config {rec}/radar.cfg --force"
     status, err = run(forced, workspace, capsys)
     assert status == 2 and len(err) == 1 and "would overwrite the input --config" in err[0]
     status, err = run("simulate {rec} --frames 2 --quiet", workspace, capsys)
-    assert status == 2 and len(err) == 1 and "--force" in err[0]
+    assert status == 2 and len(err) == 1
+    assert "directory exists and is not empty" in err[0] and "--force" in err[0]
     assert digest(workspace) == before

@@ -197,12 +197,17 @@ OS_REASONS = {
 """Reasons worded the same whatever the locale (the others are ``strerror``)."""
 
 
-def os_error_line(exc: OSError) -> str:
-    """An ``OSError`` as one line: the path(s) and the reason (``strerror``)."""
+def os_error_line(exc: OSError, outputs: Sequence[object] = ()) -> str:
+    """An ``OSError`` as one line: the path(s) and the reason (``strerror``); ``outputs``
+    (the command's, as checked) stand for the path when the error names none."""
     reason = OS_REASONS.get(exc.errno or 0) or exc.strerror or str(exc) or type(exc).__name__
     reason = reason[:1].lower() + reason[1:]
     names = [os.fsdecode(f) for f in (exc.filename, exc.filename2) if f is not None]
-    return f"{' -> '.join(names)}: {reason}" if names else reason
+    if names:
+        return f"{' -> '.join(names)}: {reason}"
+    if outputs:
+        return f"writing {', '.join(str(p) for p in outputs)}: {reason}"
+    return reason
 
 
 def _stopped(prefix: str, signum: int | None) -> int:
@@ -238,7 +243,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     143 SIGTERM, 129 SIGHUP)."""
     from mmphase.files import cleanup_temp_files
     from mmphase.files.atomic import noted_signal
+    from mmphase.files.checks import checked_outputs
 
+    checked_outputs(forget=True)
     parser = build_parser()
     args = parser.parse_args(argv)  # a usage error: one line, SystemExit(2)
     prefix = f"mmphase {args.command}"
@@ -258,7 +265,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         except BrokenPipeError:
             return 0
         except OSError as exc:  # a full disk, a file removed meanwhile, ...
-            _say(f"{prefix}: error: {os_error_line(exc)}")
+            _say(f"{prefix}: error: {os_error_line(exc, checked_outputs())}")
             return 2
         except RecursionError:
             _say(f"{prefix}: error: input nested too deeply")
@@ -271,6 +278,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 2
         finally:
             cleanup_temp_files()
+            checked_outputs(forget=True)
 
 
 if __name__ == "__main__":  # pragma: no cover

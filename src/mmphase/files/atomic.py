@@ -48,6 +48,8 @@ __all__ = [
     "blocked_signals",
     "cleanup_temp_files",
     "is_stdout",
+    "named_error",
+    "relocate_text",
     "temp_path",
 ]
 
@@ -82,6 +84,22 @@ def check_signals() -> None:
     then not committed)."""
     if _SIGNALS:
         raise KeyboardInterrupt(_SIGNALS[0])
+
+
+def named_error(exc: OSError, path: str | os.PathLike[str], tmp: Path | None = None) -> OSError:
+    """``exc`` naming ``path`` when it names no file (a failed ``write``: a full disk) or
+    names a file inside ``tmp``, the directory being built for ``path``."""
+    name = exc.filename
+    if name is not None and tmp is not None:
+        with contextlib.suppress(ValueError, TypeError):
+            name = os.path.join(os.fspath(path), os.path.relpath(os.fspath(name), tmp))
+    if name is None:
+        name = os.fspath(path)
+    if name == exc.filename:
+        return exc
+    out = OSError(exc.errno, exc.strerror or str(exc), name)
+    out.__cause__ = exc
+    return out
 
 
 def is_stdout(path: str | os.PathLike[str] | None) -> bool:
@@ -317,6 +335,54 @@ class PendingDir:
         _PENDING_DIRS.discard(self.tmp)
 
 
+TEXT_SUFFIXES = (".json", ".md", ".csv", ".txt", ".toml")
+"""Files :func:`relocate_text` rewrites."""
+
+
+def relocate_text(
+    root: str | os.PathLike[str],
+    old: str | os.PathLike[str],
+    new: str | os.PathLike[str],
+    *,
+    suffixes: tuple[str, ...] = TEXT_SUFFIXES,
+    max_bytes: int = 16 * 2**20,
+) -> None:
+    """Name ``new`` where the text files under ``root`` name ``old`` (as written, as an
+    absolute path, JSON-escaped, Markdown-escaped): a directory built under its temporary
+    name (:class:`PendingDir`) whose reports name their own files.
+
+    Examples
+    --------
+    >>> import tempfile, os
+    >>> d = Path(tempfile.mkdtemp())
+    >>> _ = (d / "r.json").write_text('{"source": "x/.out.1a2b.tmp/est.csv"}')
+    >>> relocate_text(d, "x/.out.1a2b.tmp", "x/out")
+    >>> (d / "r.json").read_text()
+    '{"source": "x/out/est.csv"}'
+    """
+    import json
+
+    from mmphase.files.text import markdown_text
+
+    pairs = {}
+    for a, b in ((os.fspath(old), os.fspath(new)), (os.path.abspath(old), os.path.abspath(new))):
+        pairs.update({a: b, json.dumps(a)[1:-1]: json.dumps(b)[1:-1]})
+        pairs[markdown_text(a)] = markdown_text(b)
+    pairs = {a: b for a, b in pairs.items() if a and a != b}
+    for path in sorted(Path(root).rglob("*")):
+        if path.suffix not in suffixes or path.is_symlink() or not path.is_file():
+            continue
+        if path.stat().st_size > max_bytes:
+            continue
+        text = path.read_text(encoding="utf-8", errors="surrogateescape")
+        moved = text
+        for a in sorted(pairs, key=len, reverse=True):  # the longest (absolute) first
+            moved = moved.replace(a, pairs[a])
+        if moved != text:
+            with atomic_path(path) as tmp:
+                tmp.write_text(moved, encoding="utf-8", errors="surrogateescape")
+
+
 @contextlib.contextmanager
 def atomic_dir(path: str | os.PathLike[str], *, force: bool = False) -> Iterator[Path]:
     """Yield a temporary directory; on success move it to ``path`` (see
@@ -334,6 +400,9 @@ def atomic_dir(path: str | os.PathLike[str], *, force: bool = False) -> Iterator
     pending = PendingDir(path, force=force)
     try:
         yield pending.tmp
+    except OSError as exc:
+        pending.discard()
+        raise named_error(exc, path, pending.tmp) from exc.__cause__
     except BaseException:
         pending.discard()
         raise
@@ -398,6 +467,9 @@ def atomic_path(path: str | os.PathLike[str], suffix: str = ".tmp") -> Iterator[
     pending = PendingFile(path, suffix)
     try:
         yield pending.tmp
+    except OSError as exc:
+        pending.discard()
+        raise named_error(exc, path) from exc.__cause__
     except BaseException:
         pending.discard()
         raise

@@ -39,7 +39,24 @@ from pathlib import Path
 from mmphase.errors import MmphaseError
 from mmphase.files.atomic import is_stdout, refuse_not_empty
 
-__all__ = ["RECORDING_NAMES", "RECORDING_PATTERNS", "check_outputs", "is_recording_file"]
+__all__ = [
+    "RECORDING_NAMES",
+    "RECORDING_PATTERNS",
+    "check_outputs",
+    "checked_outputs",
+    "is_recording_file",
+]
+
+_CHECKED: list[Path] = []  # the outputs of the last check_outputs call
+
+
+def checked_outputs(forget: bool = False) -> list[Path]:
+    """The outputs the last :func:`check_outputs` call checked (the command line names
+    them when an operating-system error names no file); ``forget`` clears them."""
+    out = list(_CHECKED)
+    if forget:
+        _CHECKED.clear()
+    return out
 
 RECORDING_NAMES = frozenset(
     {
@@ -163,6 +180,7 @@ def check_outputs(
     ins = [(opt, Path(p)) for opt, p in inputs if p is not None and not is_stdout(p)]
     in_files = [(opt, f) for opt, p in ins for f in _input_files(p) if f.exists()]
     siblings = [(opt, f) for opt, p in ins for f in _recording_siblings(p)]
+    _CHECKED.clear()
     seen: list[tuple[str, Path]] = []
     for option, value in outputs:
         if is_stdout(value) and option not in stdout_options:
@@ -170,6 +188,7 @@ def check_outputs(
         if value is None or is_stdout(value):
             continue
         out = Path(value)
+        _CHECKED.append(out)
         is_dir_output = option in dir_options
         where = f"{option} {out}"
         if is_dir_output:

@@ -42,6 +42,7 @@ from typing import Any
 
 from mmphase.errors import ConfigError
 from mmphase.files import atomic_dir, atomic_path
+from mmphase.files.atomic import relocate_text
 from mmphase.velocity.names import METHODS
 
 LEARNED_MISSING = "learned row left out: it needs pip install 'mmphase[learned]'"
@@ -209,6 +210,7 @@ def run_demo(
         result, exact, summary = _run_demo(o, out, learned_info, t_start, log)
         summary = _final_paths(summary, out, final)
         write_json(summary, out / "demo.json")
+        relocate_text(out, out, final)  # the reports name the files by their final path
     report = _final_paths(result.paths["report"], out, final)
     return DemoResult(final, report, result.metrics, exact.metrics, summary)
 

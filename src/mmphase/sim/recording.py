@@ -24,6 +24,7 @@ import numpy as np
 from mmphase import __version__
 from mmphase.errors import MmphaseError
 from mmphase.files import PendingDir, atomic_path
+from mmphase.files.atomic import named_error
 from mmphase.radar.capture_writer import write_capture
 from mmphase.radar.config import RadarConfig
 from mmphase.radar.config_writers import to_mmwave_json, to_sdk_cfg
@@ -228,6 +229,9 @@ def simulate(
         raise MmphaseError(f"{out}: cannot create the output directory: {exc.strerror}") from None
     try:
         truth = _write_recording(scenario, config, synth, timing, pending.tmp, seed, progress)
+    except OSError as exc:
+        pending.discard()
+        raise named_error(exc, out, pending.tmp) from exc.__cause__
     except BaseException:
         pending.discard()
         raise

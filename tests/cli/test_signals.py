@@ -1,0 +1,149 @@
+"""SIGINT, SIGTERM and SIGHUP at random moments of a directory-writing command: the exit
+status says which signal, one line on stderr, the target is as before (absent, or its
+files unchanged with ``--force``) and no temporary file or directory is left."""
+
+from __future__ import annotations
+
+import hashlib
+import random
+import signal
+import sys
+import time
+import zlib
+from pathlib import Path
+
+import pytest
+
+from child_process import ChildProcess, default_sigint
+from mmphase.cli import main
+from mmphase.sim import get_scenario, simulate
+
+SRC = Path(__file__).resolve().parents[2] / "src"
+STATUS = {signal.SIGINT: 130, signal.SIGTERM: 143, signal.SIGHUP: 129}
+WORDS = {
+    signal.SIGINT: "interrupted",
+    signal.SIGTERM: "terminated (SIGTERM)",
+    signal.SIGHUP: "terminated (SIGHUP)",
+}
+
+
+@pytest.fixture(autouse=True)
+def _this_tree(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("PYTHONPATH", str(SRC))  # the children run this source tree
+
+
+@pytest.fixture(scope="module")
+def inputs(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A recording of 20 frames, its estimate and its truth."""
+    d = tmp_path_factory.mktemp("signal_inputs")
+    simulate(get_scenario("default"), d / "rec", frames=20, seed=2)
+    assert main(["estimate", str(d / "rec"), "--out", str(d / "est.csv")]) == 0
+    truth = ["truth", str(d / "rec" / "vicon.csv"), "--config", str(d / "rec" / "radar.cfg")]
+    assert main([*truth, "--out", str(d / "truth.csv")]) == 0
+    return d
+
+
+def tree_digest(root: Path) -> dict[str, str]:
+    if not root.exists():
+        return {}
+    return {
+        str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(root.rglob("*"))
+        if p.is_file()
+    }
+
+
+def leftovers(root: Path) -> list[Path]:
+    return [p for p in root.rglob("*") if p.name.endswith(".tmp") or ".tmp." in p.name]
+
+
+COMMANDS = {
+    "simulate": ["simulate", "{out}", "--frames", "400", "--quiet"],
+    "evaluate": [
+        "evaluate", "--estimate", "{in}/est.csv", "--truth", "{in}/truth.csv", "--config",
+        "{in}/rec/radar.cfg", "--out", "{out}",
+    ],
+    "heatmap": ["heatmap", "{in}/rec", "--png", "6", "--out", "{out}", "--quiet"],
+    "simulate-campaign": [
+        "simulate-campaign", "{out}", "--runs-per-band", "2", "--frames", "40", "--quiet",
+    ],
+    "demo": ["demo", "{out}", "--quick", "--no-figures"],
+}  # fmt: skip
+
+
+def interrupt(command, signum, seed, work, inputs, force, after=None) -> None:
+    """Run ``command`` into ``work/out``; once its directory is being built (a hidden
+    ``.out.*.tmp`` beside it) and, if given, it printed a line starting with ``after``,
+    wait a random moment and send ``signum``."""
+    out = work / "out"
+    if force:
+        out.mkdir()
+        (out / "mine.txt").write_text("the user's own file\n")
+        (out / "report.md").write_text("an earlier report\n")
+    before = tree_digest(work)
+    argv = [a.replace("{out}", str(out)).replace("{in}", str(inputs)) for a in COMMANDS[command]]
+    argv += ["--force"] if force else []
+    child = ChildProcess(
+        [sys.executable, "-m", "mmphase", *argv],
+        preexec_fn=default_sigint,
+    )
+    try:
+        deadline = time.monotonic() + 60
+        while not list(work.glob(".out.*.tmp")) and time.monotonic() < deadline:
+            assert child.p.poll() is None, "".join(child.err)
+            time.sleep(0.01)
+        if after is not None:
+            child.wait_for(after, timeout=60)
+        time.sleep(random.Random(seed).uniform(0.0, 0.4))
+        assert child.p.poll() is None, "finished before the signal: make the command longer"
+        child.p.send_signal(signum)
+    finally:
+        status, _, err = child.finish(timeout=60)
+    lines = err.splitlines()
+    assert status == STATUS[signum], err
+    assert "Traceback" not in err and "Exception ignored" not in err, err
+    assert lines and lines[-1] == f"mmphase {command}: {WORDS[signum]}", err
+    assert tree_digest(work) == before  # absent stays absent; --force: unchanged
+    assert leftovers(work) == []
+
+
+def _seed(command: str, signum: int) -> int:
+    return zlib.crc32(f"{command}{int(signum)}".encode())
+
+
+FAST = [
+    ("simulate", signal.SIGTERM, False),
+    ("simulate", signal.SIGHUP, True),
+    ("simulate", signal.SIGINT, False),
+    ("heatmap", signal.SIGHUP, False),
+    ("evaluate", signal.SIGTERM, True),
+    ("simulate-campaign", signal.SIGINT, True),
+]
+SLOW = [
+    ("demo", signal.SIGTERM, False),
+    ("demo", signal.SIGHUP, True),
+    ("demo", signal.SIGINT, False),
+    ("evaluate", signal.SIGINT, False),
+    ("heatmap", signal.SIGTERM, True),
+    ("simulate-campaign", signal.SIGHUP, False),
+    ("simulate-campaign", signal.SIGTERM, True),
+]
+
+
+@pytest.mark.parametrize(("command", "signum", "force"), FAST)
+def test_a_signal_leaves_the_target_as_before(tmp_path, inputs, command, signum, force):
+    interrupt(command, signum, _seed(command, signum), tmp_path, inputs, force)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_in_the_demos_learned_step_stops_it(tmp_path, inputs, signum):
+    pytest.importorskip("jax")
+    step = "      learned baseline"  # the demo's line as the step starts
+    interrupt("demo", signum, _seed("learned", signum), tmp_path, inputs, False, after=step)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("command", "signum", "force"), SLOW)
+def test_a_signal_leaves_the_target_as_before_slow(tmp_path, inputs, command, signum, force):
+    interrupt(command, signum, _seed(command, signum), tmp_path, inputs, force)
