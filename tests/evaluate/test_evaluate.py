@@ -145,7 +145,7 @@ def test_cli_evaluate_with_truth_table_and_given_offset(tmp_path, capsys):
     def run(*estimates: str) -> int:
         chosen = [arg for e in estimates for arg in ("--estimate", e)]
         files = ["--truth", str(gt), "--config", str(cfg), "--out", str(out)]
-        return main(["evaluate", *chosen, *files, "--no-figures"])
+        return main(["evaluate", *chosen, *files, "--no-figures", "--force"])  # into the same --out
 
     assert run(f"plus1cm={est}") == 0
     m = json.loads((out / "metrics.json").read_text())

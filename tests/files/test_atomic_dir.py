@@ -198,3 +198,45 @@ def test_nothing_is_committed_after_a_noted_signal(tmp_path: Path) -> None:
     finally:
         note_signal(None)
     assert os.listdir(tmp_path) == []
+
+
+def test_replaces_removes_the_writers_earlier_files_only(tmp_path: Path) -> None:
+    target = tmp_path / "run"
+    (target / "estimates").mkdir(parents=True)
+    (target / "estimates" / "imu.csv").write_text("an earlier method's table")
+    (target / "run.json").write_text("old record")
+    (target / "notes.txt").write_text("mine")
+    earlier = ["estimates/imu.csv", "run.json", "../outside.txt"]
+    (tmp_path / "outside.txt").write_text("never touched")
+    with pytest.warns(UserWarning, match=r"kept 1 file\(s\) .*: notes.txt$"):
+        pending = PendingDir(target, force=True, replaces=earlier)
+        (pending.tmp / "run.json").write_text("new record")
+        pending.commit()
+    assert tree(tmp_path) == {
+        "outside.txt": b"never touched",
+        "run/notes.txt": b"mine",
+        "run/run.json": b"new record",
+    }
+
+
+def test_stale_directories_of_dead_builders_are_removed(tmp_path: Path) -> None:
+    from mmphase.files.atomic import remove_stale_dirs
+
+    dead = subprocess_pid_that_exited()
+    stale = tmp_path / f".run.{dead}-0123abcd.tmp"
+    live = tmp_path / f".run.{os.getppid()}-0123abcd.tmp"  # a process that still runs
+    legacy = tmp_path / ".run.tmp-12-34"  # as mmphase batch named them before
+    mine = tmp_path / ".notes.tmp"  # a user's own hidden directory
+    for d in (stale, live, legacy, mine):
+        d.mkdir()
+        (d / "x").write_text("x")
+    assert remove_stale_dirs(tmp_path) == sorted([legacy, stale])
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([live.name, mine.name])
+
+
+def subprocess_pid_that_exited() -> int:
+    import subprocess
+
+    child = subprocess.Popen(["true"])
+    child.wait()
+    return child.pid

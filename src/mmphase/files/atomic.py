@@ -9,7 +9,7 @@ a writer whose file stays open across calls (a table, a bag): it commits or disc
 through :func:`atomic_path`.
 
 A directory output is built the same way (:func:`atomic_dir`, :class:`PendingDir`): in a
-hidden temporary directory beside the final one (``.NAME.XXXXXXXX.tmp``, registered here),
+hidden temporary directory beside the final one (``.NAME.PID-XXXXXXXX.tmp``, registered here),
 moved into place by one :func:`os.rename` when the target is absent or empty. With
 ``force`` an existing non-empty target gets the new files in place of their namesakes and
 keeps every file mmphase did not write (named in one warning). SIGINT, SIGTERM and SIGHUP
@@ -29,13 +29,15 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import secrets
 import shutil
 import signal
 import threading
 import warnings
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
+from typing import Any
 
 from mmphase.errors import MmphaseError
 
@@ -49,7 +51,9 @@ __all__ = [
     "cleanup_temp_files",
     "is_stdout",
     "named_error",
+    "relocate_paths",
     "relocate_text",
+    "remove_stale_dirs",
     "temp_path",
 ]
 
@@ -234,6 +238,38 @@ def refuse_not_empty(path: str | os.PathLike[str], where: str | None = None) -> 
         )
 
 
+_BUILDING = re.compile(r"^\..+\.(\d+)-[0-9a-f]{8}\.tmp$")  # .NAME.PID-HEX.tmp
+_LEGACY = re.compile(r"^\..+\.tmp-\d+-\d+$")  # .NAME.tmp-PID-NS of mmphase <= 0.x batch
+
+
+def remove_stale_dirs(parent: str | os.PathLike[str]) -> list[Path]:
+    """Remove the directories being built in ``parent`` (:class:`PendingDir`'s
+    ``.NAME.PID-XXXXXXXX.tmp``) whose process is gone (killed); returns those removed.
+    Nothing else is touched."""
+    removed = []
+    for tmp in sorted(Path(parent).glob(".*.tmp*")):
+        match = _BUILDING.match(tmp.name)
+        legacy = _LEGACY.match(tmp.name) is not None
+        if (match is None and not legacy) or tmp.is_symlink() or not tmp.is_dir():
+            continue
+        pid = int(match.group(1)) if match is not None else None
+        if pid is not None and pid != os.getpid() and _alive(pid):
+            continue  # another process is building it
+        shutil.rmtree(tmp, ignore_errors=True)
+        removed.append(tmp)
+    return removed
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:
+        return True  # exists, not ours
+    return True
+
+
 class PendingDir:
     """A directory being built under a hidden temporary name beside its final one.
 
@@ -249,6 +285,9 @@ class PendingDir:
     force : bool
         Write into a non-empty ``path``; otherwise that is refused, here (before any work)
         and again at ``commit()``.
+    replaces : iterable of str
+        Files (relative to ``path``) an earlier run of the same writer made there: those it
+        does not write again are removed at ``commit()`` (every other file is kept).
 
     Raises
     ------
@@ -267,9 +306,12 @@ class PendingDir:
     (['run'], ['a.txt'])
     """
 
-    def __init__(self, path: str | os.PathLike[str], *, force: bool = False) -> None:
+    def __init__(
+        self, path: str | os.PathLike[str], *, force: bool = False, replaces: Iterable[str] = ()
+    ) -> None:
         self.path = Path(path)
         self.force = force
+        self.replaces = tuple(replaces)
         self.done = False
         if self.path.exists() and not self.path.is_dir():
             raise MmphaseError(f"{self.path}: exists and is not a directory")
@@ -278,7 +320,7 @@ class PendingDir:
         parent = self.path.parent
         parent.mkdir(parents=True, exist_ok=True)
         while True:
-            tmp = parent / f".{self.path.name}.{secrets.token_hex(4)}.tmp"
+            tmp = parent / f".{self.path.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp"
             try:
                 os.mkdir(tmp)
             except FileExistsError:  # pragma: no cover - 2**32 names
@@ -300,7 +342,7 @@ class PendingDir:
         _PENDING_DIRS.discard(self.tmp)
         if kept:
             warnings.warn(
-                f"{self.path}: kept {len(kept)} file(s) mmphase did not write: "
+                f"{self.path}: kept {len(kept)} file(s) this command did not write: "
                 f"{_listed(kept)}",
                 UserWarning,
                 stacklevel=3,
@@ -321,9 +363,20 @@ class PendingDir:
                 f"{self.path}: {_listed(bad)} would replace a directory by a file or a file "
                 "by a directory; move it away first"
             )
-        kept = sorted(_tree_files(self.path) - _tree_files(self.tmp))
+        new = _tree_files(self.tmp)
+        obsolete = [
+            self.path / rel
+            for rel in sorted({os.path.normpath(r) for r in self.replaces} - new)
+            if not rel.startswith(("..", "/")) and (self.path / rel).is_file()
+        ]
+        kept = sorted(
+            _tree_files(self.path) - new - {str(p.relative_to(self.path)) for p in obsolete}
+        )
         with blocked_signals():
             _merge(self.tmp, self.path)
+            for path in obsolete:
+                with contextlib.suppress(OSError):
+                    path.unlink()
         return kept
 
     def discard(self) -> None:
@@ -333,6 +386,23 @@ class PendingDir:
         self.done = True
         shutil.rmtree(self.tmp, ignore_errors=True)
         _PENDING_DIRS.discard(self.tmp)
+
+
+def relocate_paths(obj: Any, old: str | os.PathLike[str], new: str | os.PathLike[str]) -> Any:
+    """``obj`` (a path, a text, or JSON-ready data of them) with every path into ``old``
+    (the directory being built) made the same path into ``new``.
+
+    >>> relocate_paths({"a": ["x/.o.1.tmp/e.csv", 2]}, "x/.o.1.tmp", "x/o")
+    {'a': ['x/o/e.csv', 2]}
+    """
+    if isinstance(obj, dict):
+        return {k: relocate_paths(v, old, new) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return type(obj)(relocate_paths(v, old, new) for v in obj)
+    if isinstance(obj, os.PathLike | str) and Path(obj).is_relative_to(old):
+        moved = Path(new) / Path(obj).relative_to(old)
+        return moved if isinstance(obj, os.PathLike) else str(moved)
+    return obj
 
 
 TEXT_SUFFIXES = (".json", ".md", ".csv", ".txt", ".toml")

@@ -39,7 +39,6 @@ import dataclasses
 import json
 import logging
 import os
-import shutil
 import sys
 import time
 from collections.abc import Mapping, Sequence
@@ -49,7 +48,8 @@ from typing import Any
 
 from mmphase.errors import ConfigError, MmphaseError
 from mmphase.evaluate.metrics import DEFAULT_BAND_EDGES_MPS
-from mmphase.files import atomic_path
+from mmphase.files import PendingDir, atomic_path
+from mmphase.files.atomic import relocate_paths, relocate_text, remove_stale_dirs
 from mmphase.pipeline.results import AXES_FILE, CampaignResult, failed_record, read_campaign
 from mmphase.pipeline.run import (
     ESTIMATES_DIR,
@@ -293,21 +293,15 @@ def write_axes_table(planar: Any, path: Path) -> Path:
     return path
 
 
-def _tmp_dir(out: Path, name: str) -> Path:
-    tmp = out / f".{name}.tmp-{os.getpid()}-{time.time_ns()}"
-    tmp.mkdir()
-    return tmp
-
-
-def _replace_dir(tmp: Path, final: Path) -> None:
-    """Move a finished directory into place (an old one is removed after the move)."""
-    old = None
-    if final.exists():
-        old = final.with_name(f".{final.name}.old-{time.time_ns()}")
-        os.replace(final, old)
-    os.replace(tmp, final)
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
+def _earlier_outputs(run_dir: Path) -> list[str]:
+    """The files an earlier campaign wrote in ``run_dir`` (its ``run.json``'s ``outputs``):
+    replaced or removed by the new run; every other file there is kept."""
+    try:
+        record = json.loads((run_dir / RUN_FILE).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return []
+    outputs = record.get("outputs") if isinstance(record, dict) else None
+    return [str(p) for p in outputs if isinstance(p, str)] if isinstance(outputs, list) else []
 
 
 def finish_run(
@@ -325,7 +319,9 @@ def finish_run(
     ``mmphase evaluate --estimate ... --truth TRUTH --config CFG --out OUT/<run>``
     (``metrics.json``, ``per_frame.csv``, ``truth_aligned.csv``, figures, ``report.md``),
     and ``run.json``: the record (status, metrics per method, timings, inputs, outputs).
-    Written in a temporary directory moved into place when complete.
+    Written in a temporary directory moved into place when complete
+    (:class:`mmphase.files.PendingDir`): its files replace their namesakes in an existing
+    ``OUT/<run>/``, whose other files are kept.
     """
     from mmphase.evaluate.outputs import write_json
 
@@ -333,7 +329,8 @@ def finish_run(
     c0 = time.thread_time()
     out = Path(out_dir)
     final = out / spec.name
-    tmp = _tmp_dir(out, spec.name)
+    pending = PendingDir(final, force=True, replaces=_earlier_outputs(final))
+    tmp = pending.tmp
     try:
         config = load_run_config(spec)
         n_frames = sum(int(c["frames"]) for c in chunks)
@@ -366,11 +363,13 @@ def finish_run(
             "inputs": inputs,
             "outputs": [*files, RUN_FILE],
         }
+        record = relocate_paths(record, tmp, final)  # the files by their final path
         write_json(record, tmp / RUN_FILE)
-        _replace_dir(tmp, final)
+        relocate_text(tmp, tmp, final)
+        pending.commit()
         return record
     except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+        pending.discard()
         raise
 
 
@@ -732,8 +731,7 @@ def prepare_output(out: Path) -> bool:
     """Make ``out`` and remove what an interrupted campaign left there; True when made."""
     created = not out.exists()
     out.mkdir(exist_ok=True)
-    for stale in out.glob(".*.tmp-*"):  # left by an interrupted run
-        shutil.rmtree(stale, ignore_errors=True)
+    remove_stale_dirs(out)  # run directories a killed campaign left half-built
     return created
 
 

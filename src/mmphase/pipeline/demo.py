@@ -42,7 +42,7 @@ from typing import Any
 
 from mmphase.errors import ConfigError
 from mmphase.files import atomic_dir, atomic_path
-from mmphase.files.atomic import relocate_text
+from mmphase.files.atomic import relocate_paths, relocate_text
 from mmphase.velocity.names import METHODS
 
 LEARNED_MISSING = "learned row left out: it needs pip install 'mmphase[learned]'"
@@ -208,23 +208,11 @@ def run_demo(
     final = Path(out_dir)
     with atomic_dir(final, force=o.force) as out:
         result, exact, summary = _run_demo(o, out, learned_info, t_start, log)
-        summary = _final_paths(summary, out, final)
+        summary = relocate_paths(summary, out, final)
         write_json(summary, out / "demo.json")
         relocate_text(out, out, final)  # the reports name the files by their final path
-    report = _final_paths(result.paths["report"], out, final)
+    report = relocate_paths(result.paths["report"], out, final)
     return DemoResult(final, report, result.metrics, exact.metrics, summary)
-
-
-def _final_paths(obj: Any, work: Path, final: Path) -> Any:
-    """``obj`` (a path, or JSON-ready data holding paths as text) with the paths into the
-    directory being built (``work``) made paths into the ``final`` one."""
-    if isinstance(obj, dict):
-        return {k: _final_paths(v, work, final) for k, v in obj.items()}
-    if isinstance(obj, Path):
-        return final / obj.relative_to(work) if obj.is_relative_to(work) else obj
-    if isinstance(obj, str) and Path(obj).is_relative_to(work):
-        return str(final / Path(obj).relative_to(work))
-    return obj
 
 
 def _run_demo(
