@@ -240,3 +240,17 @@ def subprocess_pid_that_exited() -> int:
     child = subprocess.Popen(["true"])
     child.wait()
     return child.pid
+
+
+def test_staged_dir_moves_a_writers_own_directory_or_leaves_nothing(tmp_path: Path) -> None:
+    from mmphase.files.atomic import staged_dir
+
+    with staged_dir(tmp_path / "bag") as path:
+        assert not path.exists() and path.name == "bag"
+        path.mkdir()  # the writer makes it (rosbags does)
+        (path / "bag.db3").write_text("db")
+    assert tree(tmp_path) == {"bag/bag.db3": b"db"}
+    with pytest.raises(ValueError), staged_dir(tmp_path / "other") as path:
+        path.mkdir()
+        raise ValueError
+    assert sorted(os.listdir(tmp_path)) == ["bag"]

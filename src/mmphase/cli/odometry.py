@@ -226,12 +226,17 @@ def _write_outputs(args: argparse.Namespace, fmt: str, odo, velocities, stamps) 
     from mmphase.files import atomic_path
     from mmphase.odometry.integrate import write_table, write_tum
 
-    # with --table, --out is staged as OUT.part (removed on any failure, see
-    # mmphase.files) and moved into place only once the table is written too:
-    # both outputs or neither (a rosbag2 directory is written in place)
+    # with --table, --out is staged as OUT.part (a rosbag2 directory in a hidden
+    # directory beside it; removed on any failure, see mmphase.files) and moved into
+    # place only once the table is written too: both outputs or neither
     with contextlib.ExitStack() as stack:
         staged = args.out
-        if args.table is not None and fmt != "rosbag2":
+        if args.table is not None and fmt == "rosbag2":
+            from mmphase.files.atomic import staged_dir
+            from mmphase.io.bag import bag_path
+
+            staged = stack.enter_context(staged_dir(bag_path(args.out, fmt)))
+        elif args.table is not None:
             staged = stack.enter_context(atomic_path(args.out, ".part"))
         shown = args.out
         if fmt == "tum":
@@ -249,14 +254,7 @@ def _write_outputs(args: argparse.Namespace, fmt: str, odo, velocities, stamps) 
             write_table(odo, staged, fmt)
         written = [shown]
         if args.table is not None:
-            try:
-                write_table(odo, args.table)
-            except BaseException:
-                if fmt == "rosbag2":  # written in place: remove it, both outputs or neither
-                    import shutil
-
-                    shutil.rmtree(shown, ignore_errors=True)
-                raise
+            write_table(odo, args.table)
             written.append(args.table)
     return written
 

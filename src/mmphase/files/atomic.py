@@ -49,11 +49,14 @@ __all__ = [
     "atomic_path",
     "blocked_signals",
     "cleanup_temp_files",
+    "forget_temp_dir",
     "is_stdout",
     "named_error",
     "relocate_paths",
     "relocate_text",
     "remove_stale_dirs",
+    "staged_dir",
+    "temp_dir",
     "temp_path",
 ]
 
@@ -117,6 +120,49 @@ def temp_path(path: str | os.PathLike[str], suffix: str = ".tmp") -> Path:
     tmp = out.with_name(out.name + suffix)
     _PENDING.add(tmp)
     return tmp
+
+
+def temp_dir(path: str | os.PathLike[str]) -> Path:
+    """A new hidden directory beside ``path`` (``.NAME.PID-XXXXXXXX.tmp``, the usual mode),
+    registered for :func:`cleanup_temp_files` (see :func:`forget_temp_dir`)."""
+    out = Path(path)
+    while True:
+        tmp = out.parent / f".{out.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp"
+        try:
+            os.mkdir(tmp)
+        except FileExistsError:  # pragma: no cover - 2**32 names
+            continue
+        _PENDING_DIRS.add(tmp)
+        return tmp
+
+
+def forget_temp_dir(tmp: Path, remove: bool = True) -> None:
+    """Remove a :func:`temp_dir` (with what it holds) and its registration."""
+    if remove:
+        shutil.rmtree(tmp, ignore_errors=True)
+    _PENDING_DIRS.discard(tmp)
+
+
+@contextlib.contextmanager
+def staged_dir(path: str | os.PathLike[str]) -> Iterator[Path]:
+    """Yield a path (not yet existing) in a :func:`temp_dir` beside ``path`` for a writer
+    that makes its directory itself (a rosbag2 bag); on success it is moved to ``path``,
+    which must not exist; on any exception it is removed."""
+    final = Path(path)
+    tmp = temp_dir(final)
+    try:
+        yield tmp / final.name
+        with blocked_signals():
+            if final.exists():
+                raise MmphaseError(f"{final}: appeared while writing; not replaced")
+            os.rename(tmp / final.name, final)
+    except OSError as exc:
+        forget_temp_dir(tmp)
+        raise named_error(exc, final, tmp / final.name) from exc.__cause__
+    except BaseException:
+        forget_temp_dir(tmp)
+        raise
+    forget_temp_dir(tmp)
 
 
 def cleanup_temp_files() -> list[Path]:
@@ -317,17 +363,8 @@ class PendingDir:
             raise MmphaseError(f"{self.path}: exists and is not a directory")
         if not force:
             refuse_not_empty(self.path)
-        parent = self.path.parent
-        parent.mkdir(parents=True, exist_ok=True)
-        while True:
-            tmp = parent / f".{self.path.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp"
-            try:
-                os.mkdir(tmp)
-            except FileExistsError:  # pragma: no cover - 2**32 names
-                continue
-            break
-        self.tmp = tmp
-        _PENDING_DIRS.add(tmp)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.tmp = temp_dir(self.path)
 
     def commit(self) -> None:
         """Move the directory into place (removed if that fails)."""
@@ -384,8 +421,7 @@ class PendingDir:
         if self.done:
             return
         self.done = True
-        shutil.rmtree(self.tmp, ignore_errors=True)
-        _PENDING_DIRS.discard(self.tmp)
+        forget_temp_dir(self.tmp)
 
 
 def relocate_paths(obj: Any, old: str | os.PathLike[str], new: str | os.PathLike[str]) -> Any:

@@ -18,8 +18,6 @@ from __future__ import annotations
 import contextlib
 import math
 import os
-import shutil
-import tempfile
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,6 +27,7 @@ import numpy as np
 
 from mmphase.errors import DataError
 from mmphase.files import PendingFile
+from mmphase.files.atomic import blocked_signals, forget_temp_dir, temp_dir
 from mmphase.io import ROS_INSTALL_HINT, ros
 
 __all__ = [
@@ -121,9 +120,7 @@ class RosBagWriter:
                     from rosbags.rosbag2 import Writer as Rosbag2Writer
                 except ImportError:
                     raise DataError(f"rosbag2 output needs rosbags ({ROS_INSTALL_HINT})") from None
-                self._tmpdir = Path(
-                    tempfile.mkdtemp(prefix=f".{self.path.name}.", dir=self.path.parent)
-                )
+                self._tmpdir = temp_dir(self.path)  # removed by cleanup_temp_files too
                 self.tmp = self._tmpdir / self.path.name
                 self._bag = Rosbag2Writer(self.tmp, version=8)
                 self._bag.open()
@@ -192,9 +189,9 @@ class RosBagWriter:
                 self._bag.close()
                 if self.path.exists():
                     raise DataError(f"{self.path}: appeared while writing; left in {self.tmp}")
-                os.rename(self.tmp, self.path)
-                with contextlib.suppress(OSError):
-                    self._tmpdir.rmdir()
+                with blocked_signals():
+                    os.rename(self.tmp, self.path)
+                forget_temp_dir(self._tmpdir)
         except BaseException:
             self._closed = False
             self.abort()
@@ -219,7 +216,7 @@ class RosBagWriter:
                     bag.close()
             tmpdir = getattr(self, "_tmpdir", None)
             if tmpdir is not None:
-                shutil.rmtree(tmpdir, ignore_errors=True)
+                forget_temp_dir(tmpdir)
 
     def __enter__(self) -> RosBagWriter:
         return self

@@ -12,12 +12,10 @@ when complete.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import os
 import shutil
-import tempfile
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -25,6 +23,8 @@ from typing import Any
 import numpy as np
 
 from mmphase.errors import DataError
+from mmphase.files import PendingDir
+from mmphase.files.atomic import named_error
 from mmphase.radar.config import RadarConfig
 
 __all__ = ["check_output_dir", "radar_poses", "truth_from_poses", "write_recording"]
@@ -156,7 +156,10 @@ def write_recording(
     from mmphase.radar.config_writers import to_sdk_cfg
 
     out = Path(out_dir)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent if str(out.parent) else "."))
+    if out.exists():
+        raise DataError(f"{out}: exists; give a new directory")
+    pending = PendingDir(out)  # registered: removed on any exit path
+    tmp = pending.tmp
     try:
         stamps = np.asarray(frame_unix_s, dtype=np.float64)
         (tmp / "radar.cfg").write_text(
@@ -190,9 +193,11 @@ def write_recording(
         (tmp / "dataset.json").write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
         if out.exists():
             raise DataError(f"{out}: appeared while converting")
-        os.rename(tmp, out)
+        pending.commit()
+    except OSError as exc:
+        pending.discard()
+        raise named_error(exc, out, tmp) from exc.__cause__
     except BaseException:
-        with contextlib.suppress(OSError):
-            shutil.rmtree(tmp)
+        pending.discard()
         raise
     return out
