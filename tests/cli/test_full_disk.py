@@ -81,7 +81,11 @@ CASES = {  # command line, bytes left free on the disk
     "heatmap": ("heatmap {inp}/rec --png 4 --out {out}/maps --quiet", 30_000),
     "estimate": ("estimate {inp}/rec --out {out}/est.csv", 0),
     "simulate-campaign": ("simulate-campaign {out}/camp --runs-per-band 1 --frames 8 --quiet", 0),
+    "imu": ("imu {inp}/rec/imu.csv --config {inp}/rec/radar.cfg --out {out}/imu_est.csv", 0),
+    "odometry": ("odometry {inp}/est.csv --out {out}/o.db3 --table {out}/o.csv", 0),
+    "demo": ("demo {out}/demo --quick --no-figures", 0),
 }
+ENDINGS = {"odometry": ": cannot write: database or disk is full"}  # rosbag2's SQLite
 
 
 @pytest.mark.parametrize("command", sorted(CASES))
@@ -91,12 +95,13 @@ def test_a_full_disk_is_one_line_and_leaves_nothing(disk, inputs, capsys, comman
     before = digest(disk)
     capsys.readouterr()
     status = main(argv_of(template, disk, inputs))
-    err = capsys.readouterr().err.splitlines()
-    assert status == 2, err
-    assert len(err) == 1, err
+    text = capsys.readouterr().err
+    err = [e for e in text.splitlines() if " error: " in e]  # progress lines aside
+    assert status == 2, text
+    assert len(err) == 1 and "Traceback" not in text, text
     head = f"mmphase {command}: error: "
     assert err[0].startswith((f"{head}{disk}", f"{head}writing {disk}")), err
-    assert err[0].endswith(": no space left on device"), err
+    assert err[0].endswith(ENDINGS.get(command, ": no space left on device")), err
     assert digest(disk) == before  # nothing new, nothing half-made, no .tmp
     assert sorted(os.listdir(disk)) == ["filler"]
 

@@ -5,6 +5,7 @@ files unchanged with ``--force``) and no temporary file or directory is left."""
 from __future__ import annotations
 
 import hashlib
+import os
 import random
 import signal
 import sys
@@ -147,3 +148,60 @@ def test_a_signal_in_the_demos_learned_step_stops_it(tmp_path, inputs, signum):
 @pytest.mark.parametrize(("command", "signum", "force"), SLOW)
 def test_a_signal_leaves_the_target_as_before_slow(tmp_path, inputs, command, signum, force):
     interrupt(command, signum, _seed(command, signum), tmp_path, inputs, force)
+
+
+# ------------------------------------------------------------ in-process: swallowed signals
+def test_a_signal_in_a_garbage_collector_callback_is_delivered_again() -> None:
+    """JAX's gc callback would drop the exception: the handler defers instead."""
+    import gc
+    import threading
+
+    from mmphase.cli import _swallowing
+
+    frames = []
+
+    def callback(phase: str, info: dict) -> None:
+        frames.append(sys._getframe())
+
+    gc.callbacks.append(callback)
+    try:
+        gc.collect()
+    finally:
+        gc.callbacks.remove(callback)
+    assert frames and not _swallowing(sys._getframe())
+    gc.callbacks.append(callback)  # a frame of a registered callback is recognised
+    try:
+        assert _swallowing(frames[0])
+    finally:
+        gc.callbacks.remove(callback)
+    assert threading.current_thread() is threading.main_thread()
+
+
+def test_a_signal_a_library_swallows_still_stops_the_command(monkeypatch, capsys, tmp_path):
+    """A library's ``except BaseException`` eats Terminated: main still exits 143 and no
+    output is moved into place after the signal."""
+    import mmphase.cli.info as info_cmd
+    from mmphase.files import atomic_dir
+
+    def swallowing_run(args) -> int:
+        try:
+            signal.raise_signal(signal.SIGTERM)
+            time.sleep(0.05)
+        except BaseException:  # what some libraries do during imports
+            pass
+        with atomic_dir(tmp_path / "out") as tmp:
+            (tmp / "a").write_text("a")
+        return 0
+
+    monkeypatch.setattr(info_cmd, "run", swallowing_run)
+    assert main(["info", "--config", "x.cfg"]) == 143
+    assert capsys.readouterr().err.splitlines() == ["mmphase info: terminated (SIGTERM)"]
+    assert os.listdir(tmp_path) == []
+
+
+def test_control_characters_never_reach_the_terminal(capsys) -> None:
+    with pytest.raises(SystemExit) as exit_info:
+        main(["simulate", "x", "--iq-order", "I\x1b[2JQ"])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert "\x1b" not in err and "\\x1b[2J" in err and err.count("\n") == 1

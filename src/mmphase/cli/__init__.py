@@ -71,7 +71,9 @@ class OneLineParser(argparse.ArgumentParser):
     """An argparse parser whose errors are one line on stderr (exit status 2)."""
 
     def error(self, message: str) -> None:  # type: ignore[override]
-        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+        from mmphase.files.text import printable  # an argument may hold control characters
+
+        self.exit(2, printable(f"{self.prog}: error: {message} (see {self.prog} --help)") + "\n")
 
     def _get_values(self, action, arg_strings):
         # Python < 3.12 drops the value of ``--opt=--`` and stores []: give "--" to the

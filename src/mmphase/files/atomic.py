@@ -109,6 +109,17 @@ def named_error(exc: OSError, path: str | os.PathLike[str], tmp: Path | None = N
     return out
 
 
+def _worded_final(exc: MmphaseError, tmp: Path, final: Path) -> MmphaseError:
+    """``exc`` with the path of the directory being built worded as the final one."""
+    text = str(exc)
+    moved = text.replace(os.fspath(tmp), os.fspath(final))
+    if moved == text:
+        return exc
+    out = type(exc)(moved)
+    out.__cause__ = exc.__cause__
+    return out
+
+
 def is_stdout(path: str | os.PathLike[str] | None) -> bool:
     """True when an output names standard output (``-``)."""
     return path is not None and os.fspath(path) == STDOUT
@@ -159,6 +170,9 @@ def staged_dir(path: str | os.PathLike[str]) -> Iterator[Path]:
     except OSError as exc:
         forget_temp_dir(tmp)
         raise named_error(exc, final, tmp / final.name) from exc.__cause__
+    except MmphaseError as exc:
+        forget_temp_dir(tmp)
+        raise _worded_final(exc, tmp / final.name, final) from exc.__cause__
     except BaseException:
         forget_temp_dir(tmp)
         raise
@@ -509,6 +523,9 @@ def atomic_dir(path: str | os.PathLike[str], *, force: bool = False) -> Iterator
     except OSError as exc:
         pending.discard()
         raise named_error(exc, path, pending.tmp) from exc.__cause__
+    except MmphaseError as exc:
+        pending.discard()
+        raise _worded_final(exc, pending.tmp, Path(path)) from exc.__cause__
     except BaseException:
         pending.discard()
         raise

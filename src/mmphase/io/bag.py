@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import sqlite3
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -76,6 +77,12 @@ def check_bag_output(path: str | os.PathLike[str], format: str) -> Path:
     return p
 
 
+def _write_error(path: Path, exc: BaseException) -> DataError:
+    """A bag that could not be written, as one line (a full disk, a file-size limit)."""
+    reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+    return DataError(f"{path}: cannot write: {reason}")
+
+
 class RosBagWriter:
     """Write ROS 2 messages to an MCAP file or a rosbag2 directory.
 
@@ -124,9 +131,9 @@ class RosBagWriter:
                 self.tmp = self._tmpdir / self.path.name
                 self._bag = Rosbag2Writer(self.tmp, version=8)
                 self._bag.open()
-        except OSError as exc:
+        except (OSError, sqlite3.Error) as exc:  # a full disk in rosbag2's SQLite
             self.abort()
-            raise DataError(f"{self.path}: cannot write: {exc.strerror or exc}") from None
+            raise _write_error(self.path, exc) from None
 
     def _channel(self, topic: str, msgtype: str) -> Any:
         key = topic
@@ -172,7 +179,11 @@ class RosBagWriter:
                 sequence=self.count,
             )
         else:
-            self._bag.write(handle, int(stamp_ns), data)
+            try:
+                self._bag.write(handle, int(stamp_ns), data)
+            except sqlite3.Error as exc:
+                self.abort()
+                raise _write_error(self.path, exc) from None
         self.count += 1
 
     def close(self) -> None:
@@ -186,7 +197,10 @@ class RosBagWriter:
                 self._fh.close()
                 self._pending.commit()
             else:
-                self._bag.close()
+                try:
+                    self._bag.close()
+                except sqlite3.Error as exc:
+                    raise _write_error(self.path, exc) from None
                 if self.path.exists():
                     raise DataError(f"{self.path}: appeared while writing; left in {self.tmp}")
                 with blocked_signals():
