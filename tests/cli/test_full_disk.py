@@ -141,3 +141,27 @@ def test_a_file_size_limit_is_one_line_and_leaves_nothing(
     assert len(err) == 1 and err[0].startswith(f"mmphase {command}: error: {out}"), err
     assert err[0].endswith(": file too large (a file-size limit)"), err
     assert os.listdir(out) == []
+
+
+def test_a_deleted_working_directory_is_one_line(tmp_path) -> None:
+    gone = tmp_path / "gone"
+    gone.mkdir()
+
+    def start_in_a_removed_directory() -> None:
+        os.chdir(gone)
+        os.rmdir(gone)
+
+    done = subprocess.run(
+        [sys.executable, "-m", "mmphase", "simulate", "rec", "--frames", "2", "--quiet"],
+        capture_output=True,
+        text=True,
+        env=dict(os.environ, PYTHONPATH=str(SRC)),
+        preexec_fn=start_in_a_removed_directory,
+        timeout=60,
+        check=False,
+    )
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.splitlines() == [
+        "mmphase simulate: error: the working directory no longer exists; cd to one that does"
+    ]
+    assert os.listdir(tmp_path) == []

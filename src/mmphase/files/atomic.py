@@ -99,7 +99,9 @@ def named_error(exc: OSError, path: str | os.PathLike[str], tmp: Path | None = N
     name = exc.filename
     if name is not None and tmp is not None:
         with contextlib.suppress(ValueError, TypeError):
-            name = os.path.join(os.fspath(path), os.path.relpath(os.fspath(name), tmp))
+            inside = Path(os.fsdecode(name))
+            if inside.is_relative_to(tmp):
+                name = os.fspath(Path(path) / inside.relative_to(tmp))
     if name is None:
         name = os.fspath(path)
     if name == exc.filename:
