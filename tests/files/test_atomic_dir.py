@@ -254,3 +254,21 @@ def test_staged_dir_moves_a_writers_own_directory_or_leaves_nothing(tmp_path: Pa
         path.mkdir()
         raise ValueError
     assert sorted(os.listdir(tmp_path)) == ["bag"]
+
+
+def test_a_symbolic_link_to_a_directory_is_written_through(tmp_path: Path) -> None:
+    real = tmp_path / "real"
+    real.mkdir()
+    (real / "mine.txt").write_text("mine")
+    link = tmp_path / "link"
+    link.symlink_to(real, target_is_directory=True)
+    with pytest.warns(UserWarning, match="mine.txt"), atomic_dir(link, force=True) as tmp:
+        assert tmp.parent == tmp_path and tmp.name.startswith(".real.")
+        (tmp / "a.txt").write_text("a")
+    assert link.is_symlink() and tree(real) == {"a.txt": b"a", "mine.txt": b"mine"}
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    (tmp_path / "elink").symlink_to(empty, target_is_directory=True)
+    with atomic_dir(tmp_path / "elink") as tmp:
+        (tmp / "b.txt").write_text("b")
+    assert (tmp_path / "elink").is_symlink() and tree(empty) == {"b.txt": b"b"}

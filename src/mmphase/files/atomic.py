@@ -380,7 +380,9 @@ class PendingDir:
         if not force:
             refuse_not_empty(self.path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.tmp = temp_dir(self.path)
+        # a symbolic link to a directory: built beside (and moved into) what it points to
+        self._real = Path(os.path.realpath(self.path)) if self.path.is_symlink() else self.path
+        self.tmp = temp_dir(self._real)
 
     def commit(self) -> None:
         """Move the directory into place (removed if that fails)."""
@@ -404,13 +406,13 @@ class PendingDir:
     def _move(self) -> list[str]:
         """The renames (signals held back); returns the files kept in a non-empty target."""
         check_signals()
-        if not not_empty(self.path):
+        if not not_empty(self._real):
             with blocked_signals():
-                os.rename(self.tmp, self.path)
+                os.rename(self.tmp, self._real)
             return []
         if not self.force:
             refuse_not_empty(self.path)
-        bad = _clashes(self.tmp, self.path)
+        bad = _clashes(self.tmp, self._real)
         if bad:
             raise MmphaseError(
                 f"{self.path}: {_listed(bad)} would replace a directory by a file or a file "
@@ -418,15 +420,15 @@ class PendingDir:
             )
         new = _tree_files(self.tmp)
         obsolete = [
-            self.path / rel
+            self._real / rel
             for rel in sorted({os.path.normpath(r) for r in self.replaces} - new)
-            if not rel.startswith(("..", "/")) and (self.path / rel).is_file()
+            if not rel.startswith(("..", "/")) and (self._real / rel).is_file()
         ]
         kept = sorted(
-            _tree_files(self.path) - new - {str(p.relative_to(self.path)) for p in obsolete}
+            _tree_files(self._real) - new - {str(p.relative_to(self._real)) for p in obsolete}
         )
         with blocked_signals():
-            _merge(self.tmp, self.path)
+            _merge(self.tmp, self._real)
             for path in obsolete:
                 with contextlib.suppress(OSError):
                     path.unlink()
