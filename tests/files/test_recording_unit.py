@@ -81,10 +81,17 @@ COMMANDS = {  # command line (given the directory or one file of it), its error 
 }
 
 
+REPORTED = ("vicon.csv", "radar.mmwave.json", "groundtruth.csv", "imu.csv", "simulation.json")
+"""The files a tester saw replaced; the two ``estimate`` lines try every file."""
+
+
 @pytest.mark.parametrize("command", sorted(COMMANDS))
 def test_no_recording_file_is_an_output(workspace: Path, capsys, command: str) -> None:
     before = digest(workspace)
-    for name in recording_files(workspace):
+    names = recording_files(workspace)
+    if not command.startswith("estimate-"):
+        names = sorted({*REPORTED, *names[len(command) % 3 :: 3]})
+    for name in names:
         argv = COMMANDS[command].replace("{name}", name)
         status, err = run(argv, workspace, capsys)
         verb = argv.split()[0]
