@@ -45,12 +45,14 @@ def test_the_directory_gets_the_usual_mode_not_a_private_one(tmp_path: Path) -> 
     assert stat.S_IMODE((tmp_path / "out").stat().st_mode) == 0o755
 
 
-def test_an_empty_target_is_replaced_by_one_rename(tmp_path: Path) -> None:
+def test_an_empty_target_is_kept_and_receives_the_entries(tmp_path: Path) -> None:
     target = tmp_path / "out"
     target.mkdir()
+    inode = target.stat().st_ino  # the same directory (a shell may be in it)
     with atomic_dir(target) as tmp:
         (tmp / "a.txt").write_text("a")
-    assert tree(target) == {"a.txt": b"a"}
+    assert tree(target) == {"a.txt": b"a"} and target.stat().st_ino == inode
+    assert sorted(os.listdir(tmp_path)) == ["out"]
 
 
 def test_a_non_empty_target_is_refused_before_any_work(tmp_path: Path) -> None:

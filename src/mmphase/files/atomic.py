@@ -10,7 +10,8 @@ through :func:`atomic_path`.
 
 A directory output is built the same way (:func:`atomic_dir`, :class:`PendingDir`): in a
 hidden temporary directory beside the final one (``.NAME.PID-XXXXXXXX.tmp``, registered here),
-moved into place by one :func:`os.rename` when the target is absent or empty. With
+moved into place by one :func:`os.rename` when the target is absent (its entries moved
+into an existing empty one). With
 ``force`` an existing non-empty target gets the new files in place of their namesakes and
 keeps every file mmphase did not write (named in one warning). SIGINT, SIGTERM and SIGHUP
 are held back during the renames, so the target is either as before or complete.
@@ -335,8 +336,9 @@ def _alive(pid: int) -> bool:
 class PendingDir:
     """A directory being built under a hidden temporary name beside its final one.
 
-    ``commit()`` moves it into place: one :func:`os.rename` when ``path`` is absent or
-    empty; with ``force``, into a non-empty ``path`` (each new file replaces its namesake,
+    ``commit()`` moves it into place: one :func:`os.rename` when ``path`` is absent, its
+    entries into ``path`` when that is an empty directory; with ``force``, into a
+    non-empty ``path`` (each new file replaces its namesake,
     every other file is kept and named in one :class:`UserWarning`). ``discard()`` removes
     it. The temporary directory is registered for :func:`cleanup_temp_files`.
 
@@ -372,6 +374,8 @@ class PendingDir:
         self, path: str | os.PathLike[str], *, force: bool = False, replaces: Iterable[str] = ()
     ) -> None:
         self.path = Path(path)
+        if self.path.name in ("", ".", ".."):  # "." or "dir/..": by its own name
+            self.path = Path(os.path.abspath(self.path))
         self.force = force
         self.replaces = tuple(replaces)
         self.done = False
@@ -406,10 +410,12 @@ class PendingDir:
     def _move(self) -> list[str]:
         """The renames (signals held back); returns the files kept in a non-empty target."""
         check_signals()
-        if not not_empty(self._real):
+        if not self._real.exists():
             with blocked_signals():
                 os.rename(self.tmp, self._real)
             return []
+        # an existing directory (perhaps a shell's working directory) is kept, not renamed
+        # over: the new entries are moved into it
         if not self.force:
             refuse_not_empty(self.path)
         bad = _clashes(self.tmp, self._real)
