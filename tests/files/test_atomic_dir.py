@@ -222,7 +222,7 @@ def test_replaces_removes_the_writers_earlier_files_only(tmp_path: Path) -> None
 
 
 def test_stale_directories_of_dead_builders_are_removed(tmp_path: Path) -> None:
-    from mmphase.files.atomic import remove_stale_dirs
+    from mmphase.files.dirs import remove_stale_dirs
 
     dead = subprocess_pid_that_exited()
     stale = tmp_path / f".run.{dead}-0123abcd.tmp"
@@ -245,7 +245,7 @@ def subprocess_pid_that_exited() -> int:
 
 
 def test_staged_dir_moves_a_writers_own_directory_or_leaves_nothing(tmp_path: Path) -> None:
-    from mmphase.files.atomic import staged_dir
+    from mmphase.files.dirs import staged_dir
 
     with staged_dir(tmp_path / "bag") as path:
         assert not path.exists() and path.name == "bag"

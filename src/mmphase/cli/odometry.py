@@ -232,7 +232,7 @@ def _write_outputs(args: argparse.Namespace, fmt: str, odo, velocities, stamps) 
     with contextlib.ExitStack() as stack:
         staged = args.out
         if args.table is not None and fmt == "rosbag2":
-            from mmphase.files.atomic import staged_dir
+            from mmphase.files.dirs import staged_dir
             from mmphase.io.bag import bag_path
 
             staged = stack.enter_context(staged_dir(bag_path(args.out, fmt)))

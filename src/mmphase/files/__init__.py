@@ -8,15 +8,14 @@ terminal or in Markdown. Every writer of the project uses them.
 
 from mmphase.files.atomic import (
     STDOUT,
-    PendingDir,
     PendingFile,
-    atomic_dir,
     atomic_path,
     cleanup_temp_files,
     is_stdout,
     temp_path,
 )
 from mmphase.files.checks import RECORDING_NAMES, check_outputs, is_recording_file
+from mmphase.files.dirs import PendingDir, atomic_dir
 from mmphase.files.text import markdown_text, printable
 
 __all__ = [

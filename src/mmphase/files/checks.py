@@ -37,7 +37,8 @@ from collections.abc import Iterable
 from pathlib import Path
 
 from mmphase.errors import MmphaseError
-from mmphase.files.atomic import is_stdout, refuse_not_empty
+from mmphase.files.atomic import is_stdout
+from mmphase.files.dirs import refuse_not_empty
 
 __all__ = [
     "RECORDING_NAMES",

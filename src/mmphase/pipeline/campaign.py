@@ -49,7 +49,7 @@ from typing import Any
 from mmphase.errors import ConfigError, MmphaseError
 from mmphase.evaluate.metrics import DEFAULT_BAND_EDGES_MPS
 from mmphase.files import PendingDir, atomic_path
-from mmphase.files.atomic import relocate_paths, relocate_text, remove_stale_dirs
+from mmphase.files.dirs import relocate_paths, relocate_text, remove_stale_dirs
 from mmphase.pipeline.results import AXES_FILE, CampaignResult, failed_record, read_campaign
 from mmphase.pipeline.run import (
     ESTIMATES_DIR,

@@ -42,7 +42,7 @@ from typing import Any
 
 from mmphase.errors import ConfigError
 from mmphase.files import atomic_dir, atomic_path
-from mmphase.files.atomic import relocate_paths, relocate_text
+from mmphase.files.dirs import relocate_paths, relocate_text
 from mmphase.velocity.names import METHODS
 
 LEARNED_MISSING = "learned row left out: it needs pip install 'mmphase[learned]'"
