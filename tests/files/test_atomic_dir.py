@@ -170,7 +170,11 @@ def test_a_file_target_is_refused(tmp_path: Path) -> None:
     assert os.listdir(tmp_path) == ["out"]
 
 
-def test_the_parent_is_created(tmp_path: Path) -> None:
+def test_the_parent_is_created_and_removed_again_on_failure(tmp_path: Path) -> None:
+    with pytest.raises(KeyboardInterrupt), atomic_dir(tmp_path / "a" / "b" / "out") as tmp:
+        (tmp / "x").write_text("x")
+        raise KeyboardInterrupt
+    assert os.listdir(tmp_path) == []
     with atomic_dir(tmp_path / "a" / "b" / "out") as tmp:
         (tmp / "x").write_text("x")
     assert tree(tmp_path) == {"a/b/out/x": b"x"}

@@ -190,6 +190,16 @@ def _alive(pid: int) -> bool:
     return True
 
 
+def _missing(path: Path) -> list[Path]:
+    """``path`` and its ancestors that do not exist, outermost first."""
+    out = []
+    p = Path(os.path.abspath(path))
+    while not p.exists() and p != p.parent:
+        out.append(p)
+        p = p.parent
+    return out[::-1]
+
+
 class PendingDir:
     """A directory being built under a hidden temporary name beside its final one.
 
@@ -202,7 +212,7 @@ class PendingDir:
     Parameters
     ----------
     path : path-like
-        The final directory (its parent is created if missing).
+        The final directory (its missing parents are made, and removed by ``discard()``).
     force : bool
         Write into a non-empty ``path``; otherwise that is refused, here (before any work)
         and again at ``commit()``.
@@ -240,6 +250,7 @@ class PendingDir:
             raise MmphaseError(f"{self.path}: exists and is not a directory")
         if not force:
             refuse_not_empty(self.path)
+        self._made = _missing(self.path.parent)  # removed again by discard()
         self.path.parent.mkdir(parents=True, exist_ok=True)
         # a symbolic link to a directory: built beside (and moved into) what it points to
         self._real = Path(os.path.realpath(self.path)) if self.path.is_symlink() else self.path
@@ -298,11 +309,15 @@ class PendingDir:
         return kept
 
     def discard(self) -> None:
-        """Remove the temporary directory and everything in it."""
+        """Remove the temporary directory and everything in it (and the parents made for
+        it, when empty)."""
         if self.done:
             return
         self.done = True
         forget_temp_dir(self.tmp)
+        for made in reversed(self._made):
+            with contextlib.suppress(OSError):
+                made.rmdir()
 
 
 def relocate_paths(obj: Any, old: str | os.PathLike[str], new: str | os.PathLike[str]) -> Any:
