@@ -205,3 +205,35 @@ def test_control_characters_never_reach_the_terminal(capsys) -> None:
     assert exit_info.value.code == 2
     err = capsys.readouterr().err
     assert "\x1b" not in err and "\\x1b[2J" in err and err.count("\n") == 1
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP])
+def test_a_signal_during_batch_leaves_whole_runs_only(tmp_path, signum) -> None:
+    """Each ``OUT/<run>/`` is complete (its run.json's outputs all there) or absent."""
+    import json
+
+    camp = tmp_path / "camp"
+    argv = ["simulate-campaign", str(camp), "--runs-per-band", "2", "--frames", "8", "--quiet"]
+    assert main(argv) == 0
+    out = tmp_path / "out"
+    child = ChildProcess(
+        [sys.executable, "-m", "mmphase", "batch", str(camp), "--out", str(out),
+         "--workers", "1", "--no-figures", "--quiet"],
+        preexec_fn=default_sigint,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 120
+        while not list(out.glob(".*.tmp")) and time.monotonic() < deadline:
+            assert child.p.poll() is None, "".join(child.err)
+            time.sleep(0.01)
+        time.sleep(random.Random(_seed("batch", signum)).uniform(0.0, 0.5))
+        child.p.send_signal(signum)
+    finally:
+        status, _, err = child.finish(timeout=120)
+    assert status == STATUS[signum], err
+    assert err.splitlines()[-1] == f"mmphase batch: {WORDS[signum]}", err
+    assert leftovers(out) == []
+    for run in (p for p in out.iterdir() if p.is_dir()):
+        record = json.loads((run / "run.json").read_text())
+        assert all((run / name).is_file() for name in record["outputs"]), run
