@@ -64,7 +64,7 @@ COMMANDS = {
         "evaluate", "--estimate", "{in}/est.csv", "--truth", "{in}/truth.csv", "--config",
         "{in}/rec/radar.cfg", "--out", "{out}",
     ],
-    "heatmap": ["heatmap", "{in}/rec", "--png", "6", "--out", "{out}", "--quiet"],
+    "heatmap": ["heatmap", "{in}/rec", "--png", "12", "--out", "{out}", "--quiet"],
     "simulate-campaign": [
         "simulate-campaign", "{out}", "--runs-per-band", "2", "--frames", "40", "--quiet",
     ],
