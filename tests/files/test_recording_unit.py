@@ -129,3 +129,23 @@ def test_an_input_recording_as_directory_output_is_refused(workspace: Path, caps
     assert status == 2 and len(err) == 1
     assert "directory exists and is not empty" in err[0] and "--force" in err[0]
     assert digest(workspace) == before
+
+
+@pytest.mark.parametrize("name", ["truth.csv", "groundtruth.csv", "frames.csv"])
+def test_a_recording_name_is_not_added_to_an_input_recording(workspace, capsys, tmp_path, name):
+    """A new ``groundtruth.csv`` in the recording would later be read as its exact truth."""
+    rec = workspace / "rec"
+    aside = tmp_path / name
+    (rec / name).rename(aside)
+    try:
+        before = digest(workspace)
+        for argv in (
+            "truth {rec}/vicon.csv --config {rec}/radar.cfg --out {rec}/" + name,
+            "estimate {rec} --out {rec}/" + name,
+        ):
+            status, err = run(argv, workspace, capsys)
+            assert status == 2 and len(err) == 1, err
+            assert f"would add {name} to the input recording" in err[0], err
+        assert digest(workspace) == before
+    finally:
+        aside.rename(rec / name)

@@ -125,6 +125,44 @@ def _input_files(path: Path) -> list[Path]:
     return [path]
 
 
+def _recording_dirs(ins: list[tuple[str, Path]]) -> list[tuple[str, Path]]:
+    """The recording directories of the inputs: a directory given, the directory of a
+    recording file given."""
+    out = []
+    for option, p in ins:
+        if p.is_dir():
+            out.append((option, p))
+        elif is_recording_file(p.name):
+            out.append((option, p.parent if str(p.parent) else Path(".")))
+    return out
+
+
+def _refuse_recording_file(
+    where: str,
+    out: Path,
+    siblings: list[tuple[str, Path]],
+    recordings: list[tuple[str, Path]],
+) -> None:
+    """Refuse a file output that is, or would become, a file of an input recording."""
+    if out.exists():
+        for option, f in siblings:
+            if _same(out, f):
+                raise MmphaseError(
+                    f"{where}: is a file of the input recording {f.parent} ({option}); "
+                    "choose another file"
+                )
+        return
+    if not is_recording_file(out.name):
+        return
+    parent = out.parent if str(out.parent) else Path(".")
+    for option, d in recordings:
+        if _same(parent, d):
+            raise MmphaseError(
+                f"{where}: would add {out.name} to the input recording {d} ({option}), "
+                "where that name is the recording's own; choose another name"
+            )
+
+
 def _recording_siblings(path: Path) -> list[Path]:
     """The other files of the recording a file input belongs to (none for a directory or
     a file that is not a recording file)."""
@@ -181,6 +219,7 @@ def check_outputs(
     ins = [(opt, Path(p)) for opt, p in inputs if p is not None and not is_stdout(p)]
     in_files = [(opt, f) for opt, p in ins for f in _input_files(p) if f.exists()]
     siblings = [(opt, f) for opt, p in ins for f in _recording_siblings(p)]
+    recordings = _recording_dirs(ins)
     _CHECKED.clear()
     seen: list[tuple[str, Path]] = []
     for option, value in outputs:
@@ -216,12 +255,8 @@ def check_outputs(
                     )
             elif _same(out, f):
                 raise MmphaseError(f"{where}: is the input {in_option}; choose another file")
-        for in_option, f in [] if is_dir_output or not out.exists() else siblings:
-            if _same(out, f):
-                raise MmphaseError(
-                    f"{where}: is a file of the input recording {f.parent} ({in_option}); "
-                    "choose another file"
-                )
+        if not is_dir_output:
+            _refuse_recording_file(where, out, siblings, recordings)
         for other_option, other in seen:
             if _same(out, other):
                 raise MmphaseError(
