@@ -18,8 +18,7 @@ from __future__ import annotations
 import contextlib
 import math
 import os
-import shutil
-import tempfile
+import sqlite3
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,6 +28,7 @@ import numpy as np
 
 from mmphase.errors import DataError
 from mmphase.files import PendingFile
+from mmphase.files.atomic import blocked_signals, forget_temp_dir, temp_dir
 from mmphase.io import ROS_INSTALL_HINT, ros
 
 __all__ = [
@@ -77,6 +77,12 @@ def check_bag_output(path: str | os.PathLike[str], format: str) -> Path:
     return p
 
 
+def _write_error(path: Path, exc: BaseException) -> DataError:
+    """A bag that could not be written, as one line (a full disk, a file-size limit)."""
+    reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+    return DataError(f"{path}: cannot write: {reason}")
+
+
 class RosBagWriter:
     """Write ROS 2 messages to an MCAP file or a rosbag2 directory.
 
@@ -121,15 +127,13 @@ class RosBagWriter:
                     from rosbags.rosbag2 import Writer as Rosbag2Writer
                 except ImportError:
                     raise DataError(f"rosbag2 output needs rosbags ({ROS_INSTALL_HINT})") from None
-                self._tmpdir = Path(
-                    tempfile.mkdtemp(prefix=f".{self.path.name}.", dir=self.path.parent)
-                )
+                self._tmpdir = temp_dir(self.path)  # removed by cleanup_temp_files too
                 self.tmp = self._tmpdir / self.path.name
                 self._bag = Rosbag2Writer(self.tmp, version=8)
                 self._bag.open()
-        except OSError as exc:
+        except (OSError, sqlite3.Error) as exc:  # a full disk in rosbag2's SQLite
             self.abort()
-            raise DataError(f"{self.path}: cannot write: {exc.strerror or exc}") from None
+            raise _write_error(self.path, exc) from None
 
     def _channel(self, topic: str, msgtype: str) -> Any:
         key = topic
@@ -175,7 +179,11 @@ class RosBagWriter:
                 sequence=self.count,
             )
         else:
-            self._bag.write(handle, int(stamp_ns), data)
+            try:
+                self._bag.write(handle, int(stamp_ns), data)
+            except sqlite3.Error as exc:
+                self.abort()
+                raise _write_error(self.path, exc) from None
         self.count += 1
 
     def close(self) -> None:
@@ -189,12 +197,15 @@ class RosBagWriter:
                 self._fh.close()
                 self._pending.commit()
             else:
-                self._bag.close()
+                try:
+                    self._bag.close()
+                except sqlite3.Error as exc:
+                    raise _write_error(self.path, exc) from None
                 if self.path.exists():
                     raise DataError(f"{self.path}: appeared while writing; left in {self.tmp}")
-                os.rename(self.tmp, self.path)
-                with contextlib.suppress(OSError):
-                    self._tmpdir.rmdir()
+                with blocked_signals():
+                    os.rename(self.tmp, self.path)
+                forget_temp_dir(self._tmpdir)
         except BaseException:
             self._closed = False
             self.abort()
@@ -219,7 +230,7 @@ class RosBagWriter:
                     bag.close()
             tmpdir = getattr(self, "_tmpdir", None)
             if tmpdir is not None:
-                shutil.rmtree(tmpdir, ignore_errors=True)
+                forget_temp_dir(tmpdir)
 
     def __enter__(self) -> RosBagWriter:
         return self
