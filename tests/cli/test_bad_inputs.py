@@ -873,7 +873,7 @@ def test_dash_means_stdout_for_truth_and_imu(ws, capsys, tmp_path, monkeypatch):
 
 
 def test_sigterm_leaves_no_tmp(ws, tmp_path):
-    """SIGTERM during a long write: exit 143, the partial output removed."""
+    """SIGTERM during a long write: exit 143, no output directory, no build directory."""
     import signal
     import subprocess
     import sys
@@ -896,18 +896,21 @@ def test_sigterm_leaves_no_tmp(ws, tmp_path):
         text=True,
         env=env,
     )
+    def writing() -> list[Path]:  # the capture being written in the hidden build directory
+        return list(tmp_path.glob(".sim.*.tmp/adc_data.bin.tmp"))
+
     deadline = time.monotonic() + 30
-    while not (out / "adc_data.bin.tmp").exists() and time.monotonic() < deadline:
+    while not writing() and time.monotonic() < deadline:
         if proc.poll() is not None:
             break
         time.sleep(0.02)
-    assert (out / "adc_data.bin.tmp").exists(), "the simulation never started writing"
+    assert writing(), "the simulation never started writing"
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 143, err
     assert "Traceback" not in err and "terminated" in err
-    assert not list(out.glob("*.tmp"))
-    assert not (out / "adc_data.bin").exists()
+    assert not out.exists()  # the directory output is whole or absent
+    assert not list(tmp_path.glob(".*"))  # no build directory left
 
 
 def test_stream_max_loss_default_is_the_library_default():
