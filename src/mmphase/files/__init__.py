@@ -15,6 +15,7 @@ from mmphase.files.atomic import (
     temp_path,
 )
 from mmphase.files.checks import check_outputs
+from mmphase.files.reading import read_bounded_bytes, read_bounded_text
 from mmphase.files.text import markdown_text, printable
 
 __all__ = [
@@ -26,5 +27,7 @@ __all__ = [
     "is_stdout",
     "markdown_text",
     "printable",
+    "read_bounded_bytes",
+    "read_bounded_text",
     "temp_path",
 ]

@@ -10,23 +10,16 @@ from pathlib import Path
 import numpy as np
 
 from mmphase.errors import DataError
+from mmphase.files.reading import MAX_TABLE_BYTES, read_bounded_text
 
 __all__ = ["check_times", "csv_lines", "csv_rows", "read_csv_rows", "read_text"]
 
 
 def read_text(path: Path, what: str = "file") -> str:
-    """The text of a file (UTF-8, a BOM dropped); DataError naming the file (a ``what``,
-    e.g. ``trajectory file``, when it is missing) when missing or unreadable."""
-    try:
-        return path.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise DataError(f"{path}: {what} not found") from None
-    except IsADirectoryError:
-        raise DataError(f"{path}: is a directory") from None
-    except UnicodeDecodeError:
-        raise DataError(f"{path}: not a text file") from None
-    except OSError as exc:
-        raise DataError(f"{path}: cannot read: {exc.strerror}") from None
+    """The text of a file (UTF-8, a BOM dropped); DataError naming the file and ``what`` it
+    is (e.g. ``trajectory file``) when missing, unreadable, not a regular file, not UTF-8
+    or larger than :data:`~mmphase.files.reading.MAX_TABLE_BYTES`."""
+    return read_bounded_text(path, what, MAX_TABLE_BYTES, DataError)
 
 
 def csv_lines(text: str, source: str) -> list[list[str]]:
@@ -58,12 +51,7 @@ def csv_rows(
 def read_csv_rows(path: Path, what: str) -> list[tuple[int, list[str]]]:
     """:func:`csv_rows` of a data file (estimates, IMU log); DataError naming the file and
     ``what`` it is when it is missing, unreadable or has no rows."""
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise DataError(f"{path}: {what} not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DataError(f"{path}: cannot read: {exc}") from None
+    text = read_text(path, what)
     rows = csv_rows(text, source=str(path))
     if not rows:
         raise DataError(f"{path}: empty {what}")

@@ -39,3 +39,35 @@ See :meth:`mmphase.radar.config.RadarConfig.check_device_limits`.
 
 ADC_BITS_BY_CODE = {0: 12, 1: 14, 2: 16}
 """ADC bits of the ``adcCfg`` / ``b2AdcBits`` code."""
+
+SLOPE_LSB_HZ_PER_S = 3.6e9 * 900 / 2**26 * 1e6
+"""The unit of mmwavelink's ``freqSlopeConst`` on 76-81 GHz devices (48.28 kHz/us): a
+smaller slope is 0 on the chip, a chirp of no bandwidth."""
+
+LVDS_DATA_FORMATS = {0: "hardware streaming disabled", 1: "ADC", 4: "CP_ADC_CQ"}
+"""``lvdsStreamCfg`` ``dataFmt`` codes of the mmWave SDK."""
+
+
+def antenna_mask_problem(rx_mask: int, tx_mask: int) -> str | None:
+    """What is wrong with a pair of RX/TX enable masks on the AWR1843, or None."""
+    if not 0 < tx_mask < 1 << MAX_TX:
+        return (
+            f"TX mask {tx_mask:#x} enables no TX or one the AWR1843 does not have "
+            f"({MAX_TX} TX: mask 0x1-{(1 << MAX_TX) - 1:#x})"
+        )
+    if not 0 < rx_mask < 1 << MAX_RX:
+        return (
+            f"RX mask {rx_mask:#x} enables no RX or one the AWR1843 does not have "
+            f"({MAX_RX} RX: mask 0x1-{(1 << MAX_RX) - 1:#x})"
+        )
+    return None
+
+
+def slope_problem(slope_hz_per_s: float) -> str | None:
+    """A chirp slope the chip rounds to zero (or a negative one), or None."""
+    if slope_hz_per_s < SLOPE_LSB_HZ_PER_S:
+        return (
+            f"slope {slope_hz_per_s / 1e12:g} MHz/us is below the AWR1843's smallest "
+            f"{SLOPE_LSB_HZ_PER_S / 1e12:.4f} MHz/us: the chirp has no bandwidth"
+        )
+    return None

@@ -17,6 +17,7 @@ from collections.abc import Mapping
 from pathlib import Path
 
 from mmphase.errors import ConfigError
+from mmphase.files.reading import MAX_CONFIG_BYTES, read_bounded_bytes
 from mmphase.radar.config import LaneLayout, RadarConfig
 from mmphase.radar.sdk_cfg import parse_sdk_cfg
 from mmphase.radar.studio_json import loads_json, parse_mmwave_json, parse_setup_json
@@ -67,6 +68,9 @@ def load_config(
 ) -> RadarConfig:
     """Read an SDK ``.cfg``, a Studio ``*.mmwave.json`` or ``*.setup.json``.
 
+    Only a regular file of at most :data:`~mmphase.files.reading.MAX_CONFIG_BYTES` is read
+    (a FIFO or a device is refused before it is read).
+
     The kind is told by content: JSON with ``configUsed`` is a setup file, JSON with
     ``mmWaveDevices`` an mmwave.json, text with CLI commands an SDK cfg.
 
@@ -78,12 +82,7 @@ def load_config(
         Override of the LVDS layout (``2lane``/``4lane`` or a device name).
     """
     p = Path(path)
-    try:
-        data = p.read_bytes()
-    except FileNotFoundError:
-        raise ConfigError(f"{p}: config file not found") from None
-    except OSError as exc:
-        raise ConfigError(f"{p}: cannot read config: {exc.strerror}") from None
+    data = read_bounded_bytes(p, "config file", MAX_CONFIG_BYTES, ConfigError)
     text = _decode_cfg(data, p)
     stripped = text.lstrip()
     if _looks_like_json(stripped, p):

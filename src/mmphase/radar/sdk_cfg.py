@@ -23,19 +23,44 @@ from typing import Any
 
 from mmphase.errors import ConfigError
 from mmphase.radar.config import LaneLayout, RadarConfig, build_config
-from mmphase.radar.devices import ADC_BITS_BY_CODE, AWR1843_LIMITS, MAX_RX
+from mmphase.radar.devices import (
+    ADC_BITS_BY_CODE,
+    AWR1843_LIMITS,
+    LVDS_DATA_FORMATS,
+    MAX_RX,
+    antenna_mask_problem,
+    slope_problem,
+)
 
 _TOKEN = re.compile(r""""([^"]*)"|'([^']*)'|(\S+)""")
+_INTEGER = re.compile(r"[+-]?[0-9]+|0[xX][0-9a-fA-F]+|0[bB][01]+", re.ASCII)
+_DECIMAL = re.compile(r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?", re.ASCII)
 
 
 def _sdk_number(token: str, line_no: int, command: str, source: str) -> float:
+    """A number as the SDK writes one: decimal (``21.002``, ``1e3``) or ``0x``/``0b``
+    integers; Python's extras (``7_7``, ``inf``, non-ASCII digits) are refused."""
+    value = math.nan
     try:
-        value = float(int(token, 0)) if token.lower().startswith(("0x", "0b")) else float(token)
-    except (ValueError, OverflowError):
+        if _INTEGER.fullmatch(token):
+            value = float(int(token, 0))
+        elif _DECIMAL.fullmatch(token):
+            value = float(token)
+    except (ValueError, OverflowError):  # over 4300 digits, or beyond a float
         value = math.nan
     if not math.isfinite(value):
         raise ConfigError(f"{source}:{line_no}: {command}: {token!r} is not a number")
     return value
+
+
+def _sdk_integer(token: str, line_no: int, command: str, source: str) -> float:
+    """An integer value: decimal digits or ``0x``/``0b``; ``1.5``, ``1e3`` are refused."""
+    if not _INTEGER.fullmatch(token):
+        _sdk_number(token, line_no, command, source)  # "is not a number" first
+        raise ConfigError(
+            f"{source}:{line_no}: {command}: {token!r} is not an integer (decimal digits or 0x hex)"
+        )
+    return _sdk_number(token, line_no, command, source)
 
 
 SDK_COMMANDS: dict[str, int] = {
@@ -49,6 +74,27 @@ SDK_COMMANDS: dict[str, int] = {
     "compRangeBiasAndRxChanPhase": 1 + 2 * MAX_RX,
 }
 """The commands read, and the least number of values each needs; others are ignored."""
+
+INTEGER_VALUES: dict[str, tuple[int, ...]] = {
+    "channelCfg": (0, 1, 2),
+    "adcCfg": (0, 1),
+    "adcbufCfg": (0, 1, 2, 3, 4),
+    "profileCfg": (0, 9),
+    "chirpCfg": (0, 1, 2, 7),
+    "frameCfg": (0, 1, 2, 3, 5),
+    "lvdsStreamCfg": (0, 1, 2, 3),
+}
+"""The values (0-based, after the command) that must be integers."""
+
+SINGLE_COMMANDS = (
+    "channelCfg",
+    "adcCfg",
+    "adcbufCfg",
+    "frameCfg",
+    "lvdsStreamCfg",
+    "compRangeBiasAndRxChanPhase",
+)
+"""Commands a file may give once (a second one is refused, not silently preferred)."""
 
 REQUIRED_COMMANDS = ("channelCfg", "profileCfg", "chirpCfg", "frameCfg")
 """Commands without which a file is refused."""
@@ -130,7 +176,8 @@ def tokenize_sdk_cfg(text: str, source: str) -> Commands:
         On a command with too few values or a value that is not a finite number.
     """
     found: Commands = {k: [] for k in SDK_COMMANDS}
-    for line_no, raw_line in enumerate(text.splitlines(), start=1):
+    # lines end at "\n" only (str.splitlines also splits at a form feed or U+2028)
+    for line_no, raw_line in enumerate(text.split("\n"), start=1):
         line = raw_line.split("%", 1)[0].strip()
         if not line:
             continue
@@ -146,7 +193,11 @@ def tokenize_sdk_cfg(text: str, source: str) -> Commands:
                 f"{source}:{line_no}: {command} needs {SDK_COMMANDS[command]} values, "
                 f"got {len(args)}"
             )
-        numbers = [_sdk_number(tok, line_no, command, source) for tok in args]
+        integers = INTEGER_VALUES.get(command, ())
+        numbers = [
+            (_sdk_integer if k in integers else _sdk_number)(tok, line_no, command, source)
+            for k, tok in enumerate(args)
+        ]
         found[command].append((line_no, numbers))
     return found
 
@@ -161,6 +212,16 @@ def check_commands(found: Commands, source: str) -> list[str]:
         for command, default in DEFAULTED_COMMANDS
         if not found[command]
     ]
+    for command in SINGLE_COMMANDS:
+        if len(found[command]) > 1:
+            (first, _), (again, _) = found[command][:2]
+            raise ConfigError(f"{source}:{again}: {command} repeated (first at line {first})")
+    chan_line, chan = found["channelCfg"][0]
+    if (problem := antenna_mask_problem(int(chan[0]), int(chan[1]))) is not None:
+        raise ConfigError(f"{source}:{chan_line}: channelCfg {problem}")
+    for line_no, vals in found["profileCfg"]:
+        if (problem := slope_problem(vals[7] * 1e12)) is not None:
+            raise ConfigError(f"{source}:{line_no}: profileCfg {problem}")
     profile_lines: dict[int, int] = {}
     for line_no, vals in found["profileCfg"]:
         pid = int(vals[0])
@@ -220,13 +281,20 @@ def adc_format(found: Commands, source: str) -> AdcFormat:
 
 
 def check_lvds(found: Commands, source: str) -> None:
-    """Refuse an ``lvdsStreamCfg`` that enables the HSI header."""
+    """Refuse an ``lvdsStreamCfg`` that enables the HSI header or streams no raw ADC data."""
     if (lvds := _last(found, "lvdsStreamCfg")) is not None:
         line_no, vals = lvds
         if int(vals[1]) != 0:
             raise ConfigError(
                 f"{source}:{line_no}: lvdsStreamCfg enables the HSI header; only headerless "
                 "raw ADC captures (lvdsStreamCfg -1 0 1 0) are supported"
+            )
+        fmt = int(vals[2])
+        if fmt != 1:
+            what = LVDS_DATA_FORMATS.get(fmt, "not a data format of the SDK")
+            raise ConfigError(
+                f"{source}:{line_no}: lvdsStreamCfg data format {fmt} ({what}): only 1 "
+                "(raw ADC data alone) is supported; use lvdsStreamCfg -1 0 1 0"
             )
 
 

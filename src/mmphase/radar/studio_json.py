@@ -7,15 +7,27 @@ Also the bounded JSON reading both use (:func:`loads_json`: nesting is limited t
 from __future__ import annotations
 
 import json
+import math
 import os
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath, PureWindowsPath
 from typing import Any
 
 from mmphase.errors import ConfigError
+from mmphase.files.reading import MAX_CONFIG_BYTES, read_bounded_text
+from mmphase.files.text import printable
 from mmphase.radar.config import LaneLayout, RadarConfig, build_config
-from mmphase.radar.devices import ADC_BITS_BY_CODE, AWR1843_LIMITS
+from mmphase.radar.devices import (
+    ADC_BITS_BY_CODE,
+    AWR1843_LIMITS,
+    antenna_mask_problem,
+    slope_problem,
+)
+
+_INTEGER = re.compile(r"[+-]?[0-9]+|0[xX][0-9a-fA-F]+", re.ASCII)
+_DECIMAL = re.compile(r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?", re.ASCII)
 
 
 def _json_int(value: Any, where: str) -> int:
@@ -25,24 +37,22 @@ def _json_int(value: Any, where: str) -> int:
         return value
     if isinstance(value, float) and value.is_integer():
         return int(value)
-    if isinstance(value, str):
-        try:
-            return int(value.strip(), 0)
-        except ValueError:
-            pass
+    if isinstance(value, str) and _INTEGER.fullmatch(value.strip()):
+        return int(value.strip(), 0)
     raise ConfigError(f"{where}: {value!r} is not an integer or hex string")
 
 
 def _json_float(value: Any, where: str) -> float:
     if isinstance(value, bool):
         raise ConfigError(f"{where}: {value!r} is not a number")
-    if isinstance(value, int | float):
+    if isinstance(value, int | float) and math.isfinite(value):
         return float(value)
     if isinstance(value, str):
-        try:
-            return float(int(value, 0)) if value.strip().lower().startswith("0x") else float(value)
-        except ValueError:
-            pass
+        text = value.strip()
+        if _INTEGER.fullmatch(text):
+            return float(int(text, 0))
+        if _DECIMAL.fullmatch(text):
+            return float(text)
     raise ConfigError(f"{where}: {value!r} is not a number")
 
 
@@ -78,9 +88,14 @@ def parse_mmwave_json(obj: Mapping[str, Any], source: str = "<json>") -> RadarCo
     masks, pid = _frame_chirps(rf, frame, tx_mask, source)
     profile = _profile(rf, pid, source)
     iq_swap, layout = _capture_format(device, source)
+    if (problem := antenna_mask_problem(rx_mask, tx_mask)) is not None:
+        raise ConfigError(f"{source}: rlChanCfg_t {problem}")
 
     def pf(key: str) -> float:
         return _json_float(_get(profile, key, source), f"{source}: rlProfileCfg_t.{key}")
+
+    if (problem := slope_problem(pf("freqSlopeConst_MHz_usec") * 1e12)) is not None:
+        raise ConfigError(f"{source}: rlProfileCfg_t {problem}")
 
     return build_config(
         source,
@@ -143,6 +158,13 @@ def _frame_chirps(rf: Any, frame: Any, tx_mask: int, source: str) -> tuple[tuple
                 for key in ("chirpStartIdx", "chirpEndIdx", "profileId", "txEnable")
             )
         )
+    for k, (c0, c1, _, _) in enumerate(chirps):
+        for j, (o0, o1, _, _) in enumerate(chirps[:k]):
+            if c0 <= o1 and o0 <= c1:
+                raise ConfigError(
+                    f"{source}: rlChirps[{k}] (chirps {c0}..{c1}) overlaps rlChirps[{j}] "
+                    f"({o0}..{o1}); define each chirp once"
+                )
     masks, profile_ids = [], set()
     for index in range(chirp_start, chirp_end + 1):
         match = [c for c in chirps if c[0] <= index <= c[1]]
@@ -164,11 +186,16 @@ def _frame_chirps(rf: Any, frame: Any, tx_mask: int, source: str) -> tuple[tuple
 
 
 def _profile(rf: Any, pid: int, source: str) -> Any:
-    """The last ``rlProfiles`` entry with ``profileId`` ``pid``."""
+    """The ``rlProfiles`` entry with ``profileId`` ``pid`` (a repeated id is refused)."""
     profile = None
+    seen: set[int] = set()
     for entry in _get(rf, "rlProfiles", source):
         p = _get(entry, "rlProfileCfg_t", source)
-        if _json_int(_get(p, "profileId", source), f"{source}: profileId") == pid:
+        this = _json_int(_get(p, "profileId", source), f"{source}: profileId")
+        if this in seen:
+            raise ConfigError(f"{source}: rlProfiles has profileId {this} twice; keep one")
+        seen.add(this)
+        if this == pid:
             profile = p
     if profile is None:
         raise ConfigError(f"{source}: no rlProfiles entry with profileId {pid}")
@@ -257,12 +284,8 @@ def parse_setup_json(obj: Mapping[str, Any], path: str | os.PathLike[str]) -> St
 
 
 def read_json(path: Path) -> Any:
-    try:
-        return loads_json(path.read_text(encoding="utf-8-sig"), path)
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read: {exc.strerror}") from None
-    except UnicodeDecodeError:
-        raise ConfigError(f"{path}: not UTF-8 text") from None
+    """The JSON of a config file (a regular file of at most ``MAX_CONFIG_BYTES``)."""
+    return loads_json(read_bounded_text(path, "config file", MAX_CONFIG_BYTES, ConfigError), path)
 
 
 MAX_JSON_DEPTH = 64
@@ -270,7 +293,8 @@ MAX_JSON_DEPTH = 64
 
 
 def loads_json(text: str, path: Path | str) -> Any:
-    """``json.loads`` that refuses absurd nesting up front (no RecursionError)."""
+    """``json.loads`` that refuses absurd nesting up front (no RecursionError) and a key
+    repeated in one object (which would otherwise silently win)."""
     depth = deepest = 0
     in_string = escape = False
     if text.count("[") + text.count("{") > MAX_JSON_DEPTH:
@@ -294,9 +318,20 @@ def loads_json(text: str, path: Path | str) -> Any:
                         )
             elif ch in "]}":
                 depth -= 1
+
+    def unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+        obj: dict[str, Any] = {}
+        for key, value in pairs:
+            if key in obj:
+                raise ConfigError(f"{path}: JSON key {printable(key)!r} repeated in one object")
+            obj[key] = value
+        return obj
+
     try:
-        return json.loads(text)
+        return json.loads(text, object_pairs_hook=unique_keys)
     except json.JSONDecodeError as exc:
         raise ConfigError(f"{path}:{exc.lineno}: malformed JSON: {exc.msg}") from None
     except RecursionError:
         raise ConfigError(f"{path}: JSON nested too deeply") from None
+    except ValueError as exc:  # an integer of more than 4300 digits
+        raise ConfigError(f"{path}: malformed JSON: {exc}") from None

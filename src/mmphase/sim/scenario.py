@@ -74,7 +74,7 @@ from mmphase.sim.scene import (
     Scene,
     Walker,
 )
-from mmphase.sim.tomlio import dumps
+from mmphase.sim.tomlio import dumps, read_scenario_text
 from mmphase.sim.trajectory import Motion, Mount, SpeedProfile, Vibration, YawWobble
 from mmphase.sim.waveforms import get_waveform, radar_from_table, radar_to_table, unit_value
 
@@ -644,13 +644,7 @@ def load_scenario(path: str | os.PathLike[str]) -> Scenario:
         The file is missing, not TOML, or has a missing/unknown/malformed key.
     """
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"{p}: scenario file not found") from None
-    except OSError as exc:
-        raise ConfigError(f"{p}: cannot read: {exc.strerror}") from None
-    return loads_scenario(text, source=str(p))
+    return loads_scenario(read_scenario_text(p), source=str(p))
 
 
 def loads_scenario(text: str, source: str = "<toml>") -> Scenario:

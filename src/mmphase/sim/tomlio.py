@@ -1,4 +1,5 @@
-"""A small TOML writer for scenario files (Python reads TOML with :mod:`tomllib` only).
+"""A small TOML writer for scenario files (Python reads TOML with :mod:`tomllib` only),
+and the bounded read of a scenario file's text (:func:`read_scenario_text`).
 
 Supports what scenarios use: strings, booleans, integers, floats (written with
 ``repr`` so they read back bit-exactly), lists of those (nested lists too), tables and
@@ -16,8 +17,18 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from collections.abc import Mapping
 from typing import Any
+
+from mmphase.errors import ConfigError
+from mmphase.files.reading import MAX_CONFIG_BYTES, read_bounded_text
+
+
+def read_scenario_text(path: str | os.PathLike[str]) -> str:
+    """The UTF-8 text of a scenario file: a regular file of at most
+    :data:`~mmphase.files.reading.MAX_CONFIG_BYTES`; ConfigError naming it otherwise."""
+    return read_bounded_text(path, "scenario file", MAX_CONFIG_BYTES, ConfigError)
 
 
 def _key(key: str) -> str:
