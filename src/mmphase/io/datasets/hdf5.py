@@ -23,9 +23,11 @@ missing packets are zero-filled (DART drops them) and listed in ``dataset.json``
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -36,6 +38,40 @@ __all__ = ["PACKET_FIELDS", "PacketFrames", "convert_packets", "read_packets"]
 
 PACKET_FIELDS = ("packet_data", "packet_num", "byte_count", "t")
 DATASETS_INSTALL_HINT = "pip install 'mmphase[datasets]'"
+
+MAX_EXPANSION = 64
+"""A compressed dataset may declare at most this many times the bytes it stores (int16 ADC
+data compresses 2-4x); an uncompressed one no more than it stores (+ :data:`SLACK_BYTES`)."""
+
+SLACK_BYTES = 1 << 20
+"""Declared bytes allowed beyond the stored ones (headers, a partial chunk)."""
+
+MAX_GAP_RATIO = 2
+"""Packets missing inside the ``packet_num`` range (zero-filled) may be at most this many
+times the packets present; more is refused."""
+
+_KINDS = {"packet_data": "i", "packet_num": "iu", "byte_count": "iu", "t": "fiu"}
+_INT64_MAX = np.iinfo(np.int64).max
+
+
+def check_declared(ds: Any, name: str, source: str) -> None:
+    """Refuse a dataset that declares far more bytes than the file stores for it.
+
+    An HDF5 file of a few kB can declare a (1.5e6, 728) dataset that holds nothing (read as
+    fill values) or a chunked one whose chunks are absent; reading it would allocate the
+    declared size. Checked before any data is read.
+    """
+    if ds.shape is None or ds.shape == ():
+        raise DataError(f"{source}: {name} is a scalar; expected one entry per packet")
+    declared = math.prod(int(n) for n in ds.shape) * ds.dtype.itemsize
+    stored = ds.id.get_storage_size()
+    filtered = ds.id.get_create_plist().get_nfilters() > 0
+    limit = stored * (MAX_EXPANSION if filtered else 1) + SLACK_BYTES
+    if declared > limit:
+        raise DataError(
+            f"{source}: {name} declares {declared} bytes but the file stores {stored} for "
+            "it; refused (a damaged or forged file)"
+        )
 
 
 def _h5py():
@@ -67,12 +103,15 @@ def read_packets(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
                 if isinstance(obj, h5py.Group) and all(
                     isinstance(obj.get(k), h5py.Dataset) for k in PACKET_FIELDS
                 ):
+                    for k in PACKET_FIELDS:
+                        check_declared(obj[k], f"{obj.name}/{k}".replace("//", "/"), str(p))
                     found.append({k: obj[k][()] for k in PACKET_FIELDS})
                 elif (
                     isinstance(obj, h5py.Dataset)
                     and obj.dtype.names
                     and set(PACKET_FIELDS) <= set(obj.dtype.names)
                 ):
+                    check_declared(obj, obj.name, str(p))
                     data = obj[()]
                     found.append({k: data[k] for k in PACKET_FIELDS})
 
@@ -84,17 +123,50 @@ def read_packets(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
         raise DataError(f"{p}: no packet arrays ({', '.join(PACKET_FIELDS)})")
     if len(found) > 1:
         raise DataError(f"{p}: {len(found)} sets of packet arrays; expected one")
-    pk = found[0]
-    data = np.asarray(pk["packet_data"])
-    n = data.shape[0]
+    return check_packets({k: np.asarray(v) for k, v in found[0].items()}, str(p))
+
+
+def check_packets(pk: dict[str, np.ndarray], source: str) -> dict[str, np.ndarray]:
+    """The packet arrays checked and sorted by ``packet_num``.
+
+    Raises
+    ------
+    DataError
+        Wrong shapes or types, a packet number beyond int64, a negative byte count, a
+        repeated packet number, or more missing packets than :data:`MAX_GAP_RATIO` times
+        the packets present.
+    """
+    data = pk["packet_data"]
     if data.ndim != 2 or data.dtype != np.int16:
-        raise DataError(f"{p}: packet_data must be int16 (packets, values), got {data.dtype}")
-    if any(np.asarray(pk[k]).shape != (n,) for k in PACKET_FIELDS[1:]):
-        raise DataError(f"{p}: packet_num, byte_count and t must have one entry per packet")
-    order = np.argsort(pk["packet_num"], kind="stable")
-    out = {k: np.asarray(pk[k])[order] for k in PACKET_FIELDS}
-    if np.any(np.diff(out["packet_num"].astype(np.int64)) == 0):
-        raise DataError(f"{p}: a packet number appears twice")
+        raise DataError(
+            f"{source}: packet_data must be int16 (packets, values), got {data.dtype} of "
+            f"shape {data.shape}"
+        )
+    n = data.shape[0]
+    if any(pk[k].shape != (n,) for k in PACKET_FIELDS[1:]):
+        raise DataError(f"{source}: packet_num, byte_count and t must have one entry per packet")
+    for k, kinds in _KINDS.items():
+        if pk[k].dtype.kind not in kinds:
+            raise DataError(f"{source}: {k} has type {pk[k].dtype}; expected a number type")
+    if n == 0:
+        raise DataError(f"{source}: no packets")
+    num, count = pk["packet_num"], pk["byte_count"]
+    if num.dtype.kind == "u" and int(num.max()) > _INT64_MAX:
+        raise DataError(f"{source}: packet_num {int(num.max())} is beyond int64; refused")
+    if (count.dtype.kind == "u" and int(count.max()) > _INT64_MAX) or int(count.min()) < 0:
+        raise DataError(f"{source}: byte_count holds a negative or wrapped value; refused")
+    order = np.argsort(num, kind="stable")
+    out = {k: pk[k][order] for k in PACKET_FIELDS}
+    out["packet_num"] = out["packet_num"].astype(np.int64)
+    if np.any(np.diff(out["packet_num"]) == 0):
+        raise DataError(f"{source}: a packet number appears twice")
+    span = int(out["packet_num"][-1]) - int(out["packet_num"][0]) + 1
+    if span - n > MAX_GAP_RATIO * n:
+        raise DataError(
+            f"{source}: packet numbers {int(out['packet_num'][0])}..{int(out['packet_num'][-1])}"
+            f" span {span} packets but {n} are present; the {span - n} missing would be "
+            f"zero-filled (more than {MAX_GAP_RATIO}x the data); refused"
+        )
     return out
 
 
