@@ -32,6 +32,7 @@ __all__ = [
     "decode_utf8",
     "read_bounded_bytes",
     "read_bounded_text",
+    "regular_file_size",
 ]
 
 MAX_CONFIG_BYTES = 4 << 20
@@ -63,6 +64,21 @@ def _check_regular(path: str, what: str, mode: int, error: type[MmphaseError]) -
         raise error(f"{path}: cannot read {what}: is a directory")
     if not stat.S_ISREG(mode):
         raise error(f"{path}: cannot read {what}: {_kind(mode)}, not a regular file")
+
+
+def regular_file_size(
+    path: str | os.PathLike[str], what: str, error: type[MmphaseError] = DataError
+) -> int:
+    """The size of a regular file, bytes; the errors of :func:`read_bounded_bytes`."""
+    name = os.fspath(path)
+    try:
+        info = os.stat(name)
+    except FileNotFoundError:
+        raise error(f"{name}: {what} not found") from None
+    except OSError as exc:
+        raise error(f"{name}: cannot read {what}: {exc.strerror}") from None
+    _check_regular(name, what, info.st_mode, error)
+    return info.st_size
 
 
 def read_bounded_bytes(

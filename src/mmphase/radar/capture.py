@@ -493,7 +493,32 @@ def index_packets(stream: _ByteStream, source: str) -> tuple[PacketIndex, list[s
         hole_start = hole_length = np.zeros(0, dtype=np.int64)
         total = 0
     index = PacketIndex(bc, ln, do, hole_start, hole_length, n_records, n_dup, total)
+    check_holes(index, source)
     return index, notes
+
+
+MAX_HOLE_RATIO = 2
+"""The bytes missing between packet records (zero-filled) may be at most this many times
+the bytes the records hold; more is refused (an inflated byte count, not lost packets)."""
+
+
+def check_holes(index: PacketIndex, source: str) -> None:
+    """Refuse a record index whose zero-filled holes dwarf its data.
+
+    Raises
+    ------
+    CaptureError
+        One record's byte count far beyond the others (a 670 kB file would otherwise
+        become gigabytes of zero frames).
+    """
+    missing = int(index.hole_length.sum())
+    held = index.total_bytes - missing
+    if missing > MAX_HOLE_RATIO * held:
+        raise CaptureError(
+            f"{source}: the record byte counts span {index.total_bytes} bytes but the records "
+            f"hold {held}; the {missing} missing would be zero-filled (more than "
+            f"{MAX_HOLE_RATIO}x the data); refused"
+        )
 
 
 # ====================================================================== capture

@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -48,6 +49,8 @@ from pathlib import Path
 import numpy as np
 
 from mmphase.errors import DataError
+from mmphase.files.reading import read_bounded_bytes, regular_file_size
+from mmphase.io.csv_rows import read_text
 from mmphase.radar.config import RadarConfig
 from mmphase.radar.devices import AWR1843BOOST_RX_POSITIONS, AWR1843BOOST_TX_POSITIONS
 
@@ -62,6 +65,9 @@ __all__ = [
     "read_waveform_cfg",
 ]
 
+_INTEGER = re.compile(r"[+-]?[0-9]{1,18}", re.ASCII)
+_DECIMAL = re.compile(r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?", re.ASCII)
+
 WAVEFORM_INT_KEYS = ("num_rx", "num_tx", "num_adc_samples_per_chirp", "num_chirps_per_frame")
 WAVEFORM_FLOAT_KEYS = (
     "adc_sample_frequency",
@@ -74,13 +80,8 @@ WAVEFORM_FLOAT_KEYS = (
 
 
 def _lines(path: Path) -> list[tuple[int, str]]:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise DataError(f"{path}: not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DataError(f"{path}: cannot read: {exc}") from None
-    return [(n, line.strip()) for n, line in enumerate(text.splitlines(), 1) if line.strip()]
+    text = read_text(path)  # a regular file of at most MAX_TABLE_BYTES
+    return [(n, line.strip()) for n, line in enumerate(text.split("\n"), 1) if line.strip()]
 
 
 def _floats(path: Path, per_line: int | None = None) -> np.ndarray:
@@ -107,10 +108,16 @@ def read_waveform_cfg(path: str | os.PathLike[str]) -> dict[str, float]:
         cells = line.split()
         if len(cells) < 2 or cells[0].startswith("#"):
             continue
-        try:
-            out[cells[0]] = int(cells[1]) if cells[0] in WAVEFORM_INT_KEYS else float(cells[1])
-        except ValueError:
-            raise DataError(f"{p}:{n}: {cells[0]} {cells[1]!r} is not a number") from None
+        if cells[0] in out:
+            raise DataError(f"{p}:{n}: {cells[0]} repeated")
+        value = math.nan
+        if cells[0] in WAVEFORM_INT_KEYS:
+            value = int(cells[1]) if _INTEGER.fullmatch(cells[1]) else math.nan
+        elif _DECIMAL.fullmatch(cells[1]):
+            value = float(cells[1])
+        if not math.isfinite(value):
+            raise DataError(f"{p}:{n}: {cells[0]} {cells[1]!r} is not a number")
+        out[cells[0]] = value
     missing = [k for k in WAVEFORM_INT_KEYS + WAVEFORM_FLOAT_KEYS if k not in out]
     if missing:
         raise DataError(f"{p}: missing {', '.join(missing)}")
@@ -228,12 +235,13 @@ class ColoRadarRun:
             int(w["num_adc_samples_per_chirp"]),
         )
         path = self.frame_files[index]
-        raw = np.fromfile(path, dtype="<i2")
-        if raw.size != 2 * math.prod(shape):
+        size = regular_file_size(path, "frame file")
+        if size != 4 * math.prod(shape):
             raise DataError(
-                f"{path}: {raw.size * 2} bytes, expected {4 * math.prod(shape)} "
+                f"{path}: {size} bytes, expected {4 * math.prod(shape)} "
                 f"(tx x rx x chirps x samples = {' x '.join(map(str, shape))}, I/Q int16)"
             )
+        raw = np.frombuffer(read_bounded_bytes(path, "frame file", size), dtype="<i2")
         iq = (raw[0::2] + 1j * raw[1::2]).astype(np.complex64).reshape(shape)
         order = [self.physical_tx.index(t) for t in self.config.tx_indices]
         return np.ascontiguousarray(iq[order].transpose(2, 0, 1, 3))
@@ -310,6 +318,7 @@ def read_run(
         frame_period_s=round(period, 6),
         source=str(calib / "single_chip" / "waveform_cfg.txt"),
     )
+    config.check_device_limits()
     coupling_path = calib / "single_chip" / "coupling_calib.txt"
     coupling = read_coupling_calib(coupling_path) if coupling_path.is_file() else None
     if coupling is not None and coupling.shape[:2] != (ntx, nrx):

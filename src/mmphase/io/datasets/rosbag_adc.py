@@ -219,6 +219,7 @@ def read_bag(path: str | os.PathLike[str], topic: str | None = None) -> BagAdc:
         frame_period_s=round(period, 6),
         source=f"{p}:{topics[0]}",
     )
+    config.check_device_limits()
     return BagAdc(p, topics[0], conns[0].msgtype, config, t)
 
 
