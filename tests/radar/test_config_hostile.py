@@ -266,3 +266,39 @@ def test_dev_zero_and_fifo_configs_are_refused_at_once_in_a_child(tmp_path):
         )
         assert proc.returncode == 2, proc.stderr
         assert re.fullmatch(r"mmphase info: error: .* not a regular file\n", proc.stderr)
+
+
+def _paths(node, prefix=()):
+    yield prefix
+    if isinstance(node, dict):
+        for k, v in node.items():
+            yield from _paths(v, (*prefix, k))
+    elif isinstance(node, list):
+        for i, v in enumerate(node):
+            yield from _paths(v, (*prefix, i))
+
+
+JUNK = [None, "x", "0x_1", 3.5, -1, 10**30, float("inf"), True, [], {}, [1], {"a": 1}]
+
+
+def test_any_node_of_a_studio_json_replaced_by_junk_is_a_config_error():
+    """Every node of a valid mmwave.json swapped for each junk value: the parse either
+    succeeds or raises ConfigError (never TypeError, AttributeError, ...)."""
+    from mmphase.radar.studio_json import parse_mmwave_json
+
+    doc = to_mmwave_json(load_config_text(BASE))
+    text = json.dumps(doc)
+    outcomes = {"ok": 0, "refused": 0}
+    for path in list(_paths(doc))[1:]:
+        for junk in JUNK:
+            bad = json.loads(text)
+            node = bad
+            for key in path[:-1]:
+                node = node[key]
+            node[path[-1]] = junk
+            try:
+                parse_mmwave_json(bad, source="junk")
+                outcomes["ok"] += 1
+            except ConfigError:
+                outcomes["refused"] += 1
+    assert outcomes["refused"] > 100 and outcomes["ok"] > 0, outcomes

@@ -73,6 +73,21 @@ def _get(obj: Any, path: str, source: str) -> Any:
     return node
 
 
+def _get_list(obj: Any, path: str, source: str) -> list[Any]:
+    """:func:`_get` of a JSON list (ConfigError naming ``path`` otherwise)."""
+    node = _get(obj, path, source)
+    if not isinstance(node, list):
+        raise ConfigError(f"{source}: {path} is not a list")
+    return node
+
+
+def _mapping(node: Any, path: str, source: str) -> Mapping[str, Any]:
+    """``node`` if it is a JSON object (ConfigError naming ``path`` otherwise)."""
+    if not isinstance(node, Mapping):
+        raise ConfigError(f"{source}: {path} is not an object")
+    return node
+
+
 def parse_mmwave_json(obj: Mapping[str, Any], source: str = "<json>") -> RadarConfig:
     """Parse a mmWave Studio ``*.mmwave.json`` document (already loaded).
 
@@ -150,7 +165,7 @@ def _frame_chirps(rf: Any, frame: Any, tx_mask: int, source: str) -> tuple[tuple
             f"{AWR1843_LIMITS['chirp_index']} (AWR1843 limit)"
         )
     chirps = []
-    for k, entry in enumerate(_get(rf, "rlChirps", source)):
+    for k, entry in enumerate(_get_list(rf, "rlChirps", source)):
         c = _get(entry, "rlChirpCfg_t", source)
         chirps.append(
             tuple(
@@ -189,7 +204,7 @@ def _profile(rf: Any, pid: int, source: str) -> Any:
     """The ``rlProfiles`` entry with ``profileId`` ``pid`` (a repeated id is refused)."""
     profile = None
     seen: set[int] = set()
-    for entry in _get(rf, "rlProfiles", source):
+    for entry in _get_list(rf, "rlProfiles", source):
         p = _get(entry, "rlProfileCfg_t", source)
         this = _json_int(_get(p, "profileId", source), f"{source}: profileId")
         if this in seen:
@@ -207,10 +222,10 @@ def _capture_format(device: Any, source: str) -> tuple[bool, LaneLayout]:
     iq_swap, layout = False, LaneLayout.TWO_LANE
     capture = device.get("rawDataCaptureConfig") if isinstance(device, Mapping) else None
     if isinstance(capture, Mapping):
-        fmt = capture.get("rlDevDataFmtCfg_t", {})
+        fmt = _mapping(capture.get("rlDevDataFmtCfg_t", {}), "rlDevDataFmtCfg_t", source)
         if "iqSwapSel" in fmt:
             iq_swap = _json_int(fmt["iqSwapSel"], f"{source}: iqSwapSel") == 1
-        lanes = capture.get("rlDevLaneEnable_t", {})
+        lanes = _mapping(capture.get("rlDevLaneEnable_t", {}), "rlDevLaneEnable_t", source)
         if "laneEn" in lanes:
             n_lanes = bin(_json_int(lanes["laneEn"], f"{source}: laneEn")).count("1")
             if n_lanes == 4:
@@ -270,12 +285,16 @@ def parse_setup_json(obj: Mapping[str, Any], path: str | os.PathLike[str]) -> St
             config = config.replace(layout=layout)
     raw: list[Path] = []
     processed: list[Path] = []
-    captured = obj.get("capturedFiles") or {}
+    captured = _mapping(obj.get("capturedFiles") or {}, "capturedFiles", source)
     base = str(captured.get("fileBasePath", "") or "")
     base_dir = _resolve_beside(base, setup_path.parent) if base else setup_path.parent
     if not base_dir.is_dir():
         base_dir = setup_path.parent
-    for entry in captured.get("files", []) or []:
+    files = captured.get("files", []) or []
+    if not isinstance(files, list):
+        raise ConfigError(f"{source}: capturedFiles.files is not a list")
+    for entry in files:
+        entry = _mapping(entry, "capturedFiles.files[]", source)
         for key, bucket in (("rawFileName", raw), ("processedFileName", processed)):
             name = entry.get(key)
             if name:
