@@ -125,6 +125,31 @@ SDK_CASES = [
         ":7: frameCfg: '3_2' is not a number",
     ),
     (
+        "cascading",
+        _with("channelCfg", "channelCfg 15 5 1"),
+        ":1: channelCfg cascading 1 is not 0 (the AWR1843 is a single chip)",
+    ),
+    (
+        "real_flag_2",
+        _with("adcbufCfg", "adcbufCfg -1 2 0 1 1"),
+        ":3: adcbufCfg adcOutputFmt 2 is not 0 or 1",
+    ),
+    (
+        "swap_flag_2",
+        _with("adcbufCfg", "adcbufCfg -1 0 2 1 1"),
+        ":3: adcbufCfg SampleSwap 2 is not 0 or 1",
+    ),
+    (
+        "interleaved",
+        _with("adcbufCfg", "adcbufCfg -1 0 0 0 1"),
+        ":3: adcbufCfg ChanInterleave 0 is not 1",
+    ),
+    (
+        "lvds_sw",
+        _with("lvdsStreamCfg", "lvdsStreamCfg -1 0 1 1"),
+        ":8: lvdsStreamCfg enableSW 1 is not 0",
+    ),
+    (
         "underscore_float",
         _with("profileCfg", "profileCfg 0 7_7 10 6 50 0 0 21.002 1 128 4000 0 0 30"),
         ":4: profileCfg: '7_7' is not a number",

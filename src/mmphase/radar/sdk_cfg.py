@@ -96,6 +96,15 @@ SINGLE_COMMANDS = (
 )
 """Commands a file may give once (a second one is refused, not silently preferred)."""
 
+CHOICES: tuple[tuple[str, int, str, tuple[int, ...], str], ...] = (
+    ("channelCfg", 2, "cascading", (0,), "the AWR1843 is a single chip"),
+    ("adcbufCfg", 1, "adcOutputFmt", (0, 1), "0 complex, 1 real"),
+    ("adcbufCfg", 2, "SampleSwap", (0, 1), "0 I first, 1 Q first"),
+    ("adcbufCfg", 3, "ChanInterleave", (1,), "the AWR1843 supports non-interleaved only"),
+    ("lvdsStreamCfg", 3, "enableSW", (0,), "software data would enter the raw ADC stream"),
+)
+"""Flag values of the SDK commands: (command, value index, name, allowed, why)."""
+
 REQUIRED_COMMANDS = ("channelCfg", "profileCfg", "chirpCfg", "frameCfg")
 """Commands without which a file is refused."""
 
@@ -216,6 +225,13 @@ def check_commands(found: Commands, source: str) -> list[str]:
         if len(found[command]) > 1:
             (first, _), (again, _) = found[command][:2]
             raise ConfigError(f"{source}:{again}: {command} repeated (first at line {first})")
+    for command, k, name, allowed, why in CHOICES:
+        for line_no, vals in found[command]:
+            if int(vals[k]) not in allowed:
+                raise ConfigError(
+                    f"{source}:{line_no}: {command} {name} {int(vals[k])} is not "
+                    f"{' or '.join(map(str, allowed))} ({why})"
+                )
     chan_line, chan = found["channelCfg"][0]
     if (problem := antenna_mask_problem(int(chan[0]), int(chan[1]))) is not None:
         raise ConfigError(f"{source}:{chan_line}: channelCfg {problem}")
