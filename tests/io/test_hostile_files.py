@@ -295,3 +295,55 @@ def test_truth_from_dev_zero_is_one_line(tmp_path, cfg_file):
     )
     line = _one_error(status, err, "truth")
     assert "/dev/zero" in line and "not a regular file" in line, line
+
+
+def test_bag_message_declaring_a_huge_sequence_is_one_line(tmp_path, capsys):
+    """A data-cube message whose samples length says 2**31-1: refused, no traceback."""
+    pytest.importorskip("rosbags")
+    import struct
+
+    from mmphase.cli import main
+    from mmphase.io.datasets.writers import write_data_cube_bag
+    from mmphase.radar.config import example_config
+
+    cfg = example_config(num_samples=16, rx_mask=0b0101, loops_per_frame=4)
+    cubes = [np.zeros(cfg.cube_shape, np.complex64) for _ in range(3)]
+    good = tmp_path / "good.bag"
+    write_data_cube_bag(good, cfg, cubes, 1.7e9 + np.arange(3) * 0.1, ros_version=1)
+    data = bytearray(good.read_bytes())
+    at = data.find(struct.pack("<I", 2 * int(np.prod(cfg.cube_shape))))
+    assert at > 0
+    data[at : at + 4] = struct.pack("<I", 0x7FFFFFFF)
+    bag = tmp_path / "bad.bag"
+    bag.write_bytes(bytes(data))
+    capsys.readouterr()
+    status = main(["dataset", "rosbag", str(bag), "--out", str(tmp_path / "out")])
+    line = _one_error(status, capsys.readouterr().err, "dataset")
+    assert f"{bag}:/dca_node/data_cube: message 0 cannot be decoded" in line, line
+    assert bag.read_bytes() == bytes(data) and not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("kind", ["fifo", "too_long"])
+def test_coloradar_frame_file_is_checked_before_it_is_read(tmp_path, kind):
+    """A frame_<i>.bin that is a FIFO (would block) or longer than its shape (would be
+    read whole first): refused by its size, before reading."""
+    from mmphase.io.datasets.coloradar import read_run
+    from mmphase.io.datasets.writers import write_coloradar_run
+    from mmphase.radar.config import example_config
+
+    cfg = example_config(num_samples=16, rx_mask=0b1111, loops_per_frame=4)
+    cubes = [np.zeros(cfg.cube_shape, np.complex64) for _ in range(2)]
+    run_dir = write_coloradar_run(tmp_path, "run0", cfg, cubes, [0.0, 0.1])
+    run = read_run(run_dir)
+    assert run.frame_cube(0).shape == cfg.cube_shape
+    frame = run_dir / "single_chip" / "adc_samples" / "data" / "frame_1.bin"
+    size = frame.stat().st_size
+    frame.unlink()  # swapped after the run was read (read_run counts a FIFO as missing)
+    if kind == "fifo":
+        os.mkfifo(frame)
+        words = "cannot read frame file: a FIFO, not a regular file"
+    else:
+        frame.write_bytes(bytes(size + 2))
+        words = f"{size + 2} bytes, expected {size}"
+    with pytest.raises(DataError, match=re.escape(words)):
+        run.frame_cube(1)

@@ -108,9 +108,9 @@ class BagAdc:
         """Frame cubes ``(loop, tx, rx, sample)`` complex64 (``tx`` ascending physical)."""
         with _reader(self.path) as reader:
             conns = [c for c in reader.connections if c.topic == self.topic]
-            for conn, _, raw in reader.messages(connections=conns):
-                msg = reader.deserialize(raw, conn.msgtype)
-                yield _cube_of(msg, self.config, f"{self.path}:{self.topic}")
+            where = f"{self.path}:{self.topic}"
+            for msg in _messages(reader, conns, where):
+                yield _cube_of(msg, self.config, where)
 
 
 @contextlib.contextmanager
@@ -129,6 +129,23 @@ def _reader(path: Path) -> Iterator[Any]:
         yield reader
     finally:
         reader.close()
+
+
+def _messages(reader: Any, conns: list[Any], where: str) -> Iterator[Any]:
+    """The decoded messages of ``conns``; a message that cannot be read or decoded (a
+    sequence longer than the message, a damaged chunk) is a DataError naming it."""
+    items = iter(reader.messages(connections=conns))
+    k = 0
+    while True:
+        try:
+            conn, _, raw = next(items)
+            msg = reader.deserialize(raw, conn.msgtype)
+        except StopIteration:
+            return
+        except Exception as exc:  # rosbags raises its own errors for damaged data
+            raise DataError(f"{where}: message {k} cannot be decoded ({exc})") from None
+        yield msg
+        k += 1
 
 
 def _fields_of(reader, conn) -> set[str]:
@@ -186,8 +203,7 @@ def read_bag(path: str | os.PathLike[str], topic: str | None = None) -> BagAdc:
             raise DataError(f"{p}: several data-cube topics ({several}); name one as topic")
         conns = [c for c in cubes if c.topic == topics[0]]
         stamps, first = [], None
-        for conn, _, raw in reader.messages(connections=conns):
-            msg = reader.deserialize(raw, conn.msgtype)
+        for msg in _messages(reader, conns, f"{p}:{topics[0]}"):
             stamps.append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
             if first is None:
                 first = msg
