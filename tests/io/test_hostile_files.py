@@ -8,9 +8,11 @@ cap and a timeout, so that a regression fails instead of eating the machine.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import re
+import signal
 import subprocess
 import sys
 import textwrap
@@ -62,6 +64,23 @@ def _capped(argv: list[str], timeout: float = 60) -> tuple[int, str]:
         timeout=timeout,
     )
     return proc.returncode, proc.stderr
+
+
+@contextlib.contextmanager
+def _deadline(seconds: int = 10):
+    """A TimeoutError after ``seconds`` (SIGALRM interrupts a blocking open of a FIFO), so
+    that a regression fails instead of hanging the test run."""
+
+    def expire(*_):
+        raise TimeoutError(f"still blocked after {seconds} s")
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.alarm(seconds)
+    try:
+        yield
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
 
 
 def _one_error(status: int, err: str, command: str) -> str:
@@ -345,5 +364,29 @@ def test_coloradar_frame_file_is_checked_before_it_is_read(tmp_path, kind):
     else:
         frame.write_bytes(bytes(size + 2))
         words = f"{size + 2} bytes, expected {size}"
-    with pytest.raises(DataError, match=re.escape(words)):
+    with _deadline(), pytest.raises(DataError, match=re.escape(words)):
         run.frame_cube(1)
+
+
+@pytest.mark.parametrize("path", ["fifo", "/dev/zero"])
+def test_evaluate_of_a_fifo_or_device_estimate_is_refused_at_once(tmp_path, cfg_file, path):
+    """The estimate table reader used to open a FIFO (blocking) or read /dev/zero."""
+    if path == "fifo":
+        path = str(tmp_path / "est.csv")
+        os.mkfifo(path)
+    argv = ["evaluate", "--estimate", path, "--truth", path, "--config", str(cfg_file)]
+    status, err = _capped([*argv, "--out", str(tmp_path / "ev")], timeout=30)
+    line = _one_error(status, err, "evaluate")
+    assert f"{path}: cannot read estimate file:" in line and "not a regular file" in line
+    assert not (tmp_path / "ev").exists()
+
+
+def test_calibration_fifo_is_refused(tmp_path):
+    from mmphase.errors import ConfigError
+    from mmphase.io.calibration import calibration_channels, load_angle_sigma
+
+    fifo = tmp_path / "calib.json"
+    os.mkfifo(fifo)
+    for read in (calibration_channels, load_angle_sigma):
+        with _deadline(), pytest.raises(ConfigError, match="cannot read calibration file: a FIFO"):
+            read(fifo)

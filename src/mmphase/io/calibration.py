@@ -24,6 +24,7 @@ import numpy as np
 
 from mmphase.errors import ConfigError
 from mmphase.files import atomic_path
+from mmphase.files.reading import MAX_CONFIG_BYTES, read_bounded_text
 from mmphase.radar.config import RadarConfig
 
 __all__ = [
@@ -78,7 +79,7 @@ def calibration_channels(path: str | os.PathLike[str]) -> dict[tuple[int, int], 
     """
     path = Path(path)
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
+        doc = json.loads(read_bounded_text(path, "calibration file", MAX_CONFIG_BYTES, ConfigError))
     except FileNotFoundError:
         raise ConfigError(f"{path}: calibration file not found") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
@@ -122,7 +123,7 @@ def load_angle_sigma(path: str | os.PathLike[str], key: str = "angle_sigma_deg")
     """
     path = Path(path)
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
+        doc = json.loads(read_bounded_text(path, "calibration file", MAX_CONFIG_BYTES, ConfigError))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise ConfigError(f"{path}: not a calibration JSON file ({exc})") from None
     value = doc.get(key) if isinstance(doc, dict) else None

@@ -42,6 +42,7 @@ import numpy as np
 
 from mmphase.errors import DataError
 from mmphase.files import PendingFile
+from mmphase.files.reading import MAX_TABLE_BYTES, regular_file_size
 from mmphase.velocity.columns import ESTIMATE_COLUMNS, estimate_columns
 
 __all__ = [
@@ -470,6 +471,8 @@ def _check_table_file(p: Path, fmt: str) -> None:
             f"{p}: a ROS bag or directory, not an estimate table; read tables from "
             "CSV, JSON Lines or Parquet (the estimate command writes one)"
         )
+    if regular_file_size(p, "estimate file") > MAX_TABLE_BYTES:  # a FIFO would block
+        raise DataError(f"{p}: estimate file larger than {MAX_TABLE_BYTES >> 20} MiB; refused")
     if fmt in ("csv", "jsonl"):
         with open(p, "rb") as fh:
             head = fh.read(4096)

@@ -37,6 +37,7 @@ import numpy as np
 
 from mmphase.errors import DataError
 from mmphase.files import atomic_path
+from mmphase.files.reading import MAX_CONFIG_BYTES, read_bounded_text
 from mmphase.io.tum import quaternion_to_yaw, read_tum
 from mmphase.radar.mount import Mount
 from mmphase.truth.motion_capture import (
@@ -125,7 +126,7 @@ def read_marker_layout(path: str | os.PathLike[str]) -> dict[str, tuple[float, f
     """
     p = Path(path)
     try:
-        doc = json.loads(p.read_text(encoding="utf-8"))
+        doc = json.loads(read_bounded_text(p, "marker layout", MAX_CONFIG_BYTES))
     except FileNotFoundError:
         raise DataError(f"{p}: marker layout not found") from None
     except json.JSONDecodeError as exc:
