@@ -390,3 +390,15 @@ def test_calibration_fifo_is_refused(tmp_path):
     for read in (calibration_channels, load_angle_sigma):
         with _deadline(), pytest.raises(ConfigError, match="cannot read calibration file: a FIFO"):
             read(fifo)
+
+
+def test_hdf5_larger_than_half_the_memory_is_refused(tmp_path, monkeypatch):
+    """A well-formed file whose arrays would not fit: refused before reading (the machine's
+    memory faked as 1 MiB)."""
+    import mmphase.io.datasets.hdf5 as hdf5
+
+    h5 = tmp_path / "big.h5"
+    _packets(h5, 1000)  # 1.4 MiB of packet_data
+    monkeypatch.setattr(hdf5, "memory_bytes", lambda: 1 << 20)
+    with pytest.raises(DataError, match="would take 1 MiB of memory, more than half of this"):
+        hdf5.read_packets(h5)

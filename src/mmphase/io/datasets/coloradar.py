@@ -87,10 +87,10 @@ def _lines(path: Path) -> list[tuple[int, str]]:
 def _floats(path: Path, per_line: int | None = None) -> np.ndarray:
     rows = []
     for n, line in _lines(path):
-        try:
-            values = [float(v) for v in line.split()]
-        except ValueError:
-            raise DataError(f"{path}:{n}: not numbers: {line[:60]!r}") from None
+        cells = line.split()
+        values = [float(v) if _DECIMAL.fullmatch(v) else math.nan for v in cells]
+        if not all(math.isfinite(v) for v in values):  # no "inf", "7_7", "1e999", ...
+            raise DataError(f"{path}:{n}: not numbers: {line[:60]!r}")
         if per_line is not None and len(values) != per_line:
             raise DataError(f"{path}:{n}: expected {per_line} numbers, got {len(values)}")
         rows.append(values)

@@ -72,6 +72,20 @@ def check_declared(ds: Any, name: str, source: str) -> None:
             f"{source}: {name} declares {declared} bytes but the file stores {stored} for "
             "it; refused (a damaged or forged file)"
         )
+    memory = memory_bytes()
+    if declared > memory // 2:
+        raise DataError(
+            f"{source}: {name} would take {declared >> 20} MiB of memory, more than half of "
+            f"this machine's {memory >> 20} MiB; refused"
+        )
+
+
+def memory_bytes() -> int:
+    """Physical memory of this machine, bytes (2**62 where the OS does not say)."""
+    try:
+        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return 1 << 62
 
 
 def _h5py():
