@@ -191,6 +191,13 @@ def _json_cases() -> list[tuple[str, str, str]]:
     five = json.loads(text)
     five["mmWaveDevices"][0]["rfConfig"]["rlFrameCfg_t"]["numLoops"] = "3_2"
     cases.append(("json_underscore", json.dumps(five), "'3_2' is not an integer"))
+    six = json.loads(text)
+    six["mmWaveDevices"][0]["rfConfig"]["rlFrameCfg_t"]["numLoops"] = True
+    cases.append(("json_bool", json.dumps(six), "numLoops: True is not an integer"))
+    seven = json.loads(text)
+    capture = seven["mmWaveDevices"][0].setdefault("rawDataCaptureConfig", {})
+    capture.setdefault("rlDevDataFmtCfg_t", {})["iqSwapSel"] = 2
+    cases.append(("json_swap_2", json.dumps(seven), "iqSwapSel 2 is not 0 (I first) or 1"))
     assert rf  # the document has the layout the cases edit
     return cases
 

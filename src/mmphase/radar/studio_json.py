@@ -31,8 +31,8 @@ _DECIMAL = re.compile(r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?", re.A
 
 
 def _json_int(value: Any, where: str) -> int:
-    if isinstance(value, bool):
-        return int(value)
+    if isinstance(value, bool):  # true/false where Studio writes a number: refused
+        raise ConfigError(f"{where}: {value!r} is not an integer or hex string")
     if isinstance(value, int):
         return value
     if isinstance(value, float) and value.is_integer():
@@ -224,10 +224,16 @@ def _capture_format(device: Any, source: str) -> tuple[bool, LaneLayout]:
     if isinstance(capture, Mapping):
         fmt = _mapping(capture.get("rlDevDataFmtCfg_t", {}), "rlDevDataFmtCfg_t", source)
         if "iqSwapSel" in fmt:
-            iq_swap = _json_int(fmt["iqSwapSel"], f"{source}: iqSwapSel") == 1
+            swap = _json_int(fmt["iqSwapSel"], f"{source}: iqSwapSel")
+            if swap not in (0, 1):
+                raise ConfigError(f"{source}: iqSwapSel {swap} is not 0 (I first) or 1 (Q first)")
+            iq_swap = swap == 1
         lanes = _mapping(capture.get("rlDevLaneEnable_t", {}), "rlDevLaneEnable_t", source)
         if "laneEn" in lanes:
-            n_lanes = bin(_json_int(lanes["laneEn"], f"{source}: laneEn")).count("1")
+            lane_mask = _json_int(lanes["laneEn"], f"{source}: laneEn")
+            if not 0 < lane_mask < 16:
+                raise ConfigError(f"{source}: laneEn {lane_mask} is not a mask of 1-4 lanes")
+            n_lanes = bin(lane_mask).count("1")
             if n_lanes == 4:
                 layout = LaneLayout.FOUR_LANE
             elif n_lanes not in (1, 2):
