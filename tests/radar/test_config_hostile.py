@@ -253,6 +253,10 @@ def test_valid_configs_parse_as_before():
         assert again.frame_bytes == config.frame_bytes and again.tx_order == config.tx_order
     hexed = _with("channelCfg", "channelCfg 0xF 0x5 0") + "% a comment\x0c with a form feed\n"
     assert parse_sdk_cfg(hexed).rx_mask == 15
+    for newline in ("\r\n", "\r"):  # Windows and classic Mac line ends
+        assert parse_sdk_cfg(BASE.replace("\n", newline)) == cfg
+    with pytest.raises(ConfigError, match=":10: frameCfg repeated"):
+        parse_sdk_cfg((BASE + "% x\nframeCfg 0 1 32 4 100 1 0\n").replace("\n", "\r"))
 
 
 @pytest.mark.parametrize("kind", ["directory", "too_big", "binary_scenario"])

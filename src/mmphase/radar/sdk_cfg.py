@@ -185,8 +185,10 @@ def tokenize_sdk_cfg(text: str, source: str) -> Commands:
         On a command with too few values or a value that is not a finite number.
     """
     found: Commands = {k: [] for k in SDK_COMMANDS}
-    # lines end at "\n" only (str.splitlines also splits at a form feed or U+2028)
-    for line_no, raw_line in enumerate(text.split("\n"), start=1):
+    # lines end at "\n" only (str.splitlines also splits at a form feed or U+2028), or at
+    # "\r" in a file without any "\n" (classic Mac line ends)
+    newline = "\n" if "\n" in text or "\r" not in text else "\r"
+    for line_no, raw_line in enumerate(text.split(newline), start=1):
         line = raw_line.split("%", 1)[0].strip()
         if not line:
             continue
