@@ -16,6 +16,7 @@ from mmphase.files.atomic import (
 )
 from mmphase.files.checks import RECORDING_NAMES, check_outputs, is_recording_file
 from mmphase.files.dirs import PendingDir, atomic_dir
+from mmphase.files.reading import read_bounded_bytes, read_bounded_text
 from mmphase.files.text import markdown_text, printable
 
 __all__ = [
@@ -31,5 +32,7 @@ __all__ = [
     "is_stdout",
     "markdown_text",
     "printable",
+    "read_bounded_bytes",
+    "read_bounded_text",
     "temp_path",
 ]
