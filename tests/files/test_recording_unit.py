@@ -26,8 +26,8 @@ EXTRA_FILES = (  # recording files other writers make (live recorder, datasets, 
 )
 
 CONTENT = {  # the files a command reads beside the capture hold what it expects
-    "frames.csv": "frame,arrival_utc,arrival_unix_s\n"
-    + "".join(f"{k},,{1.7e9 + 0.2 * k}\n" for k in range(4)),
+    "frames.csv": "frame,arrival_utc,arrival_unix_s,complete\n"
+    + "".join(f"{k},,{1.7e9 + 0.2 * k},1\n" for k in range(4)),
     "recording.json": "{}\n",
 }
 
