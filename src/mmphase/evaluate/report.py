@@ -8,6 +8,8 @@ from pathlib import Path
 from typing import Any
 
 from mmphase.files import atomic_path
+from mmphase.files.text import code_span
+from mmphase.files.text import markdown_text as md
 
 FIGURES = (
     ("trajectory", "Trajectory against the truth, seen from above"),
@@ -37,7 +39,7 @@ def headline_table(metrics: dict[str, Any]) -> str:
     ]
     for name, m in metrics["estimates"].items():
         lines.append(
-            f"| {name} | {m['n_frames']} | {_pct(m['coverage'])} | {_mm(m['mae_mps'])} "
+            f"| {md(name)} | {m['n_frames']} | {_pct(m['coverage'])} | {_mm(m['mae_mps'])} "
             f"| {_mm(m['rmse_mps'])} | {_mm(m['median_abs_error_mps'])} "
             f"| {_mm(m['p95_abs_error_mps'])} | {_mm(m['bias_mps'])} |"
         )
@@ -68,7 +70,7 @@ def band_table(metrics: dict[str, Any]) -> str:
         for side in ("below", "above"):
             b = m["resolution"][side]
             cells.append(f"{_mm(b['mae_mps'])} ({b['n_frames']})")
-        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+        lines.append(f"| {md(name)} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -104,7 +106,7 @@ def planar_sections(metrics: dict[str, Any]) -> list[str]:
             for axis in ("vx", "vy"):
                 c = m["calibration"][axis]
                 cells.append(f"{_pct(c['within_1_sigma'])} / {_pct(c['within_2_sigma'])}")
-            lines.append(f"| {name} | " + " | ".join(cells) + " |")
+            lines.append(f"| {md(name)} | " + " | ".join(cells) + " |")
         lines.append("")
     traj = metrics.get("trajectory") or {}
     if traj:
@@ -124,7 +126,7 @@ def planar_sections(metrics: dict[str, Any]) -> list[str]:
         for name, t in traj.items():
             r = t["rpe"]
             lines.append(
-                f"| {name} | {t['n_poses']} | {t['path_length_m']:.3f} "
+                f"| {md(name)} | {t['n_poses']} | {t['path_length_m']:.3f} "
                 f"| {_mm(t['ate']['se2']['rmse'], 1)} | {_mm(t['ate']['se3']['rmse'], 1)} "
                 f"| {_pct(r['translation_per_m'])} | {_num(r['rotation_deg_per_m'])} "
                 f"| {_mm(r['translation_per_s_m'], 1)} | {_mm(t['end_point_error_m'], 1)} "
@@ -144,12 +146,12 @@ def render_report(
     """The Markdown text of the report; figure links are relative to ``figure_dir``."""
     metrics = result.metrics
     align = metrics["alignment"]
-    lines = [f"# {title}", ""]
+    lines = [f"# {md(title)}", ""]
     lines += [f"{n}" for n in notes]
     if notes:
         lines.append("")
     how = {
-        "auto": f"found by matching speed profiles against `{align['reference']}` "
+        "auto": f"found by matching speed profiles against {code_span(align['reference'])} "
         f"(correlation {align['correlation']:.3f}, {align['n_frames']} frames)"
         if align.get("correlation") is not None
         else "found by matching speed profiles",
@@ -157,7 +159,7 @@ def render_report(
         "none": "none (clocks taken as equal)",
     }[align["mode"]]
     lines += [
-        f"- truth: `{metrics['truth']}`",
+        f"- truth: {code_span(metrics['truth'])}",
         f"- time offset (added to radar times to get truth times): "
         f"{metrics['time_offset_s']:.4f} s, {how}",
         f"- frame period {metrics['frame_period_s'] * 1e3:.1f} ms, active chirp window "

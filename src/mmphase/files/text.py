@@ -12,13 +12,15 @@ Examples
 'ok\\\\x1b[2Jbell\\\\x07\\\\nnext'
 >>> markdown_text("<img src=x> | a_b")
 '&lt;img src=x&gt; \\\\| a\\\\_b'
+>>> code_span("a`b")
+'``a`b``'
 """
 
 from __future__ import annotations
 
 import re
 
-__all__ = ["markdown_text", "printable"]
+__all__ = ["code_span", "markdown_text", "printable"]
 
 # C0 and C1 controls, DEL, and the Unicode line and paragraph separators
 _CONTROL = re.compile("[\x00-\x1f\x7f-\x9f\u2028\u2029]")
@@ -44,3 +46,14 @@ def markdown_text(text: object) -> str:
     shown = printable(str(text))
     shown = shown.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
     return _MARKDOWN.sub(r"\\\1", shown)
+
+
+def code_span(text: object) -> str:
+    """``text`` as a Markdown code span (shown verbatim, no HTML read): control characters
+    escaped, fenced by more backticks than any run inside; a ``|`` (which would end a
+    table cell even there) escaped."""
+    shown = printable(str(text)).replace("|", "\\|")
+    longest = max((len(r) for r in re.findall("`+", shown)), default=0)
+    fence = "`" * (longest + 1)
+    pad = " " if shown.startswith("`") or shown.endswith("`") else ""
+    return f"{fence}{pad}{shown}{pad}{fence}"

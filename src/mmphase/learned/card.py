@@ -17,6 +17,8 @@ from pathlib import Path
 from typing import Any
 
 from mmphase.files import atomic_path
+from mmphase.files.text import code_span
+from mmphase.files.text import markdown_text as md
 from mmphase.learned.options import TrainSetup
 
 __all__ = [
@@ -108,28 +110,28 @@ def card_markdown(card: dict) -> str:
     """The model card as Markdown."""
     d, t, r = card["data"], card["training"], card["result"]
     lines = [
-        f"# Model card: {card['name']}",
+        f"# Model card: {md(card['name'])}",
         "",
-        card["description"],
+        md(card["description"]),
         "",
         "## Data",
         "",
-        f"- campaign: `{d['campaign']}`",
+        f"- campaign: {code_span(d['campaign'])}",
         f"- runs: {d['n_train_runs']} training ({d['train_frames']} frames), "
         f"{d['n_val_runs']} validation ({d['val_frames']} frames), held out by run",
-        f"- scenes: {names_text(d['scenarios'])}",
+        f"- scenes: {md(names_text(d['scenarios']))}",
         f"- waveforms: {len(d['waveforms'])} distinct "
         f"({'; '.join(waveform_text(w) for w in d['waveforms'])})",
         f"- truth speed: {d['speed_min_mps']:.3f} .. {d['speed_max_mps']:.3f} m/s; "
         f"lateral truth (v_y): {'yes' if d['has_vy'] else 'no'}; IMU: {d['imu']}",
-        f"- validation runs: {', '.join(d['val_runs']) or 'none'}",
+        f"- validation runs: {md(', '.join(d['val_runs'])) or 'none'}",
         "",
         "## Training",
         "",
-        f"- command: `{card['command']}`",
+        f"- command: {code_span(card['command'])}",
         f"- epochs: {t['epochs']} x {t['steps_per_epoch']} steps, batch {t['batch']} windows "
         f"of {t['seq_len']} frames, AdamW lr {t['learning_rate']:g}, seed {t['seed']}",
-        f"- initial weights: {t['init'] or 'random'}",
+        f"- initial weights: {md(t['init'] or 'random')}",
         f"- time: {r['train_seconds']:.0f} s on {card['environment']['device']}",
         "",
         "## Result",

@@ -42,6 +42,7 @@ from typing import Any
 
 from mmphase.errors import ConfigError
 from mmphase.files import atomic_path
+from mmphase.files.text import code_span, markdown_text
 from mmphase.velocity.names import METHODS
 
 LEARNED_MISSING = "learned row left out: it needs pip install 'mmphase[learned]'"
@@ -251,8 +252,8 @@ SUMMARY_KEYS = (
 def _notes(scen: Any, o: DemoOptions, n_frames: int, true_offset: float, learned: bool):
     """The main report's lines under the title."""
     notes = [
-        f"**Simulated data** (`mmphase demo`, scenario `{scen.name}`, seed {o.seed}, "
-        f"{n_frames} frames{', quick' if o.quick else ''}): {scen.description}.",
+        f"**Simulated data** (`mmphase demo`, scenario {code_span(scen.name)}, seed {o.seed}, "
+        f"{n_frames} frames{', quick' if o.quick else ''}): {markdown_text(scen.description)}.",
         "",
         f"Truth: `recording/vicon.csv` (Vicon Nexus export, 3 markers, 100 Hz, "
         f"{scen.sensors.vicon_noise_m * 1e3:g} mm noise) turned into per-frame forward "

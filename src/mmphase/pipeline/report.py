@@ -26,6 +26,7 @@ from __future__ import annotations
 import datetime as _dt
 import math
 import os
+import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -35,6 +36,8 @@ import numpy as np
 from mmphase import __version__
 from mmphase.evaluate.metrics import DEFAULT_BAND_EDGES_MPS
 from mmphase.files import atomic_path
+from mmphase.files.text import markdown_text as md
+from mmphase.files.text import printable
 from mmphase.pipeline.results import AXES_FILE, CampaignResult
 
 PLANAR_KEYS = ("planar", "trajectory", "truth_time_offset_s")
@@ -346,7 +349,7 @@ def render_planar_markdown(summary: Mapping[str, Any]) -> list[str]:
     for m, p in pooled.items():
         n = p["axes"]["vx"]["n_frames"]
         cells = _axes_cells(p) + _sigma_cells(p)
-        lines.append(f"| {m} | {p['n_runs']} | {n} | " + " | ".join(cells) + " |")
+        lines.append(f"| {md(m)} | {p['n_runs']} | {n} | " + " | ".join(cells) + " |")
     bands = {
         "low": f"low < {lo:g} m/s",
         "mid": f"mid {lo:g}-{hi:g} m/s",
@@ -363,7 +366,7 @@ def render_planar_markdown(summary: Mapping[str, Any]) -> list[str]:
         for b, label in bands.items():
             q = p["bands"][b]
             cells = _axes_cells(q) + _sigma_cells(q)
-            lines.append(f"| {m} | {label} | {q['n_frames']} | " + " | ".join(cells) + " |")
+            lines.append(f"| {md(m)} | {label} | {q['n_frames']} | " + " | ".join(cells) + " |")
     lines += [
         "",
         "Per run (odometry end point: its distance from the true end point, % of the true "
@@ -380,13 +383,23 @@ def render_planar_markdown(summary: Mapping[str, Any]) -> list[str]:
             ate = "–" if t is None else f"{t['ate_rmse_m'] * 1e3:.1f}"
             n = p["axes"]["vx"]["n_frames"]
             lines.append(
-                f"| {r['name']} | {m} | {n} | " + " | ".join(_axes_cells(p)) + f" | {end} | {ate} |"
+                f"| {md(r['name'])} | {md(m)} | {n} | "
+                + " | ".join(_axes_cells(p))
+                + f" | {end} | {ate} |"
             )
     return lines
 
 
 def _pct_2(v: float | None) -> str:
     return "–" if v is None else f"{100 * v:.2f} %"
+
+
+def code_block(text: str) -> str:
+    """``text`` as a fenced code block (control characters escaped; a fence longer than any
+    run of backticks inside, so the text cannot close it)."""
+    shown = printable(text)
+    fence = "`" * max(3, 1 + max((len(r) for r in re.findall("`+", shown)), default=0))
+    return f"{fence}\n{shown}\n{fence}"
 
 
 def render_markdown(summary: Mapping[str, Any], figures: Mapping[str, Path], out: Path) -> str:
@@ -403,7 +416,7 @@ def render_markdown(summary: Mapping[str, Any], figures: Mapping[str, Path], out
         "",
     ]
     if summary.get("command"):
-        lines += ["```", summary["command"], "```", ""]
+        lines += [code_block(summary["command"]), ""]
     lines += [
         "## Pooled over every frame of every scored run",
         "",
@@ -417,7 +430,7 @@ def render_markdown(summary: Mapping[str, Any], figures: Mapping[str, Path], out
         bands = [f"{_mm(p['bands'][b]['mae_mps'])} ({p['bands'][b]['n_frames']})"
                  for b in ("low", "mid", "high")]  # fmt: skip
         lines.append(
-            f"| {m} | {p['n_runs']} | {p['n_frames']} | {_mm(p['mae_mps'])} "
+            f"| {md(m)} | {p['n_runs']} | {p['n_frames']} | {_mm(p['mae_mps'])} "
             f"| {_mm(p['rmse_mps'])} | {_mm(p['median_abs_error_mps'])} "
             f"| {_mm(p['p95_abs_error_mps'])} | " + " | ".join(bands) + " |"
         )
@@ -429,7 +442,7 @@ def render_markdown(summary: Mapping[str, Any], figures: Mapping[str, Path], out
         "",
         "MAE in mm/s per method; time: estimation + evaluation, s.",
         "",
-        "| run | status | frames | " + " | ".join(methods) + " | time (s) |",
+        "| run | status | frames | " + " | ".join(md(m) for m in methods) + " | time (s) |",
         "| --- | --- | ---: |" + " ---: |" * len(methods) + " ---: |",
     ]
     for r in runs:
@@ -438,7 +451,7 @@ def render_markdown(summary: Mapping[str, Any], figures: Mapping[str, Path], out
         status = r["status"] + (" (resumed)" if r.get("skipped") else "")
         cells = [_mm((r.get("metrics") or {}).get(m, {}).get("mae_mps")) for m in methods]
         lines.append(
-            f"| {r['name']} | {status} | {r.get('n_frames', '–')} | "
+            f"| {md(r['name'])} | {status} | {r.get('n_frames', '–')} | "
             + " | ".join(cells)
             + f" | {secs:.1f} |"
         )
@@ -446,7 +459,7 @@ def render_markdown(summary: Mapping[str, Any], figures: Mapping[str, Path], out
     failed = [r for r in runs if r["status"] != "ok"]
     if failed:
         lines += ["", "## Failures", ""]
-        lines += [f"- **{r['name']}**: {r['error']}" for r in failed]
+        lines += [f"- **{md(r['name'])}**: {md(r['error'])}" for r in failed]
     titles = {
         "boxplot": "Absolute error per method and speed band, every frame of the campaign",
         "mae_per_run": "MAE per run",
