@@ -106,6 +106,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from mmphase.files.text import printable
     from mmphase.live.uart import RadarCli, read_sdk_cfg
 
     text = source = None
@@ -116,14 +117,14 @@ def run(args: argparse.Namespace) -> int:
         if args.radar_action == "configure":
             assert text is not None and source is not None
             replies = cli.configure(text, source)
-            print(f"{args.port}: {len(replies)} commands accepted", file=sys.stderr)
+            print(f"{printable(args.port)}: {len(replies)} commands accepted", file=sys.stderr)
             if args.start:
                 cli.start()
-                print(f"{args.port}: sensorStart accepted", file=sys.stderr)
+                print(f"{printable(args.port)}: sensorStart accepted", file=sys.stderr)
         elif args.radar_action == "start":
             cli.start()
-            print(f"{args.port}: sensorStart accepted", file=sys.stderr)
+            print(f"{printable(args.port)}: sensorStart accepted", file=sys.stderr)
         else:
             cli.stop()
-            print(f"{args.port}: sensorStop accepted", file=sys.stderr)
+            print(f"{printable(args.port)}: sensorStop accepted", file=sys.stderr)
     return 0

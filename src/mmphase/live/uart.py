@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from mmphase.errors import ConfigError, StreamError
+from mmphase.files.text import printable
 
 PROMPT = "mmwDemo:/>"
 """The demo firmware's prompt (SDK 3.x xWR18xx out-of-box demo)."""
@@ -97,6 +98,28 @@ def cfg_commands(text: str, *, keep_start: bool = False) -> list[tuple[int, str]
             continue
         out.append((line_no, line))
     return out
+
+
+MAX_LINE_CHARS = 1024
+"""The longest line read from the UART (a longer one is cut: bounded memory)."""
+MAX_SHOWN_LINES = 8
+MAX_SHOWN_CHARS = 160
+
+
+def shown_lines(lines: list[str]) -> str:
+    """The firmware's lines as one line of a message: the last :data:`MAX_SHOWN_LINES`, each
+    cut to :data:`MAX_SHOWN_CHARS`, control characters escaped (ESC, BEL, form feed: the
+    device's bytes never drive the terminal).
+
+    Examples
+    --------
+    >>> shown_lines(["Error -1\x1b[2J", "\x07bell"])
+    'Error -1\\\\x1b[2J | \\\\x07bell'
+    """
+    kept = lines[-MAX_SHOWN_LINES:]
+    more = f"({len(lines) - len(kept)} more lines) ... " if len(lines) > len(kept) else ""
+    cut = [ln if len(ln) <= MAX_SHOWN_CHARS else ln[:MAX_SHOWN_CHARS] + "..." for ln in kept]
+    return more + " | ".join(printable(ln) for ln in cut)
 
 
 def classify_reply(line: str) -> str | None:
@@ -202,6 +225,9 @@ class RadarCli:
                 line, self._buffer = self._buffer[:cut], self._buffer[cut + 1 :]
                 if line.strip():
                     yield line
+            if len(self._buffer) > MAX_LINE_CHARS:  # a device that never ends its line
+                line, self._buffer = self._buffer[:MAX_LINE_CHARS], self._buffer[MAX_LINE_CHARS:]
+                yield line
             if time.monotonic() >= deadline:
                 return
             self._buffer += self._read_some()
@@ -238,7 +264,7 @@ class RadarCli:
             reply.elapsed_s = time.monotonic() - start
             self._wait_prompt()
             return reply
-        got = "; it printed: " + " | ".join(reply.lines) if reply.lines else " (silent)"
+        got = "; it printed: " + shown_lines(reply.lines) if reply.lines else " (silent)"
         raise StreamError(
             f"{self.name}: no reply to {command!r} within {timeout:g} s{got} "
             "(is this the configuration UART, at the right baud rate, with the demo firmware?)"
@@ -268,7 +294,8 @@ class RadarCli:
             replies.append(reply)
             if not reply.ok:
                 raise StreamError(
-                    f"{source}:{line_no}: the radar refused {command!r}: {reply.error}"
+                    f"{source}:{line_no}: the radar refused {command!r}: "
+                    f"{shown_lines([reply.error])}"
                 )
         return replies
 
@@ -283,7 +310,9 @@ class RadarCli:
     def _checked(self, command: str) -> Reply:
         reply = self.send(command)
         if not reply.ok:
-            raise StreamError(f"{self.name}: the radar refused {command!r}: {reply.error}")
+            raise StreamError(
+                f"{self.name}: the radar refused {command!r}: {shown_lines([reply.error])}"
+            )
         return reply
 
     def close(self) -> None:
