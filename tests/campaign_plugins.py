@@ -1,8 +1,9 @@
 """Frame-method plugins for the campaign tests (imported by name on the Dask workers).
 
-``mmphase batch --methods NAME=campaign_plugins:FACTORY`` makes the worker import this
-module: ``crash`` kills the worker process at the first frame (a dying worker),
-``broken`` raises an ordinary exception (a bug in a method).
+``mmphase batch --plugin NAME=campaign_plugins:FACTORY`` (a manifest's or ``--methods``'
+``NAME`` then runs it) makes the worker import this module: ``crash`` kills the worker
+process at the first frame (a dying worker), ``broken`` raises an ordinary exception (a
+bug in a method).
 """
 
 from __future__ import annotations

@@ -39,6 +39,7 @@ VOLATILE_KEYS = frozenset(
         "created",  # a Studio JSON's or a card's creation time
         "createdOn",
         "mtime_ns",  # a campaign input's modification time (its size and hash are kept)
+        "output_files",  # a run's outputs' SHA-256: its metrics.json holds the work dir's path
     }
 )
 # a run's temporary directory, a wall time, a moment: masked inside strings

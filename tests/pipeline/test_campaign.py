@@ -412,12 +412,13 @@ def test_failures_are_isolated_and_set_the_exit_status(campaign_dir, tmp_path, s
     manifest.write_text(
         "name,directory,methods\n"
         + "".join(f"{n},camp/{n},phase\n" for n in ("good", "badcap", "badtruth"))
-        + "raises,camp/raises,phase;boom=campaign_plugins:broken\n"
-        + "dies,camp/dies,phase;crash=campaign_plugins:crash\n"
+        + "raises,camp/raises,phase;boom\n"
+        + "dies,camp/dies,phase;crash\n"
     )
     out = tmp_path / "out"
     rc = main(["batch", str(manifest), "--out", str(out), "--scheduler", scheduler, "-q",
-               "--no-figures"])  # fmt: skip
+               "--no-figures", "--plugin", "boom=campaign_plugins:broken",
+               "--plugin", "crash=campaign_plugins:crash"])  # fmt: skip
     assert rc == 1
     err = capsys.readouterr().err
     assert "run badcap: FAILED check" in err
@@ -465,14 +466,14 @@ capture = "{run / "adc_data.bin"}"
 config = "{run / "radar.mmwave.json"}"
 """
     )
-    specs = cp.discover_campaign(manifest)
+    specs = cp.discover_campaign(manifest, confine=False)  # the runs are elsewhere
     assert [s.name for s in specs] == ["peaks2", "offset", "notruth"]
     assert specs[0].options == {"peaks": 2}
     assert specs[0].method_options == {"phase": {"min_range_m": 0.8}}
     assert specs[1].settings["time_offset_s"] == 0.25
     out = tmp_path / "out"
     assert main(["batch", str(manifest), "--out", str(out), "--scheduler", scheduler, "-q",
-                 "--no-figures"]) == 0  # fmt: skip
+                 "--no-confine", "--no-figures"]) == 0  # fmt: skip
     # the options reach the estimator: the same table as `estimate --peaks 2 --min-range 0.8`
     hand = tmp_path / "hand.csv"
     assert main(["estimate", str(run), "--peaks", "2", "--min-range", "0.8", "--out", str(hand),
@@ -573,7 +574,7 @@ def test_learned_method_checks_its_options_and_the_extra(campaign_dir, tmp_path,
     # a manifest's learned.model is relative to the manifest, like its other paths
     manifest = tmp_path / "m.csv"
     manifest.write_text(f"name,directory,learned.model\nr,{campaign_dir / 'low-01'},tuned.npz\n")
-    (spec_m,) = cp.discover_campaign(manifest)
+    (spec_m,) = cp.discover_campaign(manifest, confine=False)
     assert spec_m.method_options == {"learned": {"model": str(tmp_path / "tuned.npz")}}
     assert cp.check_run(spec_m, ("phase", "learned")).problems == [
         f"{tmp_path / 'tuned.npz'}: learned model not found"

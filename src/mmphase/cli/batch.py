@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
@@ -78,7 +77,12 @@ def _address(text: str) -> str:
     return f"{scheme}://{host}:{int(p)}"
 
 
-FLAGS = {"out_dir": "--out", "scheduler": "--scheduler"}
+FLAGS = {
+    "out_dir": "--out",
+    "scheduler": "--scheduler",
+    "plugins": "--plugin",
+    "confine=False": "--no-confine",
+}
 """Library parameters worded as this command's flags in its error messages."""
 
 
@@ -102,9 +106,25 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="M,M,...",
         help="methods, comma-separated: phase, doppler, doppler-interp (frame by frame), "
         "imu (the IMU baseline, runs with imu.csv), learned (the shipped learned baseline "
-        "with the run's imu.csv; pip install 'mmphase[learned]'), or NAME=module:factory "
+        "with the run's imu.csv; pip install 'mmphase[learned]'), or the NAME of a --plugin "
         "(default: phase,doppler,doppler-interp,imu; the first radar method is the "
         "alignment reference)",
+    )
+    parser.add_argument(
+        "--plugin",
+        action="append",
+        default=[],
+        metavar="NAME=MODULE:ATTR",
+        help="a plug-in frame method NAME (repeatable): MODULE:ATTR(config, **options) makes "
+        "its estimator (imported on every worker; --check only checks the syntax). --methods "
+        "and a manifest's methods may then name NAME; a manifest never names a module",
+    )
+    parser.add_argument(
+        "--no-confine",
+        dest="confine",
+        action="store_false",
+        help="let a manifest's runs read files outside the campaign's directory (default: "
+        "every input must resolve inside it, symbolic links and .. followed)",
     )
     where = parser.add_mutually_exclusive_group()
     where.add_argument(
@@ -157,11 +177,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def print_checks(checked, file=None, quiet: bool = False) -> None:
     """One line per run (``ok`` with its frames and methods, or the problems), then warnings."""
+    from mmphase.pipeline.runs import method_name
+
     file = sys.stderr if file is None else file
     for c in checked:
         if c.ok and not quiet:
             print(
-                f"run {c.spec.name}: ok, {c.n_frames} frames, methods {','.join(c.methods)}",
+                f"run {c.spec.name}: ok, {c.n_frames} frames, methods "
+                f"{','.join(method_name(m) for m in c.methods)}",
                 file=file,
             )
         for p in c.problems:
@@ -200,6 +223,38 @@ def print_axes(pooled_axes: dict, file=None) -> None:
         )
 
 
+def worker_count(given: int | None, scheduler: str | None) -> int:
+    """``--workers`` (default: the CPUs this process may use), capped at those CPUs with a
+    one-line warning: more worker processes than CPUs only compete for them (and start
+    slower than Dask waits for them)."""
+    from mmphase.pipeline.campaign import usable_cpus
+
+    cpus = usable_cpus()
+    if given is None or scheduler is not None:
+        return given or cpus
+    if given > cpus:
+        print(
+            f"warning: --workers {given}: more than the {cpus} CPUs this process may use; "
+            f"starting {cpus}",
+            file=sys.stderr,
+        )
+        return cpus
+    return given
+
+
+def parse_plugins(given: list[str]) -> dict[str, str]:
+    """``--plugin NAME=MODULE:ATTR`` (repeatable) -> name -> ``MODULE:ATTR`` (nothing
+    imported)."""
+    from mmphase.pipeline.runs import parse_plugin
+
+    plugins: dict[str, str] = {}
+    for text in given:
+        name, target = parse_plugin(text)
+        require(name not in plugins, f"--plugin {name}: given twice")
+        plugins[name] = target
+    return plugins
+
+
 def run(args: argparse.Namespace) -> int:
     from mmphase.cli.common import single_threaded_blas
 
@@ -209,7 +264,8 @@ def run(args: argparse.Namespace) -> int:
     check_outputs(
         args, [("--out", args.out)], [("--calibration", args.calibration)], directories=["--out"]
     )
-    methods = cp.parse_methods(args.methods)
+    plugins = parse_plugins(args.plugin)
+    methods = cp.parse_methods(args.methods, plugins=plugins)
     motion = motion_options(args)  # the combinations, as `estimate` checks them
     if motion or args.calibration is not None:
         require(
@@ -233,7 +289,7 @@ def run(args: argparse.Namespace) -> int:
         require_extra()  # says how to install it before any work
     chunk = args.chunk_frames or cp.DEFAULT_CHUNK_FRAMES
     overlap = cp.DEFAULT_OVERLAP_FRAMES if args.overlap is None else args.overlap
-    specs = cp.discover_campaign(args.campaign)
+    specs = cp.discover_campaign(args.campaign, plugins, confine=args.confine)
     if motion or args.calibration is not None:
         calibration = args.calibration.resolve() if args.calibration is not None else None
         if not args.quiet:
@@ -243,7 +299,7 @@ def run(args: argparse.Namespace) -> int:
     cp.check_output(args.out, specs, args.campaign)
     if not args.check:
         cp.require_dask()  # says how to install it before the runs are read
-    checked = cp.check_runs(specs, methods)
+    checked = cp.check_runs(specs, methods, plugins, import_plugins=not args.check)
     print_checks(checked, quiet=args.quiet)
     n_bad = sum(not c.ok for c in checked)
     if args.check:
@@ -252,7 +308,7 @@ def run(args: argparse.Namespace) -> int:
     if n_bad == len(checked):
         print(f"batch: none of the {len(checked)} runs can start", file=sys.stderr)
     options = cp.CampaignOptions(
-        workers=args.workers or os.cpu_count() or 1,
+        workers=worker_count(args.workers, args.scheduler),
         scheduler=args.scheduler,
         force=args.force,
         chunk_frames=chunk,
@@ -262,7 +318,9 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         command="mmphase batch " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else "",
     )
-    result = cp.run_campaign(checked, args.out, options)
+    result = cp.run_campaign(
+        checked, args.out, options, log=lambda line: print(line, file=sys.stderr)
+    )
     for r in result.runs:
         if r["status"] != "ok":
             print(f"run {r['name']}: failed: {r['error']}", file=sys.stderr)

@@ -13,10 +13,11 @@ Methods are pluggable: a name maps to a function.
 
 - *Frame methods* run frame by frame on the capture and can be split by frame ranges:
   any name :func:`mmphase.velocity.make_estimator` knows (``phase``, ``doppler``,
-  ``doppler-interp``, and whatever it learns later), or ``NAME=package.module:factory``
-  where ``factory(config, **options)`` returns an object with
-  ``process_raw(values, frame_index)`` giving rows with ``.row()`` (importable on every
-  worker).
+  ``doppler-interp``, and whatever it learns later), or a plug-in ``NAME`` the caller
+  gives as ``NAME=package.module:factory`` (``batch --plugin``, the ``plugins`` argument
+  of :func:`check_runs`; never a manifest) where ``factory(config, **options)`` returns
+  an object with ``process_raw(values, frame_index)`` giving rows with ``.row()``
+  (importable on every worker).
 - *Run methods* take the whole run at once (:data:`RUN_METHODS`; ``imu``: the IMU
   baseline of ``mmphase imu``; ``learned``: the learned baseline of ``mmphase estimate
   --method learned``, with the run's IMU log when it has one, needs the ``learned`` extra).
@@ -42,7 +43,7 @@ import os
 import shutil
 import sys
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -50,6 +51,7 @@ from typing import Any
 from mmphase.errors import ConfigError, MmphaseError
 from mmphase.evaluate.metrics import DEFAULT_BAND_EDGES_MPS
 from mmphase.files import atomic_path
+from mmphase.files.text import printable
 from mmphase.pipeline.results import AXES_FILE, CampaignResult, failed_record, read_campaign
 from mmphase.pipeline.run import (
     ESTIMATES_DIR,
@@ -61,6 +63,7 @@ from mmphase.pipeline.run import (
 )
 from mmphase.pipeline.runs import (
     DEFAULT_METHODS,
+    OUTPUT_DIGESTS,
     RADAR_RUN_METHODS,
     RUN_FILE,
     RUN_METHODS,
@@ -78,14 +81,18 @@ from mmphase.pipeline.runs import (
     method_name,
     motion_overrides,
     open_run_capture,
+    output_digests,
     parse_methods,
     read_manifest,
+    resume_problem,
     run_from_directory,
     truth_motion,
     vector_motion,
     with_motion_defaults,
 )
 
+LOG = logging.getLogger(__name__)
+"""Where a campaign's notes go when the caller gives no ``log``."""
 DEFAULT_CHUNK_FRAMES = 1000
 """Frames per task when a run is split (independent of the number of workers, so the
 results do not depend on the cluster)."""
@@ -353,6 +360,7 @@ def finish_run(
                 spec, methods, config, paths, tmp, warnings, run_options
             )
         files = sorted(str(p.relative_to(tmp)) for p in tmp.rglob("*") if p.is_file())
+        digests = output_digests(tmp, files)
         record = {
             "name": spec.name,
             "status": "ok",
@@ -365,6 +373,7 @@ def finish_run(
             "timings": _timings(chunks, t_est, time.perf_counter() - t0 - t_est, c0),
             "inputs": inputs,
             "outputs": [*files, RUN_FILE],
+            OUTPUT_DIGESTS: digests,
         }
         write_json(record, tmp / RUN_FILE)
         _replace_dir(tmp, final)
@@ -572,9 +581,58 @@ WORKER_SATURATION = {"distributed.scheduler.worker-saturation": 1.0}
 :func:`make_client`); give it to ``dask scheduler`` too (docs/campaigns.md)."""
 
 
+SCHEDULER_TIMEOUT_S = 5.0
+"""How long ``--scheduler`` may take to answer as a Dask scheduler (connect and handshake)."""
+
+
+def usable_cpus() -> int:
+    """The CPUs this process may run on (its affinity mask, else the CPU count)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def probe_scheduler(address: str, timeout_s: float = SCHEDULER_TIMEOUT_S) -> None:
+    """Check that a Dask scheduler answers at ``address`` within ``timeout_s`` (a port that
+    is closed, filtered or held by another server, an HTTP server say, fails here instead
+    of hanging the client's handshake).
+
+    Raises
+    ------
+    MmphaseError
+    """
+    import asyncio
+
+    from distributed.comm import connect
+
+    async def identity() -> Any:
+        comm = await connect(address, timeout=timeout_s)
+        try:
+            await comm.write({"op": "identity", "reply": True})
+            return await comm.read()
+        finally:
+            comm.abort()
+
+    try:
+        reply = asyncio.run(asyncio.wait_for(identity(), timeout_s))
+    except TimeoutError:
+        raise MmphaseError(
+            f"scheduler {address}: nothing answered as Dask does within {timeout_s:g} s (is a "
+            "Dask cluster there?)"
+        ) from None
+    except Exception as exc:  # refused, reset, not Dask's protocol
+        raise MmphaseError(
+            f"scheduler {address}: cannot connect: {printable(str(exc))[:200]}"
+        ) from None
+    if not isinstance(reply, dict) or reply.get("type") != "Scheduler":
+        raise MmphaseError(f"scheduler {address}: answers, but not as Dask does (another server?)")
+
+
 def make_client(workers: int | None = None, scheduler: str | None = None):
-    """A ``dask.distributed`` client: of the cluster at ``scheduler``, or of a new
-    LocalCluster of ``workers`` processes with one thread and one BLAS thread each.
+    """A ``dask.distributed`` client: of the cluster at ``scheduler`` (checked with
+    :func:`probe_scheduler` first), or of a new LocalCluster of ``workers`` processes
+    (at most :func:`usable_cpus`) with one thread and one BLAS thread each.
 
     Returns
     -------
@@ -583,30 +641,59 @@ def make_client(workers: int | None = None, scheduler: str | None = None):
     Raises
     ------
     MmphaseError
-        Dask is not installed (``pip install 'mmphase[batch]'``), or the scheduler does not
-        answer.
+        Dask is not installed (``pip install 'mmphase[batch]'``), the scheduler does not
+        answer, or the local workers cannot start.
     """
     dask, distributed = require_dask()
     if scheduler is not None:
+        probe_scheduler(scheduler)
         try:
-            timeout = dask.config.get("distributed.comm.timeouts.connect")  # dask's, 30 s
-            return distributed.Client(scheduler, timeout=timeout), None
+            return distributed.Client(scheduler, timeout=SCHEDULER_TIMEOUT_S), None
         except (OSError, TimeoutError) as exc:
             raise MmphaseError(f"scheduler {scheduler}: cannot connect: {exc}") from None
-    n = workers or 1
+    n = min(workers or 1, usable_cpus())
     blas = {v: "1" for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
     # one task on a worker at a time (WORKER_SATURATION): a worker that dies takes only
     # the run it was running with it, never one merely queued there
     with dask.config.set({"distributed.scheduler.allowed-failures": 1, **WORKER_SATURATION}):
-        cluster = distributed.LocalCluster(
-            n_workers=n,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=None,
-            env=blas,
-            silence_logs=logging.ERROR,  # no shutdown chatter on a loaded machine
-        )
-    return distributed.Client(cluster), cluster
+        try:
+            cluster = distributed.LocalCluster(
+                n_workers=n,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                env=blas,
+                silence_logs=logging.ERROR,  # no shutdown chatter on a loaded machine
+            )
+        except BaseException as exc:  # a worker that cannot start, SIGTERM, Ctrl-C
+            abandon_clusters()
+            if isinstance(exc, RuntimeError | OSError | TimeoutError):
+                raise MmphaseError(
+                    f"workers: cannot start {n} local Dask worker processes ({exc}); try fewer"
+                ) from None
+            raise
+    try:
+        return distributed.Client(cluster), cluster
+    except BaseException:
+        abandon_clusters()
+        raise
+
+
+def abandon_clusters() -> None:
+    """Close the local clusters of this process (their worker processes too), as far as
+    they started, and forget them: Dask's exit hook would otherwise trip over a cluster
+    whose start was interrupted (a traceback after the one-line message). The loggers of
+    asyncio and Dask are muted too: the tasks of the abandoned start fail as they are
+    collected ("Task exception was never retrieved"), with nothing left to tell."""
+    for name in ("asyncio", "distributed", "tornado"):
+        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
+    with contextlib.suppress(Exception):
+        from distributed.deploy.spec import SpecCluster
+
+        for cluster in list(SpecCluster._instances):
+            with contextlib.suppress(BaseException):
+                cluster.close(timeout=5)
+            SpecCluster._instances.discard(cluster)
 
 
 def require_dask():
@@ -682,6 +769,7 @@ def run_campaign(
     options: CampaignOptions = CampaignOptions(),
     *,
     client: Any = None,
+    log: Callable[[str], None] = LOG.warning,
 ) -> CampaignResult:
     """Run every checked run on ``client`` and write ``campaign.json`` and ``campaign.md``.
 
@@ -698,6 +786,9 @@ def run_campaign(
     client : dask.distributed.Client, optional
         Default: :func:`make_client` of ``options.workers`` / ``options.scheduler``, made
         only when some run needs work and closed at the end.
+    log : callable
+        Gets one line per run done again although it completed before (see
+        :func:`plan_runs`); default: this module's logger.
 
     Returns
     -------
@@ -708,7 +799,7 @@ def run_campaign(
     t_start = time.perf_counter()
     out = Path(out_dir)
     created = prepare_output(out)
-    records, todo = plan_runs(checked, out, options)
+    records, todo = plan_runs(checked, out, options, log)
     bars = _Bars(len(checked), sum(c.n_frames for c in checked if c.ok), options.progress)
     skipped_frames = sum(c.n_frames for c in checked if c.ok and c.spec.name in records)
     bars.update(
@@ -717,7 +808,12 @@ def run_campaign(
         failed=sum(r["status"] != "ok" for r in records.values()),
     )
     try:
-        records.update(_run_tasks(todo, out, options, client, bars, created))
+        records.update(_run_tasks(todo, out, options, client, bars))
+    except BaseException:  # SIGTERM, Ctrl-C, no scheduler: the workers are gone by now
+        remove_partial_runs(out)
+        if created and not any(out.iterdir()):  # leave no empty OUT
+            out.rmdir()
+        raise
     finally:
         bars.close()
     runs = [records[c.spec.name] for c in checked]
@@ -732,16 +828,27 @@ def prepare_output(out: Path) -> bool:
     """Make ``out`` and remove what an interrupted campaign left there; True when made."""
     created = not out.exists()
     out.mkdir(exist_ok=True)
-    for stale in out.glob(".*.tmp-*"):  # left by an interrupted run
-        shutil.rmtree(stale, ignore_errors=True)
+    remove_partial_runs(out)
     return created
 
 
+def remove_partial_runs(out: Path) -> None:
+    """Remove the temporary run directories (``OUT/.<run>.tmp-*``) of runs that did not
+    finish (an interrupted campaign)."""
+    for stale in out.glob(".*.tmp-*"):
+        shutil.rmtree(stale, ignore_errors=True)
+
+
 def plan_runs(
-    checked: Sequence[CheckedRun], out: Path, options: CampaignOptions
+    checked: Sequence[CheckedRun],
+    out: Path,
+    options: CampaignOptions,
+    log: Callable[[str], None] = LOG.warning,
 ) -> tuple[dict[str, dict[str, Any]], list[tuple[CheckedRun, dict[str, Any]]]]:
     """The records of the runs that need no work (problems; complete and unchanged unless
-    ``force``) and the runs to do, with their fingerprints."""
+    ``force``) and the runs to do, with their fingerprints; ``log`` gets one line per run
+    whose earlier outputs are not kept (its inputs changed, an output truncated or edited:
+    :func:`resume_problem`)."""
     settings = options.settings()
     records: dict[str, dict[str, Any]] = {}
     todo: list[tuple[CheckedRun, dict[str, Any]]] = []
@@ -750,11 +857,14 @@ def plan_runs(
             records[c.spec.name] = failed_record(c.spec.name, "; ".join(c.problems), {})
             continue
         inputs = fingerprint(c, settings)
-        if not options.force and is_complete(out / c.spec.name, inputs):
+        problem = None if options.force else resume_problem(out / c.spec.name, inputs)
+        if problem is None and not options.force:
             rec = json.loads((out / c.spec.name / RUN_FILE).read_text(encoding="utf-8"))
             rec["skipped"] = True
             records[c.spec.name] = rec
             continue
+        if problem:
+            log(f"run {c.spec.name}: {problem}: running it again")
         todo.append((c, inputs))
     return records, todo
 
@@ -833,7 +943,6 @@ def _run_tasks(
     options: CampaignOptions,
     client: Any,
     bars: _Bars,
-    created: bool,
 ) -> dict[str, dict[str, Any]]:
     """Run the runs to do on ``client`` (a local cluster of ``options`` made when None and
     some run needs work, closed at the end); their records."""
@@ -848,8 +957,6 @@ def _run_tasks(
             tasks.submit_run(c, inputs)
         return tasks.collect(bars)
     except BaseException:
-        if created and not any(out.iterdir()):  # e.g. no scheduler: leave no empty OUT
-            out.rmdir()
         if client is not None and tasks is not None:
             tasks.cancel()
         raise

@@ -2,15 +2,19 @@
 
 - :func:`discover_campaign`: the runs of a campaign directory (one sub-directory per
   run) or of a CSV / TOML manifest (:func:`read_manifest`), as :class:`RunSpec`;
-- methods: a name maps to a function (:func:`frame_estimator`, :data:`RUN_METHODS`);
+- methods: a name maps to a function (:func:`frame_estimator`, :data:`RUN_METHODS`); a
+  plug-in method is given by the caller (:func:`parse_plugin`: ``batch --plugin``, the
+  ``plugins`` argument), never by a manifest, and imported only to run (or check) it;
 - :func:`check_run`: every problem of a run before any work (:class:`CheckedRun`);
 - :func:`fingerprint` / :func:`is_complete`: what a run's outputs were made from, for
   resuming a campaign.
 
 Examples
 --------
->>> parse_methods("phase,doppler,my=pkg.mod:factory")
-('phase', 'doppler', 'my=pkg.mod:factory')
+>>> parse_methods("phase,doppler,my", plugins={"my": "pkg.mod:factory"})
+('phase', 'doppler', 'my')
+>>> resolve_methods(("phase", "my"), {"my": "pkg.mod:factory"})
+('phase', 'my=pkg.mod:factory')
 >>> method_name("my=pkg.mod:factory")
 'my'
 """
@@ -21,18 +25,18 @@ import csv
 import dataclasses
 import hashlib
 import importlib
-import io
 import json
 import math
 import os
 import tomllib
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
 from mmphase import __version__
 from mmphase.errors import ConfigError, MmphaseError
+from mmphase.files.text import printable
 from mmphase.radar.mount import Mount
 
 DEFAULT_METHODS = ("phase", "doppler", "doppler-interp", "imu")
@@ -215,9 +219,13 @@ def _split_methods(value: Any, where: str) -> tuple[str, ...]:
     return tuple(parts)
 
 
-def _spec_from_record(record: Mapping[str, Any], base: Path, where: str) -> RunSpec:
+def _spec_from_record(
+    record: Mapping[str, Any], base: Path, where: str, plugins: Collection[str] = ()
+) -> RunSpec:
     """A :class:`RunSpec` from a manifest record (paths relative to ``base``)."""
     rec = {str(k).strip(): v for k, v in record.items() if v is not None and v != ""}
+    for key, value in rec.items():
+        check_value(key, value, where)
     if "capture" not in rec and "directory" not in rec:
         raise ConfigError(f"{where}: a run needs 'capture' (or 'directory')")
 
@@ -246,14 +254,25 @@ def _spec_from_record(record: Mapping[str, Any], base: Path, where: str) -> RunS
         c = rec["capture"]
         changes["capture"] = tuple(path(x) for x in (c if isinstance(c, list) else [c]))
     if "methods" in rec:
-        changes["methods"] = parse_methods(rec["methods"], f"{where}: methods")
+        changes["methods"] = parse_methods(rec["methods"], f"{where}: methods", plugins)
+    settings, options, method_options = _record_options(rec, where, path)
+    if "model" in method_options.get("learned", {}):  # a path, like the run's files
+        method_options["learned"]["model"] = str(path(method_options["learned"]["model"]))
+    changes.update(settings=settings, options=options, method_options=method_options)
+    return dataclasses.replace(spec, **changes)
+
+
+def _record_options(
+    rec: Mapping[str, Any], where: str, path: Callable[[Any], Path]
+) -> tuple[dict[str, Any], dict[str, Any], dict[str, dict[str, Any]]]:
+    """A manifest record's run settings, estimator options and per-method options."""
     settings: dict[str, Any] = {}
     options: dict[str, Any] = {}
     method_options: dict[str, dict[str, Any]] = {}
     for key, value in rec.items():
         if key in ("name", "capture", "config", "truth", "imu", "methods", "directory"):
             continue
-        if key == "options" and isinstance(value, Mapping):  # TOML [run.options]
+        if key == "options":  # TOML [run.options] (a table: check_value)
             for k, v in value.items():
                 if isinstance(v, Mapping):
                     method_options.setdefault(str(k), {}).update(v)
@@ -267,16 +286,78 @@ def _spec_from_record(record: Mapping[str, Any], base: Path, where: str) -> RunS
             try:
                 settings[key] = kind(value) if kind is not bool else _as_bool(value)
             except (TypeError, ValueError):
-                raise ConfigError(f"{where}: {key} = {value!r} is not a {kind.__name__}") from None
+                raise ConfigError(
+                    f"{where}: {key} = {_shown(value)} is not a {kind.__name__}"
+                ) from None
         elif "." in key:
             method, _, opt = key.partition(".")
             method_options.setdefault(method, {})[opt] = value
         else:
             options[key] = value
-    if "model" in method_options.get("learned", {}):  # a path, like the run's files
-        method_options["learned"]["model"] = str(path(method_options["learned"]["model"]))
-    changes.update(settings=settings, options=options, method_options=method_options)
-    return dataclasses.replace(spec, **changes)
+    return settings, options, method_options
+
+
+MAX_MANIFEST_BYTES = 1 << 20
+"""The largest manifest read (1 MiB): a bigger file is refused before it is parsed."""
+MAX_CELL_CHARS = 4096
+"""The longest value (a path, a name, a list's item) a manifest cell may hold."""
+MAX_LIST_ITEMS = 1024
+"""The most items of a list value (``capture = [...]``, ``methods``)."""
+
+
+def _shown(value: Any, limit: int = 60) -> str:
+    """``repr(value)`` cut to ``limit`` characters (a huge cell quoted in one short line)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _check_scalar(key: str, value: Any, where: str) -> None:
+    if isinstance(value, bool | int):
+        return
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            raise ConfigError(f"{where}: {key} = {value}: not a finite number")
+        return
+    if isinstance(value, str):
+        if len(value) > MAX_CELL_CHARS:
+            raise ConfigError(
+                f"{where}: {key}: a value of {len(value)} characters (at most {MAX_CELL_CHARS})"
+            )
+        return
+    raise ConfigError(
+        f"{where}: {key} = {_shown(value)}: not a string, number, boolean or list of them"
+    )
+
+
+def check_value(key: str, value: Any, where: str) -> None:
+    """A manifest value is a finite number, a bool, a short string or a short list of them
+    (``options``: a table of them and of per-method tables).
+
+    Raises
+    ------
+    ConfigError
+        NaN or infinity, a value longer than :data:`MAX_CELL_CHARS`, a table where a value
+        goes (or a value where the ``options`` table goes), a date.
+    """
+    if key == "options":
+        if not isinstance(value, Mapping):
+            raise ConfigError(f"{where}: options = {_shown(value)}: not a table ([run.options])")
+        for k, v in value.items():
+            if isinstance(v, Mapping):
+                for k2, v2 in v.items():
+                    check_value(f"options.{k}.{k2}", v2, where)
+            else:
+                check_value(f"options.{k}", v, where)
+        return
+    if isinstance(value, list | tuple):
+        if len(value) > MAX_LIST_ITEMS:
+            raise ConfigError(
+                f"{where}: {key}: a list of {len(value)} items (at most {MAX_LIST_ITEMS})"
+            )
+        for item in value:
+            _check_scalar(key, item, where)
+        return
+    _check_scalar(key, value, where)
 
 
 def _as_bool(value: Any) -> bool:
@@ -291,7 +372,9 @@ def _as_bool(value: Any) -> bool:
     raise ValueError(value)
 
 
-def read_manifest(path: str | os.PathLike[str]) -> list[RunSpec]:
+def read_manifest(
+    path: str | os.PathLike[str], plugins: Collection[str] = ()
+) -> list[RunSpec]:
     """Runs of a CSV or TOML manifest (paths relative to the manifest's directory).
 
     CSV: a header row with ``name,capture,config,truth,imu`` (or ``directory``) and any
@@ -302,98 +385,180 @@ def read_manifest(path: str | os.PathLike[str]) -> list[RunSpec]:
     TOML: ``[defaults]`` (keys of every run) and ``[[run]]`` tables with the same keys
     and an optional ``[run.options]`` (sub-tables per method).
 
+    A manifest is data: its ``methods`` name built-in methods or the ``plugins`` given by
+    the caller, never a module to import. It is read as UTF-8 text of at most
+    :data:`MAX_MANIFEST_BYTES`, each value at most :data:`MAX_CELL_CHARS` characters.
+
     Raises
     ------
     ConfigError
-        Unreadable or malformed manifest, a run without a capture.
+        Unreadable, too large, not UTF-8 or malformed manifest; a NaN, a table where a
+        value goes; a run without a capture; an unknown method.
     """
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(f"{p}: cannot read the manifest: {exc.strerror}") from None
-    base = p.parent
-    records: list[tuple[str, dict[str, Any]]] = []
+    text = _manifest_text(p)
     if p.suffix.lower() == ".toml":
-        try:
-            doc = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{p}: not valid TOML: {exc}") from None
-        unknown = set(doc) - {"defaults", "run"}
-        if unknown:
-            raise ConfigError(f"{p}: unknown table(s) {sorted(unknown)}; use [defaults], [[run]]")
-        defaults = doc.get("defaults", {})
-        runs = doc.get("run", [])
-        if not isinstance(runs, list):
-            raise ConfigError(f"{p}: 'run' must be an array of tables ([[run]])")
-        for k, run in enumerate(runs):
-            merged = {**defaults, **run}
-            if isinstance(defaults.get("options"), Mapping) and isinstance(
-                run.get("options"), Mapping
-            ):
-                merged["options"] = {**defaults["options"], **run["options"]}
-            records.append((f"{p} [[run]] #{k + 1}", merged))
+        records = _toml_records(p, text)
     elif p.suffix.lower() == ".csv":
-        lines = [
-            (n, ln) for n, ln in enumerate(text.splitlines(), 1) if ln.strip() and ln[0] != "#"
-        ]
-        if not lines:
-            raise ConfigError(f"{p}: empty manifest")
-        reader = csv.reader(io.StringIO("\n".join(ln for _, ln in lines)))
-        rows = list(reader)
-        header = [h.strip() for h in rows[0]]
-        for (n, _), row in zip(lines[1:], rows[1:], strict=True):
-            if len(row) > len(header):
-                raise ConfigError(f"{p}:{n}: {len(row)} cells, the header has {len(header)}")
-            rec = {
-                h: c.strip() if RUN_KEYS.get(h) is str or h == "directory" else _parse_cell(c)
-                for h, c in zip(header, row, strict=False)
-                if c.strip()
-            }
-            records.append((f"{p}:{n}", rec))
+        records = _csv_records(p, text)
     else:
         raise ConfigError(f"{p}: a manifest is a .csv or .toml file")
     if not records:
         raise ConfigError(f"{p}: no runs in the manifest")
-    return [_spec_from_record(rec, base, where) for where, rec in records]
+    return [_spec_from_record(rec, p.parent, where, plugins) for where, rec in records]
 
 
-def discover_campaign(path: str | os.PathLike[str]) -> list[RunSpec]:
+def _manifest_text(p: Path) -> str:
+    """The manifest's text: a regular file of at most MAX_MANIFEST_BYTES, UTF-8."""
+    if p.exists() and not p.is_file():
+        raise ConfigError(f"{p}: not a regular file")
+    try:
+        with open(p, "rb") as fh:
+            data = fh.read(MAX_MANIFEST_BYTES + 1)
+    except OSError as exc:
+        raise ConfigError(f"{p}: cannot read the manifest: {exc.strerror}") from None
+    if len(data) > MAX_MANIFEST_BYTES:
+        raise ConfigError(
+            f"{p}: the manifest is larger than {MAX_MANIFEST_BYTES >> 20} MiB; split the campaign"
+        )
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            f"{p}: not UTF-8 text (byte 0x{data[exc.start]:02x} at offset {exc.start}); "
+            "save the manifest as UTF-8"
+        ) from None
+
+
+def _toml_records(p: Path, text: str) -> list[tuple[str, dict[str, Any]]]:
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: not valid TOML: {exc}") from None
+    unknown = set(doc) - {"defaults", "run"}
+    if unknown:
+        shown = ", ".join(_shown(k, 40) for k in sorted(unknown)[:5])
+        raise ConfigError(f"{p}: unknown table(s) or key(s) {shown}; use [defaults], [[run]]")
+    defaults = doc.get("defaults", {})
+    if not isinstance(defaults, dict):
+        raise ConfigError(f"{p}: 'defaults' must be a table ([defaults])")
+    runs = doc.get("run", [])
+    if not isinstance(runs, list) or not all(isinstance(r, dict) for r in runs):
+        raise ConfigError(f"{p}: 'run' must be an array of tables ([[run]])")
+    records = []
+    for k, run in enumerate(runs):
+        merged = {**defaults, **run}
+        if isinstance(defaults.get("options"), Mapping) and isinstance(
+            run.get("options"), Mapping
+        ):
+            merged["options"] = {**defaults["options"], **run["options"]}
+        records.append((f"{p} [[run]] #{k + 1}", merged))
+    return records
+
+
+def _csv_records(p: Path, text: str) -> list[tuple[str, dict[str, Any]]]:
+    numbered = [(n, ln) for n, ln in enumerate(text.splitlines(), 1) if ln.strip() and ln[0] != "#"]
+    if not numbered:
+        raise ConfigError(f"{p}: empty manifest")
+    at = [numbered[0][0]]
+
+    def lines():
+        for n, ln in numbered:
+            at[0] = n
+            yield ln
+
+    reader = csv.reader(lines())
+    try:
+        header = [h.strip() for h in next(reader)]
+        rows = [(at[0], row) for row in reader]
+    except csv.Error as exc:
+        raise ConfigError(f"{p}:{at[0]}: not valid CSV: {exc}") from None
+    for k, h in enumerate(header):
+        if not h:
+            raise ConfigError(f"{p}:{numbered[0][0]}: column {k + 1} of the header has no name")
+        if header.index(h) != k:
+            raise ConfigError(f"{p}:{numbered[0][0]}: column {_shown(h, 40)} repeats")
+    records = []
+    for n, row in rows:
+        if len(row) > len(header):
+            raise ConfigError(f"{p}:{n}: {len(row)} cells, the header has {len(header)}")
+        rec = {
+            h: c.strip() if RUN_KEYS.get(h) is str or h == "directory" else _parse_cell(c)
+            for h, c in zip(header, row, strict=False)
+            if c.strip()
+        }
+        records.append((f"{p}:{n}", rec))
+    return records
+
+
+def discover_campaign(
+    path: str | os.PathLike[str], plugins: Collection[str] = (), *, confine: bool = True
+) -> list[RunSpec]:
     """The runs of a campaign directory (one sub-directory per run) or manifest.
 
     Sub-directories whose names start with ``.`` or ``_`` are ignored; a directory
     holding ``campaign.toml`` or ``campaign.csv`` is read through that manifest.
+    ``plugins``: names of the plug-in methods the caller gives (a manifest's ``methods``
+    may name them). With ``confine`` (the default), every input of every run must
+    resolve (symbolic links and ``..`` followed) inside the campaign's directory.
 
     Raises
     ------
     ConfigError
-        No such campaign, no runs, repeated or unusable run names.
+        No such campaign, no runs, repeated or unusable run names, an input outside the
+        campaign's directory.
     """
     p = Path(path)
     if not p.exists():
         raise ConfigError(f"{p}: no such campaign directory or manifest")
-    if p.is_file():
-        runs = read_manifest(p)
-    else:
+    if p.is_dir():
+        root = p
         manifest = next(
             (p / n for n in ("campaign.toml", "campaign.csv") if (p / n).is_file()), None
         )
         if manifest is not None:
-            runs = read_manifest(manifest)
+            runs = read_manifest(manifest, plugins)
         else:
             dirs = sorted(d for d in p.iterdir() if d.is_dir() and d.name[0] not in "._")
             runs = [run_from_directory(d) for d in dirs]
+    else:
+        root = p.parent
+        runs = read_manifest(p, plugins)
     if not runs:
         raise ConfigError(f"{p}: no runs (expected one sub-directory per run, or a manifest)")
     seen: dict[str, str] = {}
     for r in runs:
         bad = not r.name or r.name in (".", "..") or "/" in r.name or os.sep in r.name
+        bad = bad or printable(r.name) != r.name or len(r.name) > 255
         if bad or r.name[0] == "." or r.name in CAMPAIGN_FILES:
-            raise ConfigError(f"{r.source}: {r.name!r} cannot name a run's output directory")
+            raise ConfigError(f"{r.source}: {_shown(r.name)} cannot name a run's output directory")
         if r.name in seen:
             raise ConfigError(f"{r.source}: run name {r.name!r} repeats ({seen[r.name]})")
         seen[r.name] = r.source
+    if confine:
+        confine_runs(runs, root)
     return runs
+
+
+def confine_runs(runs: Sequence[RunSpec], root: Path) -> None:
+    """Every input of every run (its files, calibration and learned model) resolves inside
+    ``root``, symbolic links and ``..`` followed.
+
+    Raises
+    ------
+    ConfigError
+        The first input outside, named with its run.
+    """
+    top = root.resolve()
+    for r in runs:
+        model = _learned_model(r)
+        for p in [*r.inputs(), *([model] if model is not None else [])]:
+            resolved = p.resolve()
+            if resolved != top and top not in resolved.parents:
+                raise ConfigError(
+                    f"{r.source}: input {p} is outside the campaign directory {root} "
+                    f"(resolves to {resolved}); to allow it give confine=False"
+                )
 
 
 # ====================================================================== methods
@@ -467,7 +632,10 @@ def frame_estimator(config: Any, method: str, options: Mapping[str, Any]) -> Any
             factory = getattr(importlib.import_module(module), attr)
         except (ImportError, AttributeError) as exc:
             raise ConfigError(f"method {method!r}: cannot import {target}: {exc}") from None
-        return factory(config, **options)
+        try:
+            return factory(config, **options)
+        except TypeError as exc:
+            raise ConfigError(f"method {method!r}: {exc}") from None
     from mmphase.velocity import make_estimator
 
     try:
@@ -546,25 +714,76 @@ def with_motion_defaults(
     return out
 
 
-def parse_methods(text: str | Sequence[str], where: str = "--methods") -> tuple[str, ...]:
-    """``phase,doppler,imu`` -> a tuple (checked: no repeats, names usable as file stems)."""
-    methods = _split_methods(text, where)
-    names = [method_name(m) for m in methods]
-    if len(set(names)) != len(names):
-        raise ConfigError(f"{where}: a method repeats ({', '.join(names)})")
-    for n in names:
-        if not n or "/" in n or n.startswith("."):
-            raise ConfigError(f"{where}: {n!r} cannot name an estimate file")
+def builtin_methods() -> tuple[str, ...]:
+    """The methods mmphase itself has: frame methods, then run methods."""
     from mmphase.velocity.names import METHODS
 
-    known = (*METHODS, *RUN_METHODS)
+    return (*METHODS, *RUN_METHODS)
+
+
+def parse_methods(
+    text: str | Sequence[str], where: str = "--methods", plugins: Collection[str] = ()
+) -> tuple[str, ...]:
+    """``phase,doppler,imu`` -> a tuple (checked: no repeats, each a built-in method or one
+    of ``plugins``, the names of the plug-ins the caller gives; see :func:`parse_plugin`).
+
+    Raises
+    ------
+    ConfigError
+        A repeat, an unknown method, or ``NAME=module:attr``: a plug-in is given by the
+        caller (``plugins``), never where the methods are listed (a manifest is data).
+    """
+    methods = _split_methods(text, where)
+    if len(set(methods)) != len(methods):
+        raise ConfigError(f"{where}: a method repeats ({', '.join(methods)})")
+    known = builtin_methods()
     for m in methods:
-        if "=" not in m and m not in known:
+        if "=" in m:
+            name = m.partition("=")[0].strip()
             raise ConfigError(
-                f"{where}: unknown method {m!r}; choose from {', '.join(known)} "
-                "or NAME=module:factory"
+                f"{where}: {_shown(m)}: methods name methods, they import nothing; give the "
+                f"plug-in with plugins {name or 'NAME'}=module:attr and list {name or 'NAME'}"
+            )
+        if m not in known and m not in plugins:
+            raise ConfigError(
+                f"{where}: unknown method {_shown(m)}; choose from {', '.join(known)}"
+                + (f", {', '.join(plugins)}" if plugins else "")
+                + f" or give a plug-in with plugins {printable(m)}=module:attr"
             )
     return methods
+
+
+def parse_plugin(text: str) -> tuple[str, str]:
+    """``NAME=module.path:attr`` -> ``(NAME, "module.path:attr")``, its syntax only: nothing
+    is imported (see :func:`resolve_methods`).
+
+    Raises
+    ------
+    ConfigError
+        Not of that form, or NAME is a built-in method or not usable as a file stem.
+
+    Examples
+    --------
+    >>> parse_plugin("mine=pkg.estimators:factory")
+    ('mine', 'pkg.estimators:factory')
+    """
+    name, eq, target = text.partition("=")
+    module, colon, attr = target.partition(":")
+    name = name.strip()
+    parts = module.split(".")
+    if not (eq and colon and all(x.isidentifier() for x in parts) and attr.isidentifier()):
+        raise ConfigError(f"plugins {_shown(text)}: not NAME=module:attr (module a dotted name)")
+    if not name or "/" in name or name.startswith(".") or printable(name) != name:
+        raise ConfigError(f"plugins {_shown(text)}: {name!r} cannot name an estimate file")
+    if name in builtin_methods():
+        raise ConfigError(f"plugins {_shown(text)}: {name} is a built-in method; name it otherwise")
+    return name, f"{module}:{attr}"
+
+
+def resolve_methods(methods: Sequence[str], plugins: Mapping[str, str]) -> tuple[str, ...]:
+    """The methods as the tasks run them: a plug-in's name becomes ``NAME=module:attr``
+    (imported where its estimator is made, :func:`frame_estimator`)."""
+    return tuple(f"{m}={plugins[m]}" if m in plugins else m for m in methods)
 
 
 # ====================================================================== checks
@@ -627,12 +846,29 @@ def load_run_config(spec: RunSpec) -> Any:
     return load_config(spec.config, layout=spec.settings.get("layout"))
 
 
-def check_run(spec: RunSpec, methods: Sequence[str]) -> CheckedRun:
-    """Check one run before any work: files, config, capture size, methods and options."""
+def check_run(
+    spec: RunSpec,
+    methods: Sequence[str],
+    plugins: Mapping[str, str] | None = None,
+    import_plugins: bool = True,
+) -> CheckedRun:
+    """Check one run before any work: files, config, capture size, methods and options.
+
+    ``plugins``: plug-in name -> ``module:attr`` (:func:`parse_plugin`); the run's methods
+    that name one run it. Without ``import_plugins`` (``batch --check``) a plug-in's
+    estimator is not made: its module is not imported and its options are not checked.
+    """
     from mmphase.truth.motion_capture import detect_format
 
+    plugins = dict(plugins or {})
     out = CheckedRun(spec)
-    run_methods = spec.methods or tuple(methods)
+    run_methods = resolve_methods(spec.methods or tuple(methods), plugins)
+    named = {*builtin_methods(), *plugins}
+    for m in sorted(set(spec.method_options) - named):
+        out.problems.append(
+            f"{spec.source}: options for {_shown(m)}, which is no method (known: "
+            f"{', '.join(sorted(named))})"
+        )
     if not spec.capture:
         out.problems.append(f"{spec.source}: no adc_data.bin or *_Raw_0.bin")
     for p in spec.capture:
@@ -642,18 +878,7 @@ def check_run(spec: RunSpec, methods: Sequence[str]) -> CheckedRun:
         out.problems.append(f"{spec.source}: no config (*.cfg, *.mmwave.json, *.setup.json)")
     elif not spec.config.is_file():
         out.problems.append(f"{spec.config}: config not found")
-    for key, choices in SETTING_CHOICES.items():
-        value = spec.settings.get(key)
-        if value is not None and value not in choices:
-            out.problems.append(f"{spec.source}: {key} {value!r}: use {', '.join(choices)}")
-    for key in ("time_offset_s", "max_offset_s", "imu_time_offset_s", "max_gap_s", "smooth_s"):
-        v = spec.settings.get(key)
-        if v is not None and not math.isfinite(v):
-            out.problems.append(f"{spec.source}: {key} = {v} is not finite")
-    for key in ("max_offset_s", "max_gap_s", "smooth_s"):
-        v = spec.settings.get(key)
-        if v is not None and not v > 0:
-            out.problems.append(f"{spec.source}: {key} must be > 0, got {v}")
+    out.problems.extend(setting_problems(spec))
     if spec.calibration is not None and not spec.calibration.is_file():
         out.problems.append(f"{spec.calibration}: calibration file not found")
     if spec.truth is not None:
@@ -694,18 +919,7 @@ def check_run(spec: RunSpec, methods: Sequence[str]) -> CheckedRun:
         kept.append(m)
     out.methods = tuple(kept)
     if "learned" in kept:
-        from mmphase.learned import require_extra
-
-        try:
-            require_extra()
-        except MmphaseError as exc:
-            out.problems.append(f"method learned: {exc}")
-        unknown = sorted(set(spec.method_options.get("learned", {})) - set(LEARNED_OPTIONS))
-        if unknown:
-            out.problems.append(f"method learned: unknown option(s) {', '.join(unknown)}")
-        model = _learned_model(spec)
-        if model is not None and not model.is_file():
-            out.problems.append(f"{model}: learned model not found")
+        out.problems.extend(_learned_problems(spec))
     radar = [m for m in kept if m not in RUN_METHODS or m in RADAR_RUN_METHODS]
     if not radar and not out.problems:
         out.problems.append(f"{spec.source}: no radar method among {', '.join(run_methods)}")
@@ -720,11 +934,47 @@ def check_run(spec: RunSpec, methods: Sequence[str]) -> CheckedRun:
         if out.n_frames < 1:
             out.problems.append(f"{spec.capture[0]}: no complete frame")
         for m in kept:
-            if m not in RUN_METHODS:
+            if m not in RUN_METHODS and (import_plugins or "=" not in m):
                 frame_estimator(config, m, frame_options(spec, config, m))
     except MmphaseError as exc:
         out.problems.append(str(exc))
     return out
+
+
+def _learned_problems(spec: RunSpec) -> list[str]:
+    """The learned method's problems on a run: no extra, unknown options, no model file."""
+    from mmphase.learned import require_extra
+
+    problems = []
+    try:
+        require_extra()
+    except MmphaseError as exc:
+        problems.append(f"method learned: {exc}")
+    unknown = sorted(set(spec.method_options.get("learned", {})) - set(LEARNED_OPTIONS))
+    if unknown:
+        problems.append(f"method learned: unknown option(s) {', '.join(unknown)}")
+    model = _learned_model(spec)
+    if model is not None and not model.is_file():
+        problems.append(f"{model}: learned model not found")
+    return problems
+
+
+def setting_problems(spec: RunSpec) -> list[str]:
+    """A run's settings that are not one of their choices, not finite or not positive."""
+    problems: list[str] = []
+    for key, choices in SETTING_CHOICES.items():
+        value = spec.settings.get(key)
+        if value is not None and value not in choices:
+            problems.append(f"{spec.source}: {key} {value!r}: use {', '.join(choices)}")
+    for key in ("time_offset_s", "max_offset_s", "imu_time_offset_s", "max_gap_s", "smooth_s"):
+        v = spec.settings.get(key)
+        if v is not None and not math.isfinite(v):
+            problems.append(f"{spec.source}: {key} = {v} is not finite")
+    for key in ("max_offset_s", "max_gap_s", "smooth_s"):
+        v = spec.settings.get(key)
+        if v is not None and not v > 0:
+            problems.append(f"{spec.source}: {key} must be > 0, got {v}")
+    return problems
 
 
 def truth_motion(spec: RunSpec, fmt: str, vector: bool) -> str:
@@ -736,9 +986,14 @@ def truth_motion(spec: RunSpec, fmt: str, vector: bool) -> str:
     return "planar" if vector and fmt == "tum" else "forward"
 
 
-def check_runs(specs: Sequence[RunSpec], methods: Sequence[str]) -> list[CheckedRun]:
+def check_runs(
+    specs: Sequence[RunSpec],
+    methods: Sequence[str],
+    plugins: Mapping[str, str] | None = None,
+    import_plugins: bool = True,
+) -> list[CheckedRun]:
     """:func:`check_run` of every run."""
-    return [check_run(s, methods) for s in specs]
+    return [check_run(s, methods, plugins, import_plugins) for s in specs]
 
 
 # ====================================================================== fingerprint
@@ -788,15 +1043,60 @@ def _canonical(obj: Any) -> str:
     return json.dumps(obj, sort_keys=True, default=str)
 
 
-def is_complete(run_dir: Path, expected: Mapping[str, Any]) -> bool:
-    """True when ``run_dir/run.json`` says ok, lists outputs that all exist, and was
-    made from the same inputs (:func:`fingerprint`)."""
+OUTPUT_DIGESTS = "output_files"
+"""``run.json``'s key of its outputs' sizes and SHA-256 (checked on resume)."""
+
+
+def output_digests(run_dir: Path, files: Sequence[str]) -> dict[str, dict[str, Any]]:
+    """Size and SHA-256 of each of a run's output files (paths relative to ``run_dir``)."""
+    out = {}
+    for rel in files:
+        h = hashlib.sha256()
+        with open(run_dir / rel, "rb") as fh:
+            for block in iter(lambda: fh.read(1 << 20), b""):
+                h.update(block)
+        out[rel] = {"size": (run_dir / rel).stat().st_size, "sha256": h.hexdigest()}
+    return out
+
+
+def resume_problem(run_dir: Path, expected: Mapping[str, Any]) -> str | None:
+    """Why a run's earlier outputs cannot be kept: None when ``run_dir/run.json`` says ok,
+    was made from the same inputs (:func:`fingerprint`) and every output it lists has the
+    size and SHA-256 recorded when the run completed; ``""`` when there is no completed
+    run (nothing to say); else the reason, in a few words."""
+    record_path = run_dir / RUN_FILE
+    if not record_path.is_file():
+        return ""
     try:
-        record = json.loads((run_dir / RUN_FILE).read_text(encoding="utf-8"))
+        record = json.loads(record_path.read_text(encoding="utf-8"))
     except (OSError, ValueError):
-        return False
-    if record.get("status") != "ok":
-        return False
+        return f"its {RUN_FILE} is unreadable"
+    if not isinstance(record, dict) or record.get("status") != "ok":
+        return ""
     if _canonical(record.get("inputs")) != _canonical(expected):
-        return False
-    return all((run_dir / rel).is_file() for rel in record.get("outputs", ()))
+        return "its inputs or options changed"
+    digests = record.get(OUTPUT_DIGESTS)
+    if not isinstance(digests, dict):
+        return "its run.json records no output sizes and hashes"
+    for rel in record.get("outputs", ()):
+        if rel != RUN_FILE and rel not in digests:
+            return f"output {rel} has no recorded hash"
+    for rel, want in digests.items():
+        p = run_dir / str(rel)
+        if ".." in Path(str(rel)).parts or not p.is_file():
+            return f"output {rel} is missing"
+        try:
+            got = output_digests(run_dir, [str(rel)])[str(rel)]
+        except OSError as exc:
+            return f"output {rel} is unreadable ({exc.strerror})"
+        if got != want:
+            return (
+                f"output {rel} changed since the run completed ({want.get('size')} -> "
+                f"{got['size']} bytes)"
+            )
+    return None
+
+
+def is_complete(run_dir: Path, expected: Mapping[str, Any]) -> bool:
+    """True when the run's earlier outputs can be kept (see :func:`resume_problem`)."""
+    return resume_problem(run_dir, expected) is None
