@@ -33,3 +33,10 @@ def crash(config, **options):
 def broken(config, **options):
     """An estimator that raises RuntimeError at its first frame."""
     return _Broken()
+
+
+def doppler(config, **options):
+    """The built-in Doppler estimator under a plug-in's name (its outputs are real)."""
+    from mmphase.velocity import make_estimator
+
+    return make_estimator(config, "doppler", options)

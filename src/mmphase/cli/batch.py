@@ -81,6 +81,7 @@ FLAGS = {
     "out_dir": "--out",
     "scheduler": "--scheduler",
     "plugins": "--plugin",
+    "workers": "--workers",
     "confine=False": "--no-confine",
 }
 """Library parameters worded as this command's flags in its error messages."""

@@ -646,7 +646,7 @@ def make_client(workers: int | None = None, scheduler: str | None = None):
     """
     dask, distributed = require_dask()
     if scheduler is not None:
-        probe_scheduler(scheduler)
+        probe_scheduler(scheduler, SCHEDULER_TIMEOUT_S)
         try:
             return distributed.Client(scheduler, timeout=SCHEDULER_TIMEOUT_S), None
         except (OSError, TimeoutError) as exc:

@@ -319,6 +319,8 @@ def _check_scalar(key: str, value: Any, where: str) -> None:
             raise ConfigError(f"{where}: {key} = {value}: not a finite number")
         return
     if isinstance(value, str):
+        if "\x00" in value:
+            raise ConfigError(f"{where}: {key}: a value holding a NUL character")
         if len(value) > MAX_CELL_CHARS:
             raise ConfigError(
                 f"{where}: {key}: a value of {len(value)} characters (at most {MAX_CELL_CHARS})"
@@ -634,8 +636,8 @@ def frame_estimator(config: Any, method: str, options: Mapping[str, Any]) -> Any
             raise ConfigError(f"method {method!r}: cannot import {target}: {exc}") from None
         try:
             return factory(config, **options)
-        except TypeError as exc:
-            raise ConfigError(f"method {method!r}: {exc}") from None
+        except Exception as exc:  # the plug-in's own error: its run fails, not the command
+            raise ConfigError(f"method {method!r}: {type(exc).__name__}: {exc}") from None
     from mmphase.velocity import make_estimator
 
     try:
