@@ -250,3 +250,13 @@ def test_a_run_directory_linking_a_file_outside_is_confined(isolated, capsys, tm
     assert rc == 2 and len(err) == 1 and "adc_data.bin is outside the campaign" in err[0]
     assert main(["batch", str(camp), "--out", str(tmp_path / "out"), "--check",
                  "--no-confine", "-q"]) == 0  # fmt: skip
+
+
+def test_check_lines_quoting_a_manifest_show_its_control_characters_escaped(isolated, capsys):
+    m = isolated / "m.toml"
+    m.write_text('[[run]]\nname = "r"\ncapture = "x\\u001b[2J\\u0007y/adc_data.bin"\n')
+    rc = main(["batch", str(m), "--out", str(isolated / "out"), "--check"])
+    err = capsys.readouterr().err
+    assert rc == 1 and "x\\x1b[2J\\x07y/adc_data.bin: capture not found" in err
+    assert "\x1b" not in err and "\x07" not in err
+    m.unlink()

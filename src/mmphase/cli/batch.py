@@ -178,6 +178,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def print_checks(checked, file=None, quiet: bool = False) -> None:
     """One line per run (``ok`` with its frames and methods, or the problems), then warnings."""
+    from mmphase.files.text import printable
     from mmphase.pipeline.runs import method_name
 
     file = sys.stderr if file is None else file
@@ -188,11 +189,11 @@ def print_checks(checked, file=None, quiet: bool = False) -> None:
                 f"{','.join(method_name(m) for m in c.methods)}",
                 file=file,
             )
-        for p in c.problems:
-            print(f"run {c.spec.name}: FAILED check: {p}", file=file)
+        for p in c.problems:  # they may quote a file's text: control characters escaped
+            print(f"run {c.spec.name}: FAILED check: {printable(p)}", file=file)
         if not quiet:
             for w in c.warnings:
-                print(f"run {c.spec.name}: warning: {w}", file=file)
+                print(f"run {c.spec.name}: warning: {printable(w)}", file=file)
 
 
 def print_axes(pooled_axes: dict, file=None) -> None:
@@ -258,6 +259,7 @@ def parse_plugins(given: list[str]) -> dict[str, str]:
 
 def run(args: argparse.Namespace) -> int:
     from mmphase.cli.common import single_threaded_blas
+    from mmphase.files.text import printable
 
     single_threaded_blas()
     from mmphase.pipeline import campaign as cp
@@ -320,11 +322,11 @@ def run(args: argparse.Namespace) -> int:
         command="mmphase batch " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else "",
     )
     result = cp.run_campaign(
-        checked, args.out, options, log=lambda line: print(line, file=sys.stderr)
+        checked, args.out, options, log=lambda line: print(printable(line), file=sys.stderr)
     )
     for r in result.runs:
         if r["status"] != "ok":
-            print(f"run {r['name']}: failed: {r['error']}", file=sys.stderr)
+            print(f"run {r['name']}: failed: {printable(str(r['error']))}", file=sys.stderr)
     print(f"{'method':<16} {'runs':>4} {'frames':>7} {'MAE':>8} {'RMSE':>8} {'median':>8}   (mm/s)")
     for m, p in result.pooled.items():
 

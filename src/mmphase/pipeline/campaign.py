@@ -593,6 +593,28 @@ def usable_cpus() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+def _tcp_reachable(address: str, timeout_s: float) -> str | None:
+    """Why a ``tcp://`` address refuses a plain connection (None: it accepts, or another
+    scheme): a closed port is said at once, not after Dask's retries."""
+    import socket
+
+    from distributed.comm.addressing import parse_address, parse_host_port
+
+    scheme, location = parse_address(address)
+    if scheme != "tcp":
+        return None
+    try:
+        socket.create_connection(parse_host_port(location), timeout=timeout_s).close()
+    except OSError as exc:
+        return printable(exc.strerror or str(exc) or type(exc).__name__)
+    return None
+
+
+async def _identity_exchange(comm: Any) -> Any:
+    await comm.write({"op": "identity", "reply": True})
+    return await comm.read()
+
+
 def probe_scheduler(address: str, timeout_s: float = SCHEDULER_TIMEOUT_S) -> None:
     """Check that a Dask scheduler answers at ``address`` within ``timeout_s`` (a port that
     is closed, filtered or held by another server, an HTTP server say, fails here instead
@@ -606,26 +628,48 @@ def probe_scheduler(address: str, timeout_s: float = SCHEDULER_TIMEOUT_S) -> Non
 
     from distributed.comm import connect
 
-    async def identity() -> Any:
-        comm = await connect(address, timeout=timeout_s)
-        try:
-            await comm.write({"op": "identity", "reply": True})
-            return await comm.read()
-        finally:
-            comm.abort()
+    async def identity() -> tuple[str, Any]:
+        # Dask's connect shakes hands too, and that read has no timeout: a server that
+        # accepts and stays silent (an HTTP server waiting for a request line) would hang it
+        connecting = asyncio.ensure_future(connect(address, timeout=timeout_s))
+        done, _ = await asyncio.wait({connecting}, timeout=timeout_s)
+        if not done:
+            connecting.cancel()
+            with contextlib.suppress(BaseException):
+                await connecting
+            return "handshake", TimeoutError()
+        if connecting.exception() is not None:  # refused, unreachable, timed out
+            return "connect", connecting.exception()
+        comm = connecting.result()
+        # the stream is closed before a late reply is cancelled: Dask's read does not end
+        # on a cancellation alone (asyncio.wait_for would wait for it for ever)
+        exchange = asyncio.ensure_future(_identity_exchange(comm))
+        done, _ = await asyncio.wait({exchange}, timeout=timeout_s)
+        comm.abort()
+        if not done:
+            exchange.cancel()
+            with contextlib.suppress(BaseException):
+                await exchange
+            return "handshake", TimeoutError()
+        exc = exchange.exception()
+        return ("handshake", exc) if exc is not None else ("reply", exchange.result())
 
+    reachable = _tcp_reachable(address, timeout_s)
+    if reachable is not None:
+        raise MmphaseError(f"scheduler {address}: cannot connect: {reachable}")
     try:
-        reply = asyncio.run(asyncio.wait_for(identity(), timeout_s))
-    except TimeoutError:
+        kind, got = asyncio.run(identity())
+    except RuntimeError:  # called from a running event loop (a notebook): Dask's own checks
+        return
+    if kind == "connect":
+        shown = printable(str(got))[:200]
+        raise MmphaseError(f"scheduler {address}: cannot connect: {shown}")
+    if kind == "handshake" and isinstance(got, TimeoutError):
         raise MmphaseError(
             f"scheduler {address}: nothing answered as Dask does within {timeout_s:g} s (is a "
             "Dask cluster there?)"
-        ) from None
-    except Exception as exc:  # refused, reset, not Dask's protocol
-        raise MmphaseError(
-            f"scheduler {address}: cannot connect: {printable(str(exc))[:200]}"
-        ) from None
-    if not isinstance(reply, dict) or reply.get("type") != "Scheduler":
+        )
+    if kind == "handshake" or not isinstance(got, dict) or got.get("type") != "Scheduler":
         raise MmphaseError(f"scheduler {address}: answers, but not as Dask does (another server?)")
 
 
@@ -662,6 +706,9 @@ def make_client(workers: int | None = None, scheduler: str | None = None):
                 threads_per_worker=1,
                 processes=True,
                 dashboard_address=None,
+                # the scheduler's HTTP routes on a free local port: not 8787, which a
+                # running cluster may hold (a warning line), nor every interface
+                scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
                 env=blas,
                 silence_logs=logging.ERROR,  # no shutdown chatter on a loaded machine
             )
