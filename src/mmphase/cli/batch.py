@@ -50,6 +50,7 @@ examples:
   mmphase batch camp/ --out results/ --methods phase,doppler,doppler-interp,imu,learned
   mmphase batch manifest.toml --out results/ --scheduler tcp://127.0.0.1:8786
   mmphase batch camp/ --out results/ --check
+  mmphase batch camp/ --out results/ --plugin mine=mypkg.estimators:factory --methods phase,mine
   mmphase simulate-campaign turns/ --motion planar --runs-per-scenario 2 --frames 12
   mmphase batch turns/ --out turns-out/ --motion planar --methods phase --workers 2
   mmphase batch fleet/ --out fleet-out/ --motion planar --platform diff-drive --mount 0.3,0
@@ -133,7 +134,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=int_range(1, MAX_WORKERS),
         default=None,
         metavar="N",
-        help="local worker processes, one thread each (default: the CPU count)",
+        help="local worker processes, one thread each (default and at most: the CPUs this "
+        "process may use; more are capped with a warning)",
     )
     where.add_argument(
         "--scheduler",
@@ -141,7 +143,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=None,
         metavar="ADDRESS",
         help="an existing Dask scheduler, e.g. tcp://host:8786 (started with `dask "
-        "scheduler` and `dask worker`; the workers must see CAMPAIGN and OUT at the same paths)",
+        "scheduler` and `dask worker`; the workers must see CAMPAIGN and OUT at the same "
+        "paths); it must answer within 5 s",
     )
     parser.add_argument("--force", action="store_true", help="redo runs whose outputs are complete")
     parser.add_argument(

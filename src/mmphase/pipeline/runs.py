@@ -741,16 +741,16 @@ def parse_methods(
     known = builtin_methods()
     for m in methods:
         if "=" in m:
-            name = m.partition("=")[0].strip()
+            name = printable(m.partition("=")[0].strip())[:40] or "NAME"
             raise ConfigError(
                 f"{where}: {_shown(m)}: methods name methods, they import nothing; give the "
-                f"plug-in with plugins {name or 'NAME'}=module:attr and list {name or 'NAME'}"
+                f"plug-in with plugins {name}=module:attr and list {name}"
             )
         if m not in known and m not in plugins:
             raise ConfigError(
                 f"{where}: unknown method {_shown(m)}; choose from {', '.join(known)}"
                 + (f", {', '.join(plugins)}" if plugins else "")
-                + f" or give a plug-in with plugins {printable(m)}=module:attr"
+                + f" or give a plug-in with plugins {printable(m)[:40]}=module:attr"
             )
     return methods
 
