@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import hashlib
 import http.server
+import json
 import os
 import signal
 import socket
@@ -152,7 +153,7 @@ def test_an_intact_run_is_resumed(completed):
     assert records["low-01"]["skipped"] is True and todo == [] and lines == []
 
 
-@pytest.mark.parametrize("damage", ["truncate", "edit", "remove", "run.json"])
+@pytest.mark.parametrize("damage", ["truncate", "edit", "remove", "run.json", "digests"])
 def test_a_damaged_output_makes_its_run_run_again(completed, damage):
     out, checked, options = completed
     table = out / "low-01" / "estimates" / "phase.csv"
@@ -166,8 +167,12 @@ def test_a_damaged_output_makes_its_run_run_again(completed, damage):
         table.write_bytes(bytes(data))
     elif damage == "remove":
         table.unlink()
-    else:
+    elif damage == "run.json":
         (out / "low-01" / "run.json").write_text('{"status": "ok", "inp')
+    else:  # a run.json edited by hand: valid JSON, nonsense values
+        record = json.loads((out / "low-01" / "run.json").read_text())
+        record["output_files"] = {"estimates/phase.csv": 5}
+        (out / "low-01" / "run.json").write_text(json.dumps(record))
     lines: list[str] = []
     records, todo = cp.plan_runs([checked], out, options, lines.append)
     assert records == {} and [c.spec.name for c, _ in todo] == ["low-01"]
@@ -178,6 +183,8 @@ def test_a_damaged_output_makes_its_run_run_again(completed, damage):
         f"({size} -> {size} bytes): running it again",
         "remove": "run low-01: output estimates/phase.csv is missing: running it again",
         "run.json": "run low-01: its run.json is unreadable: running it again",
+        "digests": "run low-01: its run.json records no output sizes and hashes: running it "
+        "again",
     }
     assert lines == [expected[damage]]
 

@@ -1078,9 +1078,12 @@ def resume_problem(run_dir: Path, expected: Mapping[str, Any]) -> str | None:
     if _canonical(record.get("inputs")) != _canonical(expected):
         return "its inputs or options changed"
     digests = record.get(OUTPUT_DIGESTS)
-    if not isinstance(digests, dict):
+    outputs = record.get("outputs", [])
+    if not isinstance(digests, dict) or not all(isinstance(d, dict) for d in digests.values()):
         return "its run.json records no output sizes and hashes"
-    for rel in record.get("outputs", ()):
+    if not isinstance(outputs, list):
+        return f"its {RUN_FILE} is unreadable"
+    for rel in outputs:
         if rel != RUN_FILE and rel not in digests:
             return f"output {rel} has no recorded hash"
     for rel, want in digests.items():
