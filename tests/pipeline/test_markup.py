@@ -182,3 +182,31 @@ def test_a_device_that_never_ends_its_line_costs_bounded_memory():
     assert "no reply to 'sensorStop'" in message and "more lines" in message
     assert len(message) < 6000 and "\x07" not in message  # 8 lines of 160 escaped BELs
     assert all(len(line) <= MAX_LINE_CHARS for line in cli.transcript)
+
+
+def axes_metrics(n: int = 5) -> dict:
+    """Per-axis metrics in the shape of campaign.json's ``pooled_axes`` entries."""
+    axis = {"mae_mps": 0.001, "rmse_mps": 0.002, "n_frames": n}
+    sigma = {"within_1_sigma": 0.6, "within_2_sigma": 0.9}
+    one = {
+        "axes": {"vx": axis, "vy": axis, "yaw_rate": {"mae_rps": 0.01, "rmse_rps": 0.02}},
+        "heading_of_motion": {"mae_deg": 1.5, "min_speed_mps": 0.05},
+        "calibration": {a: sigma for a in ("vx", "vy", "yaw_rate")},
+    }
+    bands = {b: {**one, "n_frames": n} for b in ("low", "mid", "high")}
+    return {**one, "n_runs": 1, "bands": bands}
+
+
+def test_the_per_axis_tables_escape_run_and_method_names():
+    summary = {
+        "pooled_axes": {HOSTILE_METHOD: axes_metrics()},
+        "band_edges_mps": [0.1, 0.3],
+        "runs": [{"name": HOSTILE_RUN, "planar": {HOSTILE_METHOD: axes_metrics()}}],
+    }
+    text = "\n".join(campaign_report.render_planar_markdown(summary))
+    assert not TAGS.search(text)
+    assert_tables_keep_their_shape(text)
+    per_run = tables(text)[-1]
+    assert len(cells(per_run[0])) == 12
+    row = [c.strip() for c in cells(per_run[2])]
+    assert row[:2] == [markdown_text(HOSTILE_RUN), markdown_text(HOSTILE_METHOD)]
