@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
@@ -51,6 +50,7 @@ examples:
   mmphase batch camp/ --out results/ --methods phase,doppler,doppler-interp,imu,learned
   mmphase batch manifest.toml --out results/ --scheduler tcp://127.0.0.1:8786
   mmphase batch camp/ --out results/ --check
+  mmphase batch camp/ --out results/ --plugin mine=mypkg.estimators:factory --methods phase,mine
   mmphase simulate-campaign turns/ --motion planar --runs-per-scenario 2 --frames 12
   mmphase batch turns/ --out turns-out/ --motion planar --methods phase --workers 2
   mmphase batch fleet/ --out fleet-out/ --motion planar --platform diff-drive --mount 0.3,0
@@ -78,7 +78,13 @@ def _address(text: str) -> str:
     return f"{scheme}://{host}:{int(p)}"
 
 
-FLAGS = {"out_dir": "--out", "scheduler": "--scheduler"}
+FLAGS = {
+    "out_dir": "--out",
+    "scheduler": "--scheduler",
+    "plugins": "--plugin",
+    "workers": "--workers",
+    "confine=False": "--no-confine",
+}
 """Library parameters worded as this command's flags in its error messages."""
 
 
@@ -102,9 +108,25 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="M,M,...",
         help="methods, comma-separated: phase, doppler, doppler-interp (frame by frame), "
         "imu (the IMU baseline, runs with imu.csv), learned (the shipped learned baseline "
-        "with the run's imu.csv; pip install 'mmphase[learned]'), or NAME=module:factory "
+        "with the run's imu.csv; pip install 'mmphase[learned]'), or the NAME of a --plugin "
         "(default: phase,doppler,doppler-interp,imu; the first radar method is the "
         "alignment reference)",
+    )
+    parser.add_argument(
+        "--plugin",
+        action="append",
+        default=[],
+        metavar="NAME=MODULE:ATTR",
+        help="a plug-in frame method NAME (repeatable): MODULE:ATTR(config, **options) makes "
+        "its estimator (imported on every worker; --check only checks the syntax). --methods "
+        "and a manifest's methods may then name NAME; a manifest never names a module",
+    )
+    parser.add_argument(
+        "--no-confine",
+        dest="confine",
+        action="store_false",
+        help="let a manifest's runs read files outside the campaign's directory (default: "
+        "every input must resolve inside it, symbolic links and .. followed)",
     )
     where = parser.add_mutually_exclusive_group()
     where.add_argument(
@@ -112,7 +134,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=int_range(1, MAX_WORKERS),
         default=None,
         metavar="N",
-        help="local worker processes, one thread each (default: the CPU count)",
+        help="local worker processes, one thread each (default and at most: the CPUs this "
+        "process may use; more are capped with a warning)",
     )
     where.add_argument(
         "--scheduler",
@@ -120,7 +143,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=None,
         metavar="ADDRESS",
         help="an existing Dask scheduler, e.g. tcp://host:8786 (started with `dask "
-        "scheduler` and `dask worker`; the workers must see CAMPAIGN and OUT at the same paths)",
+        "scheduler` and `dask worker`; the workers must see CAMPAIGN and OUT at the same "
+        "paths); it must answer within 5 s",
     )
     parser.add_argument("--force", action="store_true", help="redo runs whose outputs are complete")
     parser.add_argument(
@@ -157,18 +181,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def print_checks(checked, file=None, quiet: bool = False) -> None:
     """One line per run (``ok`` with its frames and methods, or the problems), then warnings."""
+    from mmphase.files.text import printable
+    from mmphase.pipeline.runs import method_name
+
     file = sys.stderr if file is None else file
     for c in checked:
         if c.ok and not quiet:
             print(
-                f"run {c.spec.name}: ok, {c.n_frames} frames, methods {','.join(c.methods)}",
+                f"run {c.spec.name}: ok, {c.n_frames} frames, methods "
+                f"{','.join(method_name(m) for m in c.methods)}",
                 file=file,
             )
-        for p in c.problems:
-            print(f"run {c.spec.name}: FAILED check: {p}", file=file)
+        for p in c.problems:  # they may quote a file's text: control characters escaped
+            print(f"run {c.spec.name}: FAILED check: {printable(p)}", file=file)
         if not quiet:
             for w in c.warnings:
-                print(f"run {c.spec.name}: warning: {w}", file=file)
+                print(f"run {c.spec.name}: warning: {printable(w)}", file=file)
 
 
 def print_axes(pooled_axes: dict, file=None) -> None:
@@ -200,8 +228,41 @@ def print_axes(pooled_axes: dict, file=None) -> None:
         )
 
 
+def worker_count(given: int | None, scheduler: str | None) -> int:
+    """``--workers`` (default: the CPUs this process may use), capped at those CPUs with a
+    one-line warning: more worker processes than CPUs only compete for them (and start
+    slower than Dask waits for them)."""
+    from mmphase.pipeline.campaign import usable_cpus
+
+    cpus = usable_cpus()
+    if given is None or scheduler is not None:
+        return given or cpus
+    if given > cpus:
+        print(
+            f"warning: --workers {given}: more than the {cpus} CPUs this process may use; "
+            f"starting {cpus}",
+            file=sys.stderr,
+        )
+        return cpus
+    return given
+
+
+def parse_plugins(given: list[str]) -> dict[str, str]:
+    """``--plugin NAME=MODULE:ATTR`` (repeatable) -> name -> ``MODULE:ATTR`` (nothing
+    imported)."""
+    from mmphase.pipeline.runs import parse_plugin
+
+    plugins: dict[str, str] = {}
+    for text in given:
+        name, target = parse_plugin(text)
+        require(name not in plugins, f"--plugin {name}: given twice")
+        plugins[name] = target
+    return plugins
+
+
 def run(args: argparse.Namespace) -> int:
     from mmphase.cli.common import single_threaded_blas
+    from mmphase.files.text import printable
 
     single_threaded_blas()
     from mmphase.pipeline import campaign as cp
@@ -209,7 +270,8 @@ def run(args: argparse.Namespace) -> int:
     check_outputs(
         args, [("--out", args.out)], [("--calibration", args.calibration)], directories=["--out"]
     )
-    methods = cp.parse_methods(args.methods)
+    plugins = parse_plugins(args.plugin)
+    methods = cp.parse_methods(args.methods, plugins=plugins)
     motion = motion_options(args)  # the combinations, as `estimate` checks them
     if motion or args.calibration is not None:
         require(
@@ -233,7 +295,7 @@ def run(args: argparse.Namespace) -> int:
         require_extra()  # says how to install it before any work
     chunk = args.chunk_frames or cp.DEFAULT_CHUNK_FRAMES
     overlap = cp.DEFAULT_OVERLAP_FRAMES if args.overlap is None else args.overlap
-    specs = cp.discover_campaign(args.campaign)
+    specs = cp.discover_campaign(args.campaign, plugins, confine=args.confine)
     if motion or args.calibration is not None:
         calibration = args.calibration.resolve() if args.calibration is not None else None
         if not args.quiet:
@@ -243,7 +305,7 @@ def run(args: argparse.Namespace) -> int:
     cp.check_output(args.out, specs, args.campaign)
     if not args.check:
         cp.require_dask()  # says how to install it before the runs are read
-    checked = cp.check_runs(specs, methods)
+    checked = cp.check_runs(specs, methods, plugins, import_plugins=not args.check)
     print_checks(checked, quiet=args.quiet)
     n_bad = sum(not c.ok for c in checked)
     if args.check:
@@ -252,7 +314,7 @@ def run(args: argparse.Namespace) -> int:
     if n_bad == len(checked):
         print(f"batch: none of the {len(checked)} runs can start", file=sys.stderr)
     options = cp.CampaignOptions(
-        workers=args.workers or os.cpu_count() or 1,
+        workers=worker_count(args.workers, args.scheduler),
         scheduler=args.scheduler,
         force=args.force,
         chunk_frames=chunk,
@@ -262,10 +324,12 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         command="mmphase batch " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else "",
     )
-    result = cp.run_campaign(checked, args.out, options)
+    result = cp.run_campaign(
+        checked, args.out, options, log=lambda line: print(printable(line), file=sys.stderr)
+    )
     for r in result.runs:
         if r["status"] != "ok":
-            print(f"run {r['name']}: failed: {r['error']}", file=sys.stderr)
+            print(f"run {r['name']}: failed: {printable(str(r['error']))}", file=sys.stderr)
     print(f"{'method':<16} {'runs':>4} {'frames':>7} {'MAE':>8} {'RMSE':>8} {'median':>8}   (mm/s)")
     for m, p in result.pooled.items():
 
