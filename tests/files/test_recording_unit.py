@@ -18,7 +18,6 @@ EXTRA_FILES = (  # recording files other writers make (live recorder, datasets, 
     "recording.json",
     "frame_times.csv",
     "dataset.json",
-    "truth.csv",
     "adc_data.cfg",
     "capture.setup.json",
     "capture.lua",
@@ -131,7 +130,7 @@ def test_an_input_recording_as_directory_output_is_refused(workspace: Path, caps
     assert digest(workspace) == before
 
 
-@pytest.mark.parametrize("name", ["truth.csv", "groundtruth.csv", "frames.csv"])
+@pytest.mark.parametrize("name", ["groundtruth.csv", "imu.csv", "frames.csv"])
 def test_a_recording_name_is_not_added_to_an_input_recording(workspace, capsys, tmp_path, name):
     """A new ``groundtruth.csv`` in the recording would later be read as its exact truth."""
     rec = workspace / "rec"
@@ -149,3 +148,24 @@ def test_a_recording_name_is_not_added_to_an_input_recording(workspace, capsys, 
         assert digest(workspace) == before
     finally:
         aside.rename(rec / name)
+
+
+def test_truth_csv_beside_a_config_or_a_capture_is_an_output(workspace, capsys, tmp_path):
+    """``truth.csv`` is the docs' name for ``mmphase truth --out``: written (and written
+    again) beside a config alone and inside a capture's directory."""
+    import shutil
+
+    rec = workspace / "rec"
+    loose = tmp_path / "loose"
+    loose.mkdir()
+    shutil.copy(rec / "radar.cfg", loose / "radar.cfg")
+    shutil.copy(rec / "vicon.csv", loose / "vicon.csv")
+    for where in (loose, rec):
+        out = where / "truth.csv"
+        for _ in range(2):
+            status, err = run(
+                f"truth {where}/vicon.csv --config {where}/radar.cfg --out {out}", workspace, capsys
+            )
+            assert status == 0, err
+        assert out.read_text().startswith("frame,time_s,velocity_mps")
+    (rec / "truth.csv").unlink()

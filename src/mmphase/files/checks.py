@@ -71,7 +71,8 @@ RECORDING_NAMES = frozenset(
         "groundtruth.tum",
         "vicon.csv",
         "imu.csv",
-        "truth.csv",
+        # not truth.csv: the converters derive it from groundtruth.tum, and it is the name
+        # the docs give `mmphase truth --out` beside a capture
         # metadata and frame times (sim/recording.py, live/recorder.py, io/datasets/)
         "simulation.json",
         "recording.json",
@@ -126,14 +127,17 @@ def _input_files(path: Path) -> list[Path]:
 
 
 def _recording_dirs(ins: list[tuple[str, Path]]) -> list[tuple[str, Path]]:
-    """The recording directories of the inputs: a directory given, the directory of a
-    recording file given."""
+    """The recording directories of the inputs: a directory given, or the directory of a
+    recording file given when it holds a capture (``*.bin``)."""
     out = []
     for option, p in ins:
         if p.is_dir():
             out.append((option, p))
         elif is_recording_file(p.name):
-            out.append((option, p.parent if str(p.parent) else Path(".")))
+            parent = p.parent if str(p.parent) else Path(".")
+            with contextlib.suppress(OSError):
+                if p.suffix == ".bin" or any(parent.glob("*.bin")):
+                    out.append((option, parent))
     return out
 
 
