@@ -278,3 +278,17 @@ def test_a_symbolic_link_to_a_directory_is_written_through(tmp_path: Path) -> No
     with atomic_dir(tmp_path / "elink") as tmp:
         (tmp / "b.txt").write_text("b")
     assert (tmp_path / "elink").is_symlink() and tree(empty) == {"b.txt": b"b"}
+
+
+def test_a_build_directory_of_a_killed_process_is_swept_by_the_next_build(tmp_path):
+    """SIGKILL leaves ``.NAME.PID-HEX.tmp``; the next build of NAME removes it, and keeps
+    a live process's build and other names' builds."""
+    dead = tmp_path / ".out.999999999-deadbeef.tmp"  # beyond any pid_max: no such process
+    live = tmp_path / f".out.{os.getppid()}-0badf00d.tmp"
+    other = tmp_path / ".other.999999999-deadbeef.tmp"
+    for d in (dead, live, other):
+        (d / "sub").mkdir(parents=True)
+    with atomic_dir(tmp_path / "out") as tmp:
+        (tmp / "a.txt").write_text("a")
+    assert not dead.exists() and live.exists() and other.exists()
+    assert (tmp_path / "out" / "a.txt").read_text() == "a"

@@ -28,6 +28,7 @@ Examples
 from __future__ import annotations
 
 import contextlib
+import glob
 import os
 import re
 import shutil
@@ -162,18 +163,19 @@ _BUILDING = re.compile(r"^\..+\.(\d+)-[0-9a-f]{8}\.tmp$")  # .NAME.PID-HEX.tmp
 _LEGACY = re.compile(r"^\..+\.tmp-\d+-\d+$")  # .NAME.tmp-PID-NS of mmphase <= 0.x batch
 
 
-def remove_stale_dirs(parent: str | os.PathLike[str]) -> list[Path]:
+def remove_stale_dirs(parent: str | os.PathLike[str], name: str | None = None) -> list[Path]:
     """Remove the directories being built in ``parent`` (:class:`PendingDir`'s
-    ``.NAME.PID-XXXXXXXX.tmp``) whose process is gone (killed); returns those removed.
-    Nothing else is touched."""
+    ``.NAME.PID-XXXXXXXX.tmp``, of every NAME or of ``name`` only) whose process is gone
+    (killed); returns those removed. Nothing else is touched."""
     removed = []
-    for tmp in sorted(Path(parent).glob(".*.tmp*")):
+    pattern = ".*.tmp*" if name is None else f".{glob.escape(name)}.*.tmp"
+    for tmp in sorted(Path(parent).glob(pattern)):
         match = _BUILDING.match(tmp.name)
         legacy = _LEGACY.match(tmp.name) is not None
         if (match is None and not legacy) or tmp.is_symlink() or not tmp.is_dir():
             continue
         pid = int(match.group(1)) if match is not None else None
-        if pid is not None and pid != os.getpid() and _alive(pid):
+        if pid is not None and (pid != os.getpid() or name is not None) and _alive(pid):
             continue  # another process is building it
         shutil.rmtree(tmp, ignore_errors=True)
         removed.append(tmp)
@@ -254,6 +256,7 @@ class PendingDir:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         # a symbolic link to a directory: built beside (and moved into) what it points to
         self._real = Path(os.path.realpath(self.path)) if self.path.is_symlink() else self.path
+        remove_stale_dirs(self._real.parent, self._real.name)  # left by a killed process
         self.tmp = temp_dir(self._real)
 
     def commit(self) -> None:
