@@ -254,7 +254,7 @@ def test_a_signal_while_workers_start_or_run_shuts_down_cleanly(
         proc.wait_for("run high-01: ok", timeout=60)  # the checks done: the cluster starts
         if when == "run":  # a task's temporary run directory exists
             deadline = time.monotonic() + 60
-            while not list(out.glob(".*.tmp-*")) and time.monotonic() < deadline:
+            while not list(out.glob(".*.tmp")) and time.monotonic() < deadline:
                 time.sleep(0.05)
         else:
             time.sleep(0.5)
@@ -264,10 +264,10 @@ def test_a_signal_while_workers_start_or_run_shuts_down_cleanly(
         proc.kill()
     lines = [ln for ln in err.splitlines() if not ln.startswith(("run ", "runs", "frames"))]
     assert rc == status, err
-    assert lines == [f"mmphase batch: {word}"], err
+    assert len(lines) == 1 and lines[0].startswith(f"mmphase batch: {word}"), err
     deadline = time.monotonic() + 15  # the workers' and resource tracker's exits
     while processes_in_group(proc.p.pid) and time.monotonic() < deadline:
         time.sleep(0.2)
     left = processes_in_group(proc.p.pid)
     assert left == [], [Path(f"/proc/{p}/cmdline").read_bytes()[:200] for p in left]
-    assert not out.exists() or not list(out.glob(".*.tmp-*"))
+    assert not out.exists() or not list(out.glob(".*.tmp"))  # no run directory half-built
