@@ -238,3 +238,22 @@ def test_a_stream_that_ends_early_is_not_padded_with_zeros(source, source_frames
     meta = json.loads((out / "recording.json").read_text())
     assert meta["status"] == "incomplete" and meta["frames"] == 3
     assert meta["frames_missing_at_end"] == 5
+
+
+def test_a_frame_log_that_is_not_a_file_is_one_line(source, tmp_path, capsys):
+    """A FIFO named ``frames.csv`` beside the capture: refused at once, nothing blocks."""
+    import os
+    import shutil
+
+    rec = tmp_path / "rec"
+    rec.mkdir()
+    for name in ("adc_data.bin", "radar.cfg"):
+        shutil.copy(source / name, rec / name)
+    os.mkfifo(rec / "frames.csv")
+    t0 = time.monotonic()
+    status = main(["estimate", str(rec), "--out", str(tmp_path / "est.csv")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert status == 2 and len(err) == 1, err
+    assert "frames.csv" in err[0] and "FIFO" in err[0], err
+    assert time.monotonic() - t0 < 5
+    assert not (tmp_path / "est.csv").exists()

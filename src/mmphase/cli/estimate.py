@@ -341,7 +341,7 @@ def _recorded_holes(args: argparse.Namespace):
     from mmphase.live.recorder import LOG_NAME, read_frame_holes
 
     log = paths[0] / LOG_NAME
-    return read_frame_holes(log) if log.is_file() else None
+    return read_frame_holes(log) if log.exists() else None  # a FIFO there is refused
 
 
 def _skipping(holes, config, method: str, options: dict):

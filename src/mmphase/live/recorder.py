@@ -52,6 +52,7 @@ from typing import Any
 
 from mmphase.errors import CaptureError, DataError, StreamError
 from mmphase.files import atomic_path
+from mmphase.files.reading import MAX_CONFIG_BYTES, read_bounded_text, regular_file_size
 from mmphase.live.assembler import AssembledFrame, FrameAssembler
 from mmphase.live.clock import WallClock, utc_iso
 from mmphase.radar.packets import PAYLOAD_BYTES
@@ -443,6 +444,7 @@ def read_frame_log(path: Path) -> dict[int, tuple[str, float]]:
     """
     path = Path(path)
     out: dict[int, tuple[str, float]] = {}
+    regular_file_size(path, "frame log", CaptureError)  # not a FIFO or a device
     try:
         with open(path, newline="", encoding="utf-8") as fh:
             reader = csv.DictReader(fh)
@@ -494,6 +496,7 @@ def read_frame_holes(path: Path) -> FrameHoles:
     path = Path(path)
     holes: set[int] = set()
     rows = 0
+    regular_file_size(path, "frame log", CaptureError)  # not a FIFO or a device
     try:
         with open(path, newline="", encoding="utf-8") as fh:
             reader = csv.DictReader(fh)
@@ -519,7 +522,8 @@ def recording_layout(directory: Path) -> str | None:
     """The lane layout a recording directory's ``recording.json`` names, if any."""
     meta = Path(directory) / META_NAME
     try:
-        value = json.loads(meta.read_text(encoding="utf-8")).get("layout")
-    except (OSError, ValueError, AttributeError):
+        text = read_bounded_text(meta, "recording metadata", MAX_CONFIG_BYTES, CaptureError)
+        value = json.loads(text).get("layout")
+    except (CaptureError, ValueError, AttributeError):  # none, not a file, too big, not JSON
         return None
     return value if value in ("2lane", "4lane") else None

@@ -335,11 +335,12 @@ def read_sdk_cfg(path: str | Path, layout: str | None = None) -> tuple[str, Any]
         The file is missing, malformed, or not an SDK ``.cfg`` (a Studio JSON cannot be
         sent to the demo firmware).
     """
+    from mmphase.files.reading import MAX_CONFIG_BYTES, read_bounded_text
     from mmphase.radar.load import load_config
 
     p = Path(path)
     config = load_config(p, layout=layout)  # every check before anything is sent
-    text = p.read_text(encoding="utf-8-sig")
+    text = read_bounded_text(p, "config file", MAX_CONFIG_BYTES, ConfigError)
     if text.lstrip().startswith("{"):
         raise ConfigError(
             f"{p}: a mmWave Studio JSON; the radar's UART takes an SDK .cfg (CLI commands)"
