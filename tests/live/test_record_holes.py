@@ -156,6 +156,19 @@ def test_estimate_gives_the_holes_no_velocity(source, source_frames, tmp_path, c
             assert abs(float(r["velocity_mps"]) - float(f["velocity_mps"])) < 2e-3
 
 
+def test_the_learned_method_gives_the_holes_no_velocity(source, source_frames, tmp_path, capsys):
+    pytest.importorskip("jax")
+    frames = [_frame(k, source_frames[k]) for k in range(N_FRAMES)]
+    frames[3] = _frame(3, np.zeros(source_frames[0].size, np.uint8), 0)  # never came
+    rec = tmp_path / "rec"
+    _record(rec, source, frames, "complete")
+    argv = ["estimate", str(rec), "--method", "learned", "-q", "--out"]
+    assert main([*argv, str(tmp_path / "learned.csv")]) == 0, capsys.readouterr().err
+    rows = _rows(tmp_path / "learned.csv")
+    assert [r["status"] == "incomplete" for r in rows] == [k == 3 for k in range(N_FRAMES)]
+    assert rows[3]["velocity_mps"] == "" and rows[2]["velocity_mps"] != ""
+
+
 # -- `mmphase record` interrupted ---------------------------------------------------------
 
 

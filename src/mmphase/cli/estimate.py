@@ -344,6 +344,25 @@ def _recorded_holes(args: argparse.Namespace):
     return read_frame_holes(log) if log.exists() else None  # a FIFO there is refused
 
 
+def _holes_marked(rows: list, holes) -> list:
+    """The learned method's rows with the frames in ``holes`` marked ``incomplete``
+    (no velocity): the network saw their zeros, its answer there is not an estimate."""
+    if holes is None:
+        return rows
+    import dataclasses
+    import math
+
+    from mmphase.velocity.results import INCOMPLETE
+
+    nan = math.nan
+    empty = dict(velocity_mps=nan, velocity_std_mps=nan, velocity_y_mps=nan)
+    empty.update(velocity_y_std_mps=nan)
+    return [
+        dataclasses.replace(r, status=INCOMPLETE, **empty) if r.frame in holes else r
+        for r in rows
+    ]
+
+
 def _skipping(holes, config, method: str, options: dict):
     """The estimator of ``method``, which gives the frames in ``holes`` no estimate
     (None without a frame log: ``estimate_capture`` makes its own)."""
@@ -430,6 +449,7 @@ def run(args: argparse.Namespace) -> int:
             )
             # a model trained with lateral truth writes the planar columns (vy; no std)
             columns = estimate_columns(learned_motion)
+            rows = _holes_marked(rows, holes)
         else:
             rows = estimate_capture(
                 capture,
