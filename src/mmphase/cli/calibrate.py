@@ -6,6 +6,7 @@ import argparse
 import sys
 
 from mmphase.cli.common import (
+    add_board_argument,
     add_recording_arguments,
     check_outputs,
     finite_float,
@@ -14,6 +15,7 @@ from mmphase.cli.common import (
     non_negative_int,
     output_path,
     positive_int,
+    resolve_board,
     resolve_recording,
     single_threaded_blas,
 )
@@ -44,6 +46,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
+    add_board_argument(parser)
     add_recording_arguments(parser)
     parser.add_argument(
         "--out", "-o", type=output_path, required=True, metavar="CALIB", help="calibration (.json)"
@@ -95,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
         [("RECORDING", p) for p in paths] + [("--config", config_path), ("--truth", args.truth)],
     )
     output_format(args.out, None, ("json",), "--out")  # a calibration is one JSON document
-    config = load_config(config_path, layout=args.layout)
+    config = load_config(config_path, layout=args.layout, board=resolve_board(args, paths))
     truth = read_truth_velocity(args.truth) if args.truth is not None else None
     options = phase_options({"split_directions": False})
     if args.min_range is not None:

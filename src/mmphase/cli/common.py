@@ -98,11 +98,53 @@ def resolve_recording(args: argparse.Namespace) -> tuple[list[Path], Path]:
     return paths, config
 
 
+def add_board_argument(parser: argparse.ArgumentParser) -> None:
+    """``--board NAME``: the radar board (its antenna array, band and device limits)."""
+    from mmphase.radar.boards import BOARDS, DEFAULT_BOARD
+
+    parser.add_argument(
+        "--board",
+        dest="radar_board",
+        default=None,
+        metavar="NAME",
+        help=f"the radar board: {', '.join(BOARDS)} (default: the recording's "
+        f"simulation.json, else {DEFAULT_BOARD} for a 76-81 GHz config; see docs/boards.md)",
+    )
+
+
+def resolve_board(args: argparse.Namespace, paths: list[Path] | None = None) -> str | None:
+    """The board of ``--board``, else (without ``--config``) the one a simulated
+    recording's ``simulation.json`` names, else None (the config's band decides,
+    :func:`mmphase.radar.load.load_config`).
+
+    Raises
+    ------
+    ConfigError
+        An unknown ``--board`` name, listing the known boards.
+    """
+    from mmphase.radar.boards import get_board
+
+    name = getattr(args, "radar_board", None)
+    if name is not None:
+        return get_board(name).name
+    for path in [] if getattr(args, "config", None) is not None else paths or []:
+        meta = (path if path.is_dir() else path.parent) / "simulation.json"
+        if meta.is_file():
+            import json
+
+            try:
+                board = json.loads(meta.read_text()).get("board")
+            except (OSError, ValueError, AttributeError):
+                return None
+            return get_board(board).name if isinstance(board, str) else None
+    return None
+
+
 def load_config_from_args(args: argparse.Namespace):  # -> RadarConfig
-    """The RadarConfig that ``--config`` and ``--layout`` name."""
+    """The RadarConfig that ``--config``, ``--layout`` and ``--board`` name."""
     from mmphase.radar.load import load_config
 
-    return load_config(args.config, layout=args.layout)
+    return load_config(args.config, layout=args.layout, board=resolve_board(args))
 
 
 def single_threaded_blas() -> None:

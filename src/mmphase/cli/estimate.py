@@ -9,6 +9,7 @@ from typing import Any
 
 from mmphase.cli.common import (
     PACKET_HEADERS,
+    add_board_argument,
     add_recording_arguments,
     check_memory,
     check_outputs,
@@ -19,6 +20,7 @@ from mmphase.cli.common import (
     plural,
     positive_int,
     require,
+    resolve_board,
     resolve_recording,
     single_threaded_blas,
 )
@@ -76,6 +78,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
+    add_board_argument(parser)
     add_recording_arguments(
         parser,
         "adc_data.bin (or several files read back to back, or <prefix>_Raw_0.bin), "
@@ -386,7 +389,11 @@ def run(args: argparse.Namespace) -> int:
     # a directory written by `mmphase record`: its layout and per-frame arrival times
     arrivals, recorded_layout = _recording_extras(args)
     holes = _recorded_holes(args)  # frames that did not arrive whole: no estimate
-    config = load_config(config_path, layout=args.layout or recorded_layout)
+    config = load_config(
+        config_path,
+        layout=args.layout or recorded_layout,
+        board=resolve_board(args, paths),
+    )
     # a frame as int16, as complex128 and a few FFT outputs of that size
     check_memory(8 * 4 * config.frame_bytes, "one frame of this config")
     options = method_options(args)

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from mmphase.cli.common import (
+    add_board_argument,
     add_force_argument,
     add_recording_arguments,
     check_memory,
@@ -16,6 +17,7 @@ from mmphase.cli.common import (
     non_negative_int,
     output_path,
     positive_int,
+    resolve_board,
     resolve_recording,
     single_threaded_blas,
 )
@@ -46,6 +48,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
+    add_board_argument(parser)
     add_recording_arguments(parser)
     parser.add_argument(
         "--out", "-o", type=output_path, required=True, metavar="DIR", help="output directory"
@@ -190,7 +193,7 @@ def run(args: argparse.Namespace) -> int:
         max_azimuth_deg=args.max_azimuth,
         doppler_loops=args.doppler_loops,
     )
-    config = load_config(config_path, layout=args.layout)
+    config = load_config(config_path, layout=args.layout, board=resolve_board(args, paths))
     with open_capture(paths if len(paths) > 1 else paths[0], config) as capture:
         if args.start >= len(capture):
             raise CaptureError(f"--start {args.start}: the recording has {len(capture)} frames")

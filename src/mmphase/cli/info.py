@@ -8,6 +8,7 @@ import sys
 
 from mmphase.cli.common import (
     PACKET_HEADERS,
+    add_board_argument,
     add_config_argument,
     input_path,
     load_config_from_args,
@@ -37,6 +38,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Print wavelength, resolutions, limits and frame size of a radar "
         "configuration, with warnings about settings that break the phase method.",
     )
+    add_board_argument(parser)
     add_config_argument(parser)
     parser.add_argument("--json", action="store_true", help="print one JSON object instead")
     parser.add_argument(
@@ -89,6 +91,41 @@ def _mismatch(capture, config) -> list[str]:
     return [f.message for f in findings + ([by_size] if by_size else [])]
 
 
+def board_problems(config) -> list[str]:
+    """What the enabled TX and RX of the config's board cannot do: no elevation (3-D
+    motion impossible), holes in the azimuth row (grating lobes)."""
+    import numpy as np
+
+    pos = config.virtual_positions.reshape(-1, 2)
+    found = []
+    if np.unique(pos[:, 1]).size < 2:
+        found.append(
+            f"the enabled TX ({', '.join(f'TX{t}' for t in config.tx_indices)}) of the "
+            f"{config.board} give no elevation: --motion 3d is impossible"
+        )
+    xs = np.unique(pos[:, 0])
+    if xs.size > 1 and np.any(np.diff(xs) > 1):
+        found.append(
+            f"the virtual array of the {config.board} is sparse in azimuth (positions "
+            f"{', '.join(f'{x:g}' for x in xs)} half wavelengths): grating lobes"
+        )
+    return found
+
+
+def _print_board(config) -> list[str]:
+    """Print the board and its virtual array; return :func:`board_problems`."""
+    board = config.board_spec
+    print(f"  board: {board.name} ({board.family}, {board.band_text})")
+    print("  virtual array (azimuth, elevation; half wavelengths):")
+    pos = config.virtual_positions
+    for i, t in enumerate(config.tx_indices):
+        cells = "  ".join(
+            f"RX{r} ({pos[i, j, 0]:g}, {pos[i, j, 1]:g})" for j, r in enumerate(config.rx_indices)
+        )
+        print(f"    TX{t}: {cells}")
+    return board_problems(config)
+
+
 def run(args: argparse.Namespace) -> int:
     config = load_config_from_args(args)
     summary = config.summary()
@@ -106,6 +143,7 @@ def run(args: argparse.Namespace) -> int:
         f"{config.sample_rate_hz / 1e3:g} ksps, {config.loops_per_frame} loops, "
         f"{config.adc_bits}-bit, {summary['iq_order']}, {config.layout.value}"
     )
+    board_warnings = _print_board(config)
     for key, label, scale, unit, fmt in _ROWS:
         value = summary[key] * scale
         value = int(value) if fmt == "d" else value
@@ -126,6 +164,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"  {'data fit the config':<30} {fits}")
     for warning in summary["warnings"]:
         print(f"warning: {warning}", file=sys.stderr)
+    if args.radar_board is not None:  # the array's limits, when the board was named
+        for warning in board_warnings:
+            print(f"warning: {warning}", file=sys.stderr)
     for warning in summary.get("capture", {}).get("warnings", []):
         print(f"warning: {warning}", file=sys.stderr)
     for message in summary.get("capture", {}).get("mismatch", []):

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from mmphase.cli.common import (
     PACKET_HEADERS,
+    add_board_argument,
     add_config_argument,
     finite_float,
     host,
@@ -68,6 +69,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="RECORDING",
         help="adc_data.bin (or a *_Raw_0.bin series, or a recording directory)",
     )
+    add_board_argument(parser)
     add_config_argument(parser)
     parser.add_argument(
         "--dest",

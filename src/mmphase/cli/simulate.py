@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from mmphase.cli.common import (
+    add_board_argument,
     add_config_argument,
     add_force_argument,
     check_disk,
@@ -37,6 +38,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="NAME|PATH.toml",
         help="built-in scenario name (see --list) or a scenario TOML file (default: default)",
     )
+    add_board_argument(parser)
     add_config_argument(parser, required=False)
     parser.add_argument(
         "--frames", type=positive_int, default=None, metavar="N", help="number of frames"
@@ -128,6 +130,11 @@ def run(args: argparse.Namespace) -> int:
     if args.config is not None:
         # a user's own waveform (SDK .cfg / Studio JSON) with the scenario's scene
         scenario = scenario.replace(config=load_config_from_args(args))
+    elif args.radar_board is not None:
+        from mmphase.sim.waveforms import for_board
+
+        # the scenario's waveform on the board: its TX, RX and band
+        scenario = scenario.replace(config=for_board(scenario.config, args.radar_board))
     config_changes = {}
     if args.iq_order is not None:
         config_changes["iq_swap"] = args.iq_order == "QI"

@@ -27,10 +27,8 @@ from typing import Any
 import numpy as np
 
 from mmphase.errors import ConfigError
+from mmphase.radar.boards import BOARDS, DEFAULT_BOARD, Board, boards_for_frequency, get_board
 from mmphase.radar.devices import (
-    AWR1843_LIMITS,
-    AWR1843BOOST_RX_POSITIONS,
-    AWR1843BOOST_TX_POSITIONS,
     MAX_RX,
     MAX_TX,
     SPEED_OF_LIGHT_MPS,
@@ -112,6 +110,9 @@ class RadarConfig:
         2-lane non-interleaved (xWR16/18/68xx) or 4-lane interleaved (xWR12/14xx).
     rx_gain_db : float
         RX gain, dB (informational).
+    board : str
+        The board (:data:`~mmphase.radar.boards.BOARDS`): its antenna positions, band and
+        device limits; ``awr1843boost`` by default.
     source : str
         Where the configuration came from (a path), for messages; not compared.
     notes : tuple of str
@@ -136,6 +137,7 @@ class RadarConfig:
     iq_swap: bool = False
     layout: LaneLayout = LaneLayout.TWO_LANE
     rx_gain_db: float = 30.0
+    board: str = DEFAULT_BOARD
     source: str = field(default="<memory>", compare=False)
     notes: tuple[str, ...] = field(default=(), compare=False, repr=False)
     rx_channel_comp: tuple[complex, ...] | None = field(default=None, compare=False)
@@ -201,6 +203,23 @@ class RadarConfig:
             seen.add(txs[0])
         if not isinstance(self.layout, LaneLayout):
             object.__setattr__(self, "layout", LaneLayout.parse(self.layout))
+        if str(self.board).strip().lower() not in BOARDS:
+            fail("board", f"unknown board {self.board!r}: known boards are {', '.join(BOARDS)}")
+        board = get_board(self.board)
+        object.__setattr__(self, "board", board.name)
+        if self.rx_mask >> board.n_rx:
+            fail(
+                "rx_mask",
+                f"RX mask {self.rx_mask:#x} enables an RX the {board.name} does not have "
+                f"({board.n_rx} RX)",
+            )
+        for k, tx in enumerate(self.tx_order):
+            if tx >= board.n_tx:
+                fail(
+                    "chirp_tx_masks",
+                    f"chirp {k} of the loop transmits on TX{tx}; the {board.name} has "
+                    f"{board.n_tx} TX (TX0-TX{board.n_tx - 1})",
+                )
 
     # ------------------------------------------------------------------ layout
     @property
@@ -343,15 +362,32 @@ class RadarConfig:
         return self.wavelength_m / (4 * self.chirp_repeat_s)
 
     @property
+    def board_spec(self) -> Board:
+        """The :class:`~mmphase.radar.boards.Board` of :attr:`board`."""
+        return get_board(self.board)
+
+    @property
     def virtual_positions(self) -> np.ndarray:
-        """AWR1843BOOST virtual-array positions, shape ``(tx, rx, 2)``.
+        """Virtual-array positions of the board, shape ``(tx, rx, 2)``.
 
         Columns are (azimuth x, elevation z) in units of half the wavelength, for the
-        TX of :attr:`tx_indices` and the RX of :attr:`rx_indices`.
+        TX of :attr:`tx_indices` and the RX of :attr:`rx_indices` (the board's
+        :attr:`~mmphase.radar.boards.Board.tx_positions` plus its ``rx_positions``).
         """
-        tx = np.asarray(AWR1843BOOST_TX_POSITIONS)[list(self.tx_indices)]
-        rx = np.asarray(AWR1843BOOST_RX_POSITIONS)[list(self.rx_indices)]
+        board = self.board_spec
+        tx = np.asarray(board.tx_positions)[list(self.tx_indices)]
+        rx = np.asarray(board.rx_positions)[list(self.rx_indices)]
         return tx[:, None, :] + rx[None, :, :]
+
+    @property
+    def channel_signs(self) -> np.ndarray | None:
+        """+1/-1 of each virtual channel whose RX the board inverts, shape
+        ``(n_tx * n_rx,)`` in channel order; None when the board inverts none."""
+        inverted = self.board_spec.rx_inverted
+        if not any(inverted[r] for r in self.rx_indices):
+            return None
+        rx = np.array([-1.0 if inverted[r] else 1.0 for r in self.rx_indices])
+        return np.tile(rx, self.n_tx)
 
     @property
     def channel_compensation(self) -> np.ndarray | None:
@@ -373,7 +409,8 @@ class RadarConfig:
 
     # ------------------------------------------------------------------ checks
     def check_device_limits(self) -> None:
-        """Refuse settings the AWR1843 cannot run (:data:`~mmphase.radar.devices.AWR1843_LIMITS`).
+        """Refuse settings the board's device cannot run (its ``limits``, by default
+        :data:`~mmphase.radar.devices.AWR1843_LIMITS`).
 
         Called by the file parsers (:func:`~mmphase.radar.load.load_config`), so that a config
         asking for 1e12 samples or 1e9 loops is refused before anything is allocated.
@@ -383,18 +420,23 @@ class RadarConfig:
         ConfigError
             Naming the setting, its value and the device limit.
         """
-        lim = AWR1843_LIMITS
+        board = self.board_spec
+        lim = board.limits
         where = f"{self.source}: "
 
         def fail(name: str, message: str) -> None:
-            exc = ConfigError(f"{where}{message} (AWR1843 limit)")
+            exc = ConfigError(f"{where}{message} ({board.family} limit)")
             exc.field = name  # type: ignore[attr-defined]
             raise exc
 
         f0 = self.start_freq_hz
         if not lim["start_freq_hz"][0] <= f0 < lim["start_freq_hz"][1]:
-            fail("start_freq_hz", f"start frequency {f0 / 1e9:g} GHz is outside 76-81 GHz")
-        # a chirp that ends above 81 GHz is a warning (see warnings()), as before
+            fail(
+                "start_freq_hz",
+                f"start frequency {f0 / 1e9:g} GHz is outside {board.band_text} "
+                f"of the {board.name}",
+            )
+        # a chirp that ends above the band is a warning (see warnings()), as before
         if self.slope_hz_per_s > lim["slope_hz_per_s"]:
             fail(
                 "slope_hz_per_s",
@@ -461,10 +503,11 @@ class RadarConfig:
                 f"({self.ramp_end_time_s * 1e6:.2f} us)"
             )
         stop_freq = self.start_freq_hz + self.slope_hz_per_s * self.ramp_end_time_s
-        if self.start_freq_hz < 76e9 or stop_freq > 81e9:
+        board = self.board_spec
+        if self.start_freq_hz < board.band_hz[0] or stop_freq > board.band_hz[1]:
             found.append(
                 f"chirp spans {self.start_freq_hz / 1e9:.3f}-{stop_freq / 1e9:.3f} GHz, "
-                "outside the 76-81 GHz band of the AWR1843"
+                f"outside the {board.band_text} band of the {board.family}"
             )
         if self.loops_per_frame < 16:
             found.append(
@@ -501,7 +544,7 @@ class RadarConfig:
             "iq_order": "QI" if self.iq_swap else "IQ",
             "layout": self.layout.value,
             "warnings": self.warnings(),
-        }
+        } | ({} if self.board == DEFAULT_BOARD else {"board": self.board})
 
     def replace(self, **changes: Any) -> RadarConfig:
         """A copy with some fields changed (validated again)."""
@@ -539,9 +582,13 @@ def example_config(**changes: Any) -> RadarConfig:
 
 
 def build_config(
-    source: str, line_no: int | None, lines: Mapping[str, int] | None = None, **fields: Any
+    source: str,
+    line_no: int | None,
+    lines: Mapping[str, int] | None = None,
+    board: str | None = None,
+    **fields: Any,
 ) -> RadarConfig:
-    """A RadarConfig within the AWR1843's limits, for the file parsers.
+    """A RadarConfig within its board's device limits, for the file parsers.
 
     Parameters
     ----------
@@ -551,6 +598,9 @@ def build_config(
         Line cited by an error when ``lines`` does not name the failing field.
     lines : mapping of str to int, optional
         Line of the setting of each field name.
+    board : str, optional
+        The board; without one a 76-81 GHz config is the ``awr1843boost``'s and a config
+        in another board's band is refused, naming the boards it may be.
     **fields
         The :class:`RadarConfig` fields.
 
@@ -561,7 +611,9 @@ def build_config(
         line (``source:line: ...``).
     """
     try:
-        config = RadarConfig(source=source, **fields)
+        config = RadarConfig(source=source, board=board or DEFAULT_BOARD, **fields)
+        if board is None:
+            _check_default_band(config)
         config.check_device_limits()
         return config
     except ConfigError as exc:
@@ -570,3 +622,20 @@ def build_config(
         if line is not None and message.startswith(f"{source}: "):
             message = f"{source}:{line}: " + message[len(source) + 2 :]
         raise ConfigError(message) from None
+
+
+def _check_default_band(config: RadarConfig) -> None:
+    """Refuse a config outside the default board's band that another board's band holds."""
+    f0 = config.start_freq_hz
+    default = config.board_spec
+    if default.band_hz[0] <= f0 < default.band_hz[1]:
+        return
+    candidates = boards_for_frequency(f0)
+    if candidates:
+        exc = ConfigError(
+            f"{config.source}: start frequency {f0 / 1e9:g} GHz is outside "
+            f"{default.band_text} of the {default.name} (the default board); name its "
+            f"board: {' or '.join(candidates)} (--board)"
+        )
+        exc.field = "start_freq_hz"  # type: ignore[attr-defined]
+        raise exc

@@ -64,7 +64,9 @@ def _decode_cfg(data: bytes, path: Path) -> str:
 
 
 def load_config(
-    path: str | os.PathLike[str], layout: str | LaneLayout | None = None
+    path: str | os.PathLike[str],
+    layout: str | LaneLayout | None = None,
+    board: str | None = None,
 ) -> RadarConfig:
     """Read an SDK ``.cfg``, a Studio ``*.mmwave.json`` or ``*.setup.json``.
 
@@ -80,6 +82,9 @@ def load_config(
         The configuration file.
     layout : str or LaneLayout, optional
         Override of the LVDS layout (``2lane``/``4lane`` or a device name).
+    board : str, optional
+        The board (:data:`~mmphase.radar.boards.BOARDS`). Without one a 76-81 GHz config
+        is the ``awr1843boost``'s; a 60-64 GHz config needs one (refused, naming them).
     """
     p = Path(path)
     data = read_bounded_bytes(p, "config file", MAX_CONFIG_BYTES, ConfigError)
@@ -93,13 +98,13 @@ def load_config(
                 "is one {...})"
             )
         if "configUsed" in obj:
-            config = parse_setup_json(obj, p).config
+            config = parse_setup_json(obj, p, board=board).config
         elif "mmWaveDevices" in obj:
-            config = parse_mmwave_json(obj, source=str(p))
+            config = parse_mmwave_json(obj, source=str(p), board=board)
         else:
             raise ConfigError(f"{p}: JSON is neither a mmWave Studio mmwave.json nor a setup.json")
     else:
-        config = parse_sdk_cfg(text, source=str(p))
+        config = parse_sdk_cfg(text, source=str(p), board=board)
     if layout is not None:
         config = config.replace(layout=LaneLayout.parse(layout))
     return config

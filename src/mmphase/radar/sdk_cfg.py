@@ -143,7 +143,10 @@ class FrameChirps:
 
 
 def parse_sdk_cfg(
-    text: str, source: str = "<string>", layout: str | LaneLayout = LaneLayout.TWO_LANE
+    text: str,
+    source: str = "<string>",
+    layout: str | LaneLayout = LaneLayout.TWO_LANE,
+    board: str | None = None,
 ) -> RadarConfig:
     """Parse the text of a mmWave SDK CLI configuration (``.cfg``).
 
@@ -155,6 +158,8 @@ def parse_sdk_cfg(
         Name for messages (the path).
     layout : str or LaneLayout
         LVDS layout; the SDK file does not say, the default is the xWR18xx 2-lane one.
+    board : str, optional
+        The board (:func:`~mmphase.radar.config.build_config`).
 
     Returns
     -------
@@ -173,7 +178,8 @@ def parse_sdk_cfg(
     adc = adc_format(found, source)
     check_lvds(found, source)
     chirps = frame_chirps(found, source, channel_tx_mask=int(chan[1]))
-    return build_sdk_config(found, source, chirps, adc, notes, layout, comp_fields)
+    fields = comp_fields | {"board": board}
+    return build_sdk_config(found, source, chirps, adc, notes, layout, fields)
 
 
 def tokenize_sdk_cfg(text: str, source: str) -> Commands:

@@ -88,7 +88,9 @@ def _mapping(node: Any, path: str, source: str) -> Mapping[str, Any]:
     return node
 
 
-def parse_mmwave_json(obj: Mapping[str, Any], source: str = "<json>") -> RadarConfig:
+def parse_mmwave_json(
+    obj: Mapping[str, Any], source: str = "<json>", board: str | None = None
+) -> RadarConfig:
     """Parse a mmWave Studio ``*.mmwave.json`` document (already loaded).
 
     Masks and codes may be hex strings (``"0x7"``) or integers. The LVDS layout comes
@@ -115,6 +117,7 @@ def parse_mmwave_json(obj: Mapping[str, Any], source: str = "<json>") -> RadarCo
     return build_config(
         source,
         None,
+        board=board,
         start_freq_hz=pf("startFreqConst_GHz") * 1e9,
         idle_time_s=pf("idleTimeConst_usec") * 1e-6,
         adc_start_time_s=pf("adcStartTimeConst_usec") * 1e-6,
@@ -263,7 +266,9 @@ def _resolve_beside(recorded: str, anchor: Path) -> Path:
     return anchor / name
 
 
-def parse_setup_json(obj: Mapping[str, Any], path: str | os.PathLike[str]) -> StudioSetup:
+def parse_setup_json(
+    obj: Mapping[str, Any], path: str | os.PathLike[str], board: str | None = None
+) -> StudioSetup:
     """Parse a mmWave Studio ``*.setup.json``: follow ``configUsed`` and list captures.
 
     The absolute ``configUsed`` path is tried first; when it does not exist (the file
@@ -280,7 +285,7 @@ def parse_setup_json(obj: Mapping[str, Any], path: str | os.PathLike[str]) -> St
             f"{source}: configUsed {used!r} not found, nor {config_path.name} beside the setup file"
         )
     mmwave = read_json(config_path)
-    config = parse_mmwave_json(mmwave, source=str(config_path))
+    config = parse_mmwave_json(mmwave, source=str(config_path), board=board)
     device = str(obj.get("mmWaveDevice", ""))
     if device:
         try:

@@ -25,6 +25,7 @@ from mmphase import __version__
 from mmphase.errors import MmphaseError
 from mmphase.files import PendingDir, atomic_path
 from mmphase.files.atomic import named_error
+from mmphase.radar.boards import DEFAULT_BOARD
 from mmphase.radar.capture_writer import write_capture
 from mmphase.radar.config import RadarConfig
 from mmphase.radar.config_writers import to_mmwave_json, to_sdk_cfg
@@ -293,7 +294,9 @@ def simulation_metadata(
     """
     n_frames = scenario.frames
     points = synth.point_truth(0.0)
-    return {
+    # the board, when not the default one: `estimate DIR` reads it (mmphase.cli.common)
+    board = {} if config.board == DEFAULT_BOARD else {"board": config.board}
+    return board | {
         "mmphase_version": __version__,
         "scenario": scenario.name,
         "description": scenario.description,

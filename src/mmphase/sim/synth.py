@@ -11,7 +11,8 @@ Signal model, per scatterer ``i``, TX ``k``, RX ``r``, loop ``l``, sample ``n``:
 ``R_i(t)`` is the distance from the radar's position at ``t`` (the platform moves during
 and between chirps, with its vibration) to the scatterer's position at ``t``. The last
 factor is the far-field phase of the virtual array: antenna positions ``tx_k``, ``rx_r``
-(AWR1843BOOST, half-wavelength units, (x azimuth, z elevation)) dotted with the unit
+(of the config's board, :mod:`mmphase.radar.boards`; half wavelengths, (x azimuth,
+z elevation)) dotted with the unit
 vector ``u_i`` toward the scatterer in the radar frame (x right, y forward, z up),
 taken at the middle of the frame (so is the antenna gain ``G``, see
 :func:`antenna_gain`: a return from behind the radar vanishes); when the radar turns
@@ -46,11 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mmphase.radar.config import RadarConfig
-from mmphase.radar.devices import (
-    AWR1843BOOST_RX_POSITIONS,
-    AWR1843BOOST_TX_POSITIONS,
-    SPEED_OF_LIGHT_MPS,
-)
+from mmphase.radar.devices import SPEED_OF_LIGHT_MPS
 from mmphase.sim.scenario import Scenario
 from mmphase.sim.trajectory import PlatformPath, forward_axis, right_axis
 
@@ -183,8 +180,9 @@ class Synthesizer:
         self.path = PlatformPath.build(scenario.motion, *path_span_s)
         self.points = self._collect_points()
         c = self.config
-        self.tx_pos = np.asarray(AWR1843BOOST_TX_POSITIONS, dtype=float)[list(c.tx_indices)]
-        self.rx_pos = np.asarray(AWR1843BOOST_RX_POSITIONS, dtype=float)[list(c.rx_indices)]
+        board = c.board_spec
+        self.tx_pos = np.asarray(board.tx_positions, dtype=float)[list(c.tx_indices)]
+        self.rx_pos = np.asarray(board.rx_positions, dtype=float)[list(c.rx_indices)]
         self.amplitude = scenario.noise.signal_counts * 2.0 ** (c.adc_bits - 16)
         snr = 10 ** (scenario.noise.snr_db / 10)
         self.noise_sigma = self.amplitude / math.sqrt(2 * snr)
@@ -251,6 +249,10 @@ class Synthesizer:
             )
             factors = (10 ** (gain_db / 20) * np.exp(1j * phase)).astype(np.complex64)
             factors = factors[None, :, :, None]
+        signs = c.channel_signs  # the RX the board's layout inverts
+        if signs is not None:
+            inverted = signs.reshape(1, c.n_tx, c.n_rx, 1).astype(np.complex64)
+            factors = inverted if factors is None else factors * inverted
         dc = None
         if imp.dc_offset_counts > 0:
             scale = imp.dc_offset_counts * 2.0 ** (c.adc_bits - 16)

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from mmphase.errors import ConfigError
+from mmphase.radar.boards import get_board
 from mmphase.radar.config import LaneLayout, RadarConfig
 
 
@@ -266,3 +267,37 @@ def _integer(value: Any, where: str) -> int:
     if isinstance(value, bool) or not isinstance(value, int | float) or value != int(value):
         raise ConfigError(f"{where}: expected an integer, got {value!r}")
     return int(value)
+
+
+def for_board(config: RadarConfig, board: str) -> RadarConfig:
+    """A waveform moved onto a board: its TX and RX, its band.
+
+    Chirps of a TX the board does not have are dropped (a 3-TX loop becomes a 2-TX one
+    on an xWR1642 board), RX it does not have are disabled, and a start frequency
+    outside the board's band is moved by the same offset from the band's lower edge
+    (77 GHz, 1 GHz above 76 GHz, becomes 61 GHz on a 60-64 GHz board).
+
+    Raises
+    ------
+    ConfigError
+        An unknown board, or a loop with no chirp of the board's TX left.
+    """
+    spec = get_board(board)
+    masks = tuple(m for m in config.chirp_tx_masks if m.bit_length() <= spec.n_tx)
+    if not masks:
+        raise ConfigError(
+            f"{config.source}: no chirp of the loop transmits on a TX of the {spec.name} "
+            f"({spec.n_tx} TX)"
+        )
+    start = config.start_freq_hz
+    lo, hi = spec.band_hz
+    if not lo <= start < hi:
+        old_lo = config.board_spec.band_hz[0]
+        offset = start - old_lo if start > old_lo else 1e9
+        start = lo + offset
+    return config.replace(
+        board=spec.name,
+        chirp_tx_masks=masks,
+        rx_mask=config.rx_mask & ((1 << spec.n_rx) - 1),
+        start_freq_hz=start,
+    )

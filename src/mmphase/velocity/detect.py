@@ -53,6 +53,8 @@ class FrontEnd:
         self._sub_config = config.replace(loops_per_frame=len(self.profile_idx))
         self._raw_map = _chirp_raw_map(config)
         self._slot_of_tx = np.asarray(config.tx_slots)
+        signs = config.channel_signs
+        self._signs = None if signs is None else signs.astype(np.complex64)
         self._window = dsp.window(config.num_samples, window_kind)
         # per-frame work buffers, reused: a fresh MB-sized array per frame costs its page
         # faults (more than the arithmetic on it)
@@ -134,7 +136,14 @@ class FrontEnd:
         m = dsp.dft_matrix(
             self.config.num_samples, bins, window_kind=self.window_kind, remove_dc=self.remove_dc
         )
-        return dsp.dft_at_bins(cube, m)
+        return self._undo_inversions(dsp.dft_at_bins(cube, m))
+
+    def _undo_inversions(self, z: np.ndarray) -> np.ndarray:
+        """``z`` ``(loop, tx, rx, k)`` with the RX channels the board inverts (AOP layouts)
+        turned back; ``z`` itself when the board inverts none."""
+        if self._signs is None:
+            return z
+        return z * self._signs.reshape(1, self.config.n_tx, self.config.n_rx, 1)
 
     # --------------------------------------------------------------- raw path
     def profile_raw(self, values: np.ndarray) -> np.ndarray:
@@ -163,7 +172,7 @@ class FrontEnd:
         z = z.reshape(cfg.loops_per_frame, cfg.chirps_per_loop, cfg.n_rx, k)
         if tuple(self._slot_of_tx) != tuple(range(cfg.n_tx)):
             z = z[:, self._slot_of_tx]
-        return z
+        return self._undo_inversions(z)
 
     def _raw_product(self, raw: np.ndarray, mr: np.ndarray) -> np.ndarray:
         """``raw.astype(float32) @ mr``, converting into a reused buffer (a fresh

@@ -1,0 +1,302 @@
+"""Radar boards as data: antenna array, band and device limits of each TI EVM.
+
+A :class:`Board` holds what the rest of the package needs to know about a board: the
+positions of its TX and RX antennas, the RX channels its layout inverts, the RF band and
+the limits of its device, and where each number comes from. :data:`BOARDS` is the table;
+:data:`DEFAULT_BOARD` (``awr1843boost``) is what a configuration means without a board.
+
+Conventions
+-----------
+Positions are ``(azimuth x, elevation z)`` in units of half a wavelength, the convention
+of :mod:`mmphase.sim.synth` and :mod:`mmphase.velocity.dsp`: the radar frame has x to the
+right looking out of the radar, y forward (boresight), z up; an antenna at larger x is
+further right. TX and RX are numbered from 0 as the config masks number them (bit 0 =
+TI's TX1 / RX1). The estimator treats the positions as half wavelengths of the
+configuration's own carrier (as it always has); :attr:`Board.position_freq_hz` records the
+frequency the board was laid out for.
+
+TI's people-tracking profiles give a board's virtual array as ``antGeometry0`` (azimuth)
+and ``antGeometry1`` (elevation) rows of 12 values, TX1 RX1..RX4, TX2 RX1..RX4, TX3 ...,
+with the azimuth counted the other way (TI's rows for the IWR6843ISK, the AWR1843BOOST's
+layout, run 0 -1 -2 -3): :func:`positions_from_ant_geometry` turns them into this
+module's TX and RX positions.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from mmphase.errors import ConfigError
+from mmphase.radar.devices import (
+    AWR1843_LIMITS,
+    AWR1843BOOST_RX_POSITIONS,
+    AWR1843BOOST_TX_POSITIONS,
+)
+
+Positions = tuple[tuple[float, float], ...]
+
+
+@dataclass(frozen=True)
+class Board:
+    """One radar board (EVM): its antennas, band and device.
+
+    Parameters
+    ----------
+    name : str
+        Lower-case board name (``awr1843boost``), the ``--board`` value.
+    family : str
+        The device (``AWR1843``), for messages ("AWR1843 limit").
+    band_hz : (float, float)
+        RF band edges, Hz; a chirp must start inside it.
+    position_freq_hz : float
+        Frequency whose half wavelength the positions are counted in, Hz.
+    tx_positions, rx_positions : tuple of (float, float)
+        ``(azimuth, elevation)`` of each TX / RX in half wavelengths, TX0 (TI's TX1) first.
+    rx_inverted : tuple of bool
+        RX channels whose phase the layout inverts (TI's ``antPhaseRot`` -1); a channel's
+        sample is the true one times -1.
+    limits : dict
+        Device limits, keys as :data:`~mmphase.radar.devices.AWR1843_LIMITS`.
+    lanes : int
+        DCA1000 LVDS lanes of the raw data (2: non-interleaved per RX block).
+    complex_output : bool
+        The DCA1000 raw data are complex (I/Q).
+    sources : dict of str to str
+        Where each number comes from (key: ``geometry``, ``band``, ``limits``, ...).
+    """
+
+    name: str
+    family: str
+    band_hz: tuple[float, float]
+    position_freq_hz: float
+    tx_positions: Positions
+    rx_positions: Positions
+    rx_inverted: tuple[bool, ...]
+    limits: dict[str, Any] = field(compare=False, repr=False)
+    lanes: int = 2
+    complex_output: bool = True
+    sources: dict[str, str] = field(default_factory=dict, compare=False, repr=False)
+
+    @property
+    def n_tx(self) -> int:
+        """TX antennas of the board."""
+        return len(self.tx_positions)
+
+    @property
+    def n_rx(self) -> int:
+        """RX antennas of the board."""
+        return len(self.rx_positions)
+
+    @property
+    def has_elevation(self) -> bool:
+        """Whether the full virtual array has more than one elevation."""
+        zs = {t[1] + r[1] for t in self.tx_positions for r in self.rx_positions}
+        return len(zs) > 1
+
+    @property
+    def band_text(self) -> str:
+        """The band as ``76-81 GHz``."""
+        return f"{self.band_hz[0] / 1e9:g}-{self.band_hz[1] / 1e9:g} GHz"
+
+
+def positions_from_ant_geometry(
+    geometry0: Sequence[float], geometry1: Sequence[float], n_tx: int, n_rx: int
+) -> tuple[Positions, Positions]:
+    """TX and RX positions of TI ``antGeometry0`` / ``antGeometry1`` virtual-array rows.
+
+    Parameters
+    ----------
+    geometry0, geometry1 : sequence of float, length ``n_tx * n_rx``
+        TI's azimuth and elevation of each virtual channel (TX-major), half wavelengths.
+    n_tx, n_rx : int
+
+    Returns
+    -------
+    tx, rx : tuple of (azimuth, elevation)
+        In this module's convention (azimuth sign flipped), shifted so that the virtual
+        array's smallest azimuth and elevation are 0 and the RX's smallest are 0;
+        ``tx[t] + rx[r]`` is the virtual channel.
+
+    Raises
+    ------
+    ConfigError
+        When the rows have the wrong length or are not a sum of TX and RX positions.
+    """
+    if len(geometry0) != n_tx * n_rx or len(geometry1) != n_tx * n_rx:
+        raise ConfigError(
+            f"antGeometry: {n_tx * n_rx} values per row needed ({n_tx} TX x {n_rx} RX), "
+            f"got {len(geometry0)} and {len(geometry1)}"
+        )
+    az = [-float(g) for g in geometry0]
+    el = [float(g) for g in geometry1]
+    az0, el0 = min(az), min(el)  # a common offset: the array's lowest, leftmost point at 0
+    virt = [
+        [(az[t * n_rx + r] - az0, el[t * n_rx + r] - el0) for r in range(n_rx)] for t in range(n_tx)
+    ]
+    low = tuple(min(v[k] for v in virt[0]) for k in (0, 1))
+    rx = tuple((v[0] - low[0], v[1] - low[1]) for v in virt[0])
+    tx = tuple((virt[t][0][0] - rx[0][0], virt[t][0][1] - rx[0][1]) for t in range(n_tx))
+    for t in range(n_tx):
+        for r in range(n_rx):
+            if (tx[t][0] + rx[r][0], tx[t][1] + rx[r][1]) != virt[t][r]:
+                raise ConfigError(
+                    f"antGeometry: virtual channel TX{t} RX{r} is not the sum of a TX and "
+                    "an RX position"
+                )
+    return tx, rx
+
+
+# ---------------------------------------------------------------------- the sources
+_LIMITS_60GHZ = {**AWR1843_LIMITS, "start_freq_hz": (60e9, 64e9)}
+
+_SRC_1843_GEOMETRY = (
+    "TI AWR1843BOOST / IWR1843BOOST EVM user guide (SPRUIM4, 'Antenna'): RX1-RX4 lambda/2 "
+    "apart, TX1 and TX3 2 lambda apart in azimuth, TX2 between them raised by lambda/2; "
+    "mmphase's numbers since the first release (AWR1843BOOST_TX/RX_POSITIONS), the same "
+    "array as TI's IWR6843ISK antGeometry rows"
+)
+_SRC_ISK_GEOMETRY = (
+    "TI 3D people tracking profiles for the IWR6843ISK (industrial toolbox, ISK .cfg): "
+    "'antGeometry0 0 -1 -2 -3 -2 -3 -4 -5 -4 -5 -6 -7', "
+    "'antGeometry1 -1 -1 -1 -1 0 0 0 0 -1 -1 -1 -1', 'antPhaseRot 1 1 1 1 1 1 1 1 1 1 1 1'"
+)
+_SRC_AOP_GEOMETRY = (
+    "TI 3D people tracking profiles for the IWR6843AOP (industrial toolbox, AOP .cfg): "
+    "'antGeometry0 -1 -1 0 0 -3 -3 -2 -2 -1 -1 0 0', "
+    "'antGeometry1 -1 0 -1 0 -3 -2 -3 -2 -3 -2 -3 -2', "
+    "'antPhaseRot 1 -1 1 -1 1 -1 1 -1 1 -1 1 -1' (some copies have the opposite signs, "
+    "-1 1 -1 1 ...: a phase common to every channel, the same inversion of RX2 and RX4 "
+    "relative to RX1 and RX3; followed as RX2, RX4 inverted)"
+)
+_SRC_1642_GEOMETRY = (
+    "TI AWR1642BOOST / IWR1642BOOST EVM user guides ('Antenna'): 2 TX 2 lambda apart and "
+    "4 RX lambda/2 apart, all in one row (8 virtual channels, azimuth only)"
+)
+_SRC_LIMITS = (
+    "mmwavelink ranges of the AWR1843 (AWR1843_LIMITS), taken for the other single-chip "
+    "devices too except the band (not checked against their data sheets)"
+)
+
+_ISK_TX, _ISK_RX = positions_from_ant_geometry(
+    (0, -1, -2, -3, -2, -3, -4, -5, -4, -5, -6, -7),
+    (-1, -1, -1, -1, 0, 0, 0, 0, -1, -1, -1, -1),
+    3,
+    4,
+)
+_AOP_TX, _AOP_RX = positions_from_ant_geometry(
+    (-1, -1, 0, 0, -3, -3, -2, -2, -1, -1, 0, 0),
+    (-1, 0, -1, 0, -3, -2, -3, -2, -3, -2, -3, -2),
+    3,
+    4,
+)
+
+
+def _board(name: str, family: str, band: tuple[float, float], **kw: Any) -> Board:
+    limits = AWR1843_LIMITS if band == AWR1843_LIMITS["start_freq_hz"] else _LIMITS_60GHZ
+    sources = {"band": f"TI {family} data sheet: {band[0] / 1e9:g}-{band[1] / 1e9:g} GHz"}
+    sources.update(kw.pop("sources"))
+    sources.setdefault("limits", _SRC_LIMITS)
+    return Board(name, family, band, limits=limits, sources=sources, **kw)
+
+
+_BAND_77 = (76e9, 81e9)
+_BAND_60 = (60e9, 64e9)
+_NO_INVERSION = (False, False, False, False)
+
+BOARDS: dict[str, Board] = {
+    b.name: b
+    for b in (
+        _board(
+            "awr1843boost",
+            "AWR1843",
+            _BAND_77,
+            position_freq_hz=77e9,
+            tx_positions=AWR1843BOOST_TX_POSITIONS,
+            rx_positions=AWR1843BOOST_RX_POSITIONS,
+            rx_inverted=_NO_INVERSION,
+            sources={"geometry": _SRC_1843_GEOMETRY},
+        ),
+        _board(
+            "iwr1843boost",
+            "IWR1843",
+            _BAND_77,
+            position_freq_hz=77e9,
+            tx_positions=AWR1843BOOST_TX_POSITIONS,
+            rx_positions=AWR1843BOOST_RX_POSITIONS,
+            rx_inverted=_NO_INVERSION,
+            sources={"geometry": _SRC_1843_GEOMETRY},
+        ),
+        _board(
+            "iwr6843isk",
+            "IWR6843",
+            _BAND_60,
+            position_freq_hz=62e9,
+            tx_positions=_ISK_TX,
+            rx_positions=_ISK_RX,
+            rx_inverted=_NO_INVERSION,
+            sources={
+                "geometry": _SRC_ISK_GEOMETRY,
+                "position_freq": "assumed the band centre (62 GHz); not taken from TI",
+            },
+        ),
+        _board(
+            "iwr6843aop",
+            "IWR6843",
+            _BAND_60,
+            position_freq_hz=62e9,
+            tx_positions=_AOP_TX,
+            rx_positions=_AOP_RX,
+            rx_inverted=(False, True, False, True),
+            sources={
+                "geometry": _SRC_AOP_GEOMETRY,
+                "position_freq": "assumed the band centre (62 GHz); not taken from TI",
+            },
+        ),
+        _board(
+            "awr1642boost",
+            "AWR1642",
+            _BAND_77,
+            position_freq_hz=77e9,
+            tx_positions=((0.0, 0.0), (4.0, 0.0)),
+            rx_positions=AWR1843BOOST_RX_POSITIONS,
+            rx_inverted=_NO_INVERSION,
+            sources={"geometry": _SRC_1642_GEOMETRY},
+        ),
+        _board(
+            "iwr1642boost",
+            "IWR1642",
+            _BAND_77,
+            position_freq_hz=77e9,
+            tx_positions=((0.0, 0.0), (4.0, 0.0)),
+            rx_positions=AWR1843BOOST_RX_POSITIONS,
+            rx_inverted=_NO_INVERSION,
+            sources={"geometry": _SRC_1642_GEOMETRY},
+        ),
+    )
+}
+"""The known boards by name. Not in it (geometry not sourced in public material this
+project could cite): awr1843aop (third-party descriptions disagree), awr2944evm (4 TX)."""
+
+DEFAULT_BOARD = "awr1843boost"
+"""The board a configuration means without one (76-81 GHz): mmphase's first board."""
+
+
+def get_board(name: str) -> Board:
+    """The board of a name (case-insensitive).
+
+    Raises
+    ------
+    ConfigError
+        An unknown name, with the known ones.
+    """
+    board = BOARDS.get(str(name).strip().lower())
+    if board is None:
+        raise ConfigError(f"unknown board {name!r}: known boards are {', '.join(BOARDS)}")
+    return board
+
+
+def boards_for_frequency(freq_hz: float) -> list[str]:
+    """Names of the boards whose band holds ``freq_hz``."""
+    return [b.name for b in BOARDS.values() if b.band_hz[0] <= freq_hz < b.band_hz[1]]

@@ -1,0 +1,169 @@
+"""Boards as data: each board's geometry against its source, configs that know their board."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mmphase.errors import ConfigError
+from mmphase.radar.boards import (
+    BOARDS,
+    DEFAULT_BOARD,
+    boards_for_frequency,
+    get_board,
+    positions_from_ant_geometry,
+)
+from mmphase.radar.config import example_config
+from mmphase.radar.config_writers import to_sdk_cfg
+from mmphase.radar.devices import (
+    AWR1843_LIMITS,
+    AWR1843BOOST_RX_POSITIONS,
+    AWR1843BOOST_TX_POSITIONS,
+)
+from mmphase.radar.load import load_config
+
+# TI's 3D people tracking profiles (industrial toolbox): the board lines, verbatim
+ISK_GEOMETRY0 = "0 -1 -2 -3 -2 -3 -4 -5 -4 -5 -6 -7"
+ISK_GEOMETRY1 = "-1 -1 -1 -1 0 0 0 0 -1 -1 -1 -1"
+ISK_PHASE_ROT = "1 1 1 1 1 1 1 1 1 1 1 1"
+AOP_GEOMETRY0 = "-1 -1 0 0 -3 -3 -2 -2 -1 -1 0 0"
+AOP_GEOMETRY1 = "-1 0 -1 0 -3 -2 -3 -2 -3 -2 -3 -2"
+AOP_PHASE_ROT = "1 -1 1 -1 1 -1 1 -1 1 -1 1 -1"
+
+
+def numbers(text: str) -> list[float]:
+    return [float(v) for v in text.split()]
+
+
+def virtual(board_name: str) -> np.ndarray:
+    """(tx*rx, 2) virtual positions of every TX and RX of a board, TX-major."""
+    b = get_board(board_name)
+    return np.array([(t[0] + r[0], t[1] + r[1]) for t in b.tx_positions for r in b.rx_positions])
+
+
+def test_the_default_board_is_todays_awr1843boost() -> None:
+    b = BOARDS[DEFAULT_BOARD]
+    assert b.name == "awr1843boost" and b.family == "AWR1843"
+    assert b.tx_positions == AWR1843BOOST_TX_POSITIONS == ((0, 0), (2, 1), (4, 0))
+    assert b.rx_positions == AWR1843BOOST_RX_POSITIONS == ((0, 0), (1, 0), (2, 0), (3, 0))
+    assert b.limits is AWR1843_LIMITS and b.band_hz == (76e9, 81e9)
+    assert b.rx_inverted == (False,) * 4 and b.lanes == 2 and b.complex_output
+    cfg = example_config()  # TX0 and TX2: the azimuth row of 8, no elevation
+    assert cfg.board == "awr1843boost"
+    expected = np.array([[(0, 0), (1, 0), (2, 0), (3, 0)], [(4, 0), (5, 0), (6, 0), (7, 0)]])
+    np.testing.assert_array_equal(cfg.virtual_positions, expected)
+
+
+@pytest.mark.parametrize(
+    ("name", "g0", "g1", "rot"),
+    [
+        ("iwr6843isk", ISK_GEOMETRY0, ISK_GEOMETRY1, ISK_PHASE_ROT),
+        ("iwr6843aop", AOP_GEOMETRY0, AOP_GEOMETRY1, AOP_PHASE_ROT),
+    ],
+)
+def test_60ghz_boards_are_ti_ant_geometry_lines(name: str, g0: str, g1: str, rot: str) -> None:
+    # azimuth flipped (TI counts it the other way), both shifted: the same array
+    az, el = -np.array(numbers(g0)), np.array(numbers(g1))
+    expected = np.column_stack([az - az.min(), el - el.min()])
+    np.testing.assert_array_equal(virtual(name), expected)
+    b = get_board(name)
+    signs = np.tile([-1.0 if inv else 1.0 for inv in b.rx_inverted], b.n_tx)
+    rot_signs = np.array(numbers(rot))
+    assert np.all(signs == rot_signs) or np.all(signs == -rot_signs)  # up to a common phase
+    assert b.band_hz == (60e9, 64e9) and b.family == "IWR6843"
+    assert name.upper() in b.sources["geometry"] and g0 in b.sources["geometry"].replace("'", "")
+
+
+def test_isk_is_the_awr1843boost_array_and_aop_a_2d_one() -> None:
+    isk = get_board("iwr6843isk")
+    assert isk.tx_positions == ((0, 0), (2, 1), (4, 0))  # TX2 raised lambda/2, as the BOOST
+    aop = get_board("iwr6843aop")
+    assert aop.tx_positions == ((0, 2), (2, 0), (0, 0))
+    assert aop.rx_positions == ((1, 0), (1, 1), (0, 0), (0, 1))
+    assert aop.rx_inverted == (False, True, False, True)  # RX2 and RX4 of TI's numbering
+    v = virtual("iwr6843aop")
+    assert sorted(set(v[:, 1])) == [0, 1, 2, 3]  # four elevation rows
+
+
+def test_xwr1642boost_is_two_tx_two_lambda_apart_in_azimuth() -> None:
+    for name in ("awr1642boost", "iwr1642boost"):
+        b = get_board(name)
+        assert b.tx_positions == ((0, 0), (4, 0))  # 2 lambda = 4 half wavelengths
+        assert b.rx_positions == ((0, 0), (1, 0), (2, 0), (3, 0))  # lambda/2
+        assert not b.has_elevation and b.band_hz == (76e9, 81e9)
+        np.testing.assert_array_equal(virtual(name)[:, 0], np.arange(8))
+
+
+def test_every_board_names_its_sources() -> None:
+    assert set(BOARDS) == {
+        "awr1843boost",
+        "iwr1843boost",
+        "iwr6843isk",
+        "iwr6843aop",
+        "awr1642boost",
+        "iwr1642boost",
+    }
+    for b in BOARDS.values():
+        assert {"geometry", "band", "limits"} <= set(b.sources)
+        assert len(b.rx_inverted) == b.n_rx
+
+
+def test_ant_geometry_rows_that_are_no_tx_rx_sum_are_refused() -> None:
+    with pytest.raises(ConfigError, match="12 values per row"):
+        positions_from_ant_geometry([0] * 11, [0] * 12, 3, 4)
+    bad = numbers(ISK_GEOMETRY0)
+    bad[5] = 9
+    with pytest.raises(ConfigError, match="not the sum"):
+        positions_from_ant_geometry(bad, numbers(ISK_GEOMETRY1), 3, 4)
+
+
+def test_a_60ghz_config_fits_a_60ghz_board_and_not_a_77ghz_one() -> None:
+    cfg = example_config(start_freq_hz=61e9, board="iwr6843isk")
+    cfg.check_device_limits()
+    assert cfg.summary()["board"] == "iwr6843isk" and "board" not in example_config().summary()
+    with pytest.raises(ConfigError) as err:
+        example_config(start_freq_hz=61e9).check_device_limits()
+    assert str(err.value) == (
+        "example_config: start frequency 61 GHz is outside 76-81 GHz of the awr1843boost "
+        "(AWR1843 limit)"
+    )
+    with pytest.raises(ConfigError, match="outside 60-64 GHz of the iwr6843aop"):
+        example_config(board="iwr6843aop").check_device_limits()  # 77 GHz
+
+
+def test_unknown_board_and_missing_tx_are_one_line() -> None:
+    with pytest.raises(ConfigError) as err:
+        example_config(board="awr9999")
+    assert "unknown board 'awr9999': known boards are awr1843boost, iwr1843boost" in str(err.value)
+    assert "\n" not in str(err.value)
+    with pytest.raises(ConfigError, match="transmits on TX2; the awr1642boost has 2 TX"):
+        example_config(board="awr1642boost")  # chirps on TX0 and TX2
+    assert example_config(board="AWR1642BOOST", chirp_tx_masks=(1, 2)).board == "awr1642boost"
+
+
+def test_aop_channel_signs_invert_rx1_and_rx3() -> None:
+    cfg = example_config(start_freq_hz=61e9, board="iwr6843aop")
+    np.testing.assert_array_equal(cfg.channel_signs, [1, -1, 1, -1, 1, -1, 1, -1])
+    assert example_config().channel_signs is None
+    assert (
+        example_config(rx_mask=0b0101, start_freq_hz=61e9, board="iwr6843aop").channel_signs is None
+    )
+
+
+def test_load_config_names_the_candidates_of_a_60ghz_file(tmp_path) -> None:
+    path = tmp_path / "isk.cfg"
+    path.write_text(to_sdk_cfg(example_config(start_freq_hz=61e9, board="iwr6843isk")))
+    with pytest.raises(ConfigError) as err:
+        load_config(path)
+    message = str(err.value)
+    assert "\n" not in message and "61 GHz is outside 76-81 GHz" in message
+    assert "iwr6843isk or iwr6843aop" in message
+    assert load_config(path, board="iwr6843isk").board == "iwr6843isk"
+    with pytest.raises(ConfigError, match="outside 76-81 GHz of the iwr1843boost"):
+        load_config(path, board="iwr1843boost")
+    with pytest.raises(ConfigError, match="unknown board 'nope'"):
+        load_config(path, board="nope")
+    p77 = tmp_path / "77.cfg"
+    p77.write_text(to_sdk_cfg(example_config()))
+    assert load_config(p77).board == DEFAULT_BOARD
+    assert boards_for_frequency(61e9) == ["iwr6843isk", "iwr6843aop"]

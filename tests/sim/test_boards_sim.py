@@ -1,0 +1,136 @@
+"""The simulator and the estimator per board: angles, band, velocity, CLI errors."""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mmphase.cli import main
+from mmphase.radar.boards import BOARDS
+from mmphase.sim import Synthesizer, get_waveform, make_scenario, reflectors_at
+from mmphase.sim.waveforms import for_board
+from mmphase.velocity.detect import FrontEnd
+from mmphase.velocity.dsp import AngleEstimator
+
+
+def small_waveform(board: str):
+    """The ``demo`` waveform (3 TX, 128 samples) with 32 loops, moved onto a board."""
+    return for_board(get_waveform("demo").replace(loops_per_frame=32), board)
+
+
+@pytest.mark.parametrize("board", list(BOARDS))
+def test_a_reflector_is_seen_at_its_direction_on_every_board(board: str) -> None:
+    config = small_waveform(board)
+    az_deg, el_deg = 20.0, (10.0 if config.board_spec.has_elevation else 0.0)
+    scenario = make_scenario(
+        config, reflectors_at([3.0], az_deg, el_deg), speed=0.0, snr_db=60, frames=1
+    )
+    cube = Synthesizer(scenario).frame(0, quantized=False)
+    rbin = 3.0 / config.range_resolution_m
+    # the inverted RX of an AOP board are turned back by the front end
+    z = FrontEnd(config).bins(cube, np.array([rbin]))[..., 0].mean(axis=0).reshape(-1)
+    est = AngleEstimator(config.virtual_positions.reshape(-1, 2), elevation=True)
+    u, w, _ = est.estimate(z)
+    el = math.radians(el_deg)
+    assert u == pytest.approx(math.sin(math.radians(az_deg)) * math.cos(el), abs=0.01)
+    if config.board_spec.has_elevation:
+        assert w == pytest.approx(math.sin(el), abs=0.02)
+
+
+def test_for_board_moves_the_band_and_drops_missing_tx() -> None:
+    demo = get_waveform("demo")  # 77 GHz, TX0 TX2 TX1
+    isk = for_board(demo, "iwr6843isk")
+    assert isk.start_freq_hz == 61e9 and isk.board == "iwr6843isk" and isk.tx_order == (0, 2, 1)
+    isk.check_device_limits()
+    tdm2 = for_board(demo, "awr1642boost")
+    assert tdm2.tx_order == (0, 1) and tdm2.start_freq_hz == 77e9
+
+
+def _simulate(tmp_path: Path, board: str, frames: int = 8) -> Path:
+    out = tmp_path / board
+    argv = ["simulate", str(out), "--scenario", "default", "--frames", str(frames), "--quiet"]
+    assert main([*argv, "--board", board]) == 0
+    return out
+
+
+def _column(path: Path, name: str) -> np.ndarray:
+    with open(path, newline="") as f:
+        return np.array([float(row[name]) for row in csv.DictReader(f)])
+
+
+@pytest.mark.parametrize("board", ["iwr6843isk", "iwr6843aop", "awr1642boost"])
+def test_forward_velocity_on_a_ramp_per_board(tmp_path: Path, board: str) -> None:
+    rec = _simulate(tmp_path, board)
+    est = tmp_path / "est.csv"
+    # the board comes from the recording's simulation.json
+    assert main(["estimate", str(rec), "--out", str(est), "--quiet"]) == 0
+    v = _column(est, "velocity_mps")
+    truth = _column(rec / "groundtruth.csv", "velocity_mps")
+    assert truth.max() - truth.min() > 0.05  # a ramp
+    assert np.mean(np.abs(v - truth)) < 1e-3
+
+
+def test_a_60ghz_recording_read_as_77ghz_is_off_by_the_wavelength_ratio(tmp_path: Path) -> None:
+    rec = _simulate(tmp_path, "iwr6843isk", frames=4)
+    as_77 = tmp_path / "as77.cfg"
+    text = (rec / "radar.cfg").read_text()
+    assert "profileCfg 0 61 " in text
+    as_77.write_text(text.replace("profileCfg 0 61 ", "profileCfg 0 77 "))
+    right, wrong = tmp_path / "right.csv", tmp_path / "wrong.csv"
+    argv = ["estimate", str(rec / "adc_data.bin"), "--quiet", "--out"]
+    assert (
+        main([*argv, str(right), "--config", str(rec / "radar.cfg"), "--board", "iwr6843isk"]) == 0
+    )
+    assert main([*argv, str(wrong), "--config", str(as_77)]) == 0
+    from mmphase.radar.load import load_config
+
+    f61 = load_config(rec / "radar.cfg", board="iwr6843isk").center_freq_hz
+    f77 = load_config(as_77).center_freq_hz
+    ratio = _column(wrong, "velocity_mps") / _column(right, "velocity_mps")
+    np.testing.assert_allclose(ratio, f61 / f77, rtol=1e-4)  # lambda_77 / lambda_61
+
+
+def _one_error(capsys) -> str:
+    _, err = capsys.readouterr()
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    return lines[0]
+
+
+def test_bad_boards_and_mismatches_exit_2_with_one_line(tmp_path: Path, capsys) -> None:
+    rec = _simulate(tmp_path, "iwr6843aop", frames=2)
+    capsys.readouterr()
+    cfg = str(rec / "radar.cfg")
+    assert main(["info", "--config", cfg, "--board", "nosuch"]) == 2
+    assert _one_error(capsys).startswith("mmphase info: error: unknown board 'nosuch': known")
+    assert main(["info", "--config", cfg]) == 2
+    line = _one_error(capsys)
+    assert "61 GHz is outside 76-81 GHz" in line and "iwr6843isk or iwr6843aop" in line
+    assert main(["info", "--config", cfg, "--board", "awr1843boost"]) == 2
+    assert "(AWR1843 limit)" in _one_error(capsys)
+    assert main(["simulate", str(tmp_path / "x"), "--board", "nosuch", "--quiet"]) == 2
+    assert "unknown board 'nosuch'" in _one_error(capsys)
+    rec2 = _simulate(tmp_path, "awr1642boost", frames=2)
+    capsys.readouterr()
+    est = str(tmp_path / "e.csv")
+    assert main(["estimate", str(rec2), "--out", est, "--motion", "3d", "--quiet"]) == 2
+    assert "motion 3d needs elevation" in _one_error(capsys)
+    # a 3-TX config on a 2-TX board
+    base = _simulate(tmp_path, "awr1843boost", frames=2)
+    capsys.readouterr()
+    assert main(["info", "--config", str(base / "radar.cfg"), "--board", "awr1642boost"]) == 2
+    assert "the awr1642boost has 2 TX" in _one_error(capsys)
+
+
+def test_info_prints_the_virtual_array_and_warns_without_elevation(tmp_path, capsys) -> None:
+    rec = _simulate(tmp_path, "awr1642boost", frames=2)
+    capsys.readouterr()
+    assert main(["info", "--config", str(rec / "radar.cfg"), "--board", "awr1642boost"]) == 0
+    out, err = capsys.readouterr()
+    assert "board: awr1642boost (AWR1642, 76-81 GHz)" in out
+    assert "TX1: RX0 (4, 0)  RX1 (5, 0)  RX2 (6, 0)  RX3 (7, 0)" in out
+    assert "give no elevation: --motion 3d is impossible" in err
