@@ -167,3 +167,53 @@ def test_load_config_names_the_candidates_of_a_60ghz_file(tmp_path) -> None:
     p77.write_text(to_sdk_cfg(example_config()))
     assert load_config(p77).board == DEFAULT_BOARD
     assert boards_for_frequency(61e9) == ["iwr6843isk", "iwr6843aop"]
+
+
+def _cfg_with_lines(tmp_path, *lines: str, freq_hz: float = 61e9):
+    path = tmp_path / "people.cfg"
+    text = to_sdk_cfg(example_config(start_freq_hz=freq_hz, board="iwr6843isk"))
+    path.write_text(text.replace("sensorStart", "\n".join([*lines, "sensorStart"])))
+    return path
+
+
+def test_ti_ant_geometry_lines_name_the_60ghz_board(tmp_path) -> None:
+    isk = _cfg_with_lines(
+        tmp_path, f"antGeometry0 {ISK_GEOMETRY0}", f"antGeometry1 {ISK_GEOMETRY1}"
+    )
+    cfg = load_config(isk)  # no --board needed: the lines are the ISK's
+    assert cfg.board == "iwr6843isk" and cfg.antennas is None and cfg.notes == ()
+    aop = _cfg_with_lines(
+        tmp_path,
+        f"antGeometry0 {AOP_GEOMETRY0}",
+        f"antGeometry1 {AOP_GEOMETRY1}",
+        "antPhaseRot -1 1 -1 1 -1 1 -1 1 -1 1 -1 1",  # the other sign: the same array
+    )
+    cfg = load_config(aop)
+    assert cfg.board == "iwr6843aop" and cfg.antennas is None
+    np.testing.assert_array_equal(cfg.channel_signs, [1, -1, 1, -1, 1, -1, 1, -1])
+
+
+def test_ant_geometry_lines_that_disagree_with_the_board_are_used_and_noted(tmp_path) -> None:
+    path = _cfg_with_lines(
+        tmp_path,
+        f"antGeometry0 {AOP_GEOMETRY0}",
+        f"antGeometry1 {AOP_GEOMETRY1}",
+        f"antPhaseRot {AOP_PHASE_ROT}",
+    )
+    cfg = load_config(path, board="iwr6843isk")
+    assert cfg.board == "iwr6843isk"
+    assert any("describe another array than the iwr6843isk's" in w for w in cfg.warnings())
+    aop = example_config(start_freq_hz=61e9, board="iwr6843aop")
+    np.testing.assert_array_equal(cfg.virtual_positions, aop.virtual_positions)
+    np.testing.assert_array_equal(cfg.channel_signs, aop.channel_signs)
+
+
+def test_bad_ant_geometry_lines_are_refused_with_their_line(tmp_path) -> None:
+    with pytest.raises(ConfigError, match="antGeometry0 and antGeometry1 go together"):
+        load_config(_cfg_with_lines(tmp_path, f"antGeometry0 {ISK_GEOMETRY0}"))
+    rot = "antPhaseRot 1 -1 1 1 1 1 1 1 1 1 1 1"  # RX1 inverted for TX0 only
+    path = _cfg_with_lines(
+        tmp_path, f"antGeometry0 {ISK_GEOMETRY0}", f"antGeometry1 {ISK_GEOMETRY1}", rot
+    )
+    with pytest.raises(ConfigError, match=r"people.cfg:\d+: antPhaseRot must be 1 or -1"):
+        load_config(path)

@@ -300,3 +300,18 @@ def get_board(name: str) -> Board:
 def boards_for_frequency(freq_hz: float) -> list[str]:
     """Names of the boards whose band holds ``freq_hz``."""
     return [b.name for b in BOARDS.values() if b.band_hz[0] <= freq_hz < b.band_hz[1]]
+
+
+def board_of_geometry(
+    geometry: tuple[Positions, Positions, tuple[bool, ...]], freq_hz: float
+) -> str | None:
+    """The one board whose band holds ``freq_hz`` and whose (TX, RX, inverted RX) are
+    ``geometry``; None when no board or several fit (the AWR1843BOOST and the
+    IWR1843BOOST share an array)."""
+    fits = [
+        name
+        for name in boards_for_frequency(freq_hz)
+        if (BOARDS[name].tx_positions, BOARDS[name].rx_positions, BOARDS[name].rx_inverted)
+        == geometry
+    ]
+    return fits[0] if len(fits) == 1 else None

@@ -27,7 +27,14 @@ from typing import Any
 import numpy as np
 
 from mmphase.errors import ConfigError
-from mmphase.radar.boards import BOARDS, DEFAULT_BOARD, Board, boards_for_frequency, get_board
+from mmphase.radar.boards import (
+    BOARDS,
+    DEFAULT_BOARD,
+    Board,
+    Positions,
+    boards_for_frequency,
+    get_board,
+)
 from mmphase.radar.devices import (
     MAX_RX,
     MAX_TX,
@@ -115,6 +122,9 @@ class RadarConfig:
         device limits; ``awr1843boost`` by default.
     source : str
         Where the configuration came from (a path), for messages; not compared.
+    antennas : (tx positions, rx positions, inverted rx), optional
+        An array read from the file (SDK ``antGeometry0/1``, ``antPhaseRot``) that
+        replaces the board's (:attr:`antenna_positions`); not compared.
     notes : tuple of str
         Warnings found while parsing (a default taken for a missing command); reported
         by :meth:`warnings`; not compared.
@@ -141,6 +151,9 @@ class RadarConfig:
     source: str = field(default="<memory>", compare=False)
     notes: tuple[str, ...] = field(default=(), compare=False, repr=False)
     rx_channel_comp: tuple[complex, ...] | None = field(default=None, compare=False)
+    antennas: tuple[Positions, Positions, tuple[bool, ...]] | None = field(
+        default=None, compare=False, repr=False
+    )
     range_bias_m: float = field(default=0.0, compare=False)
 
     def __post_init__(self) -> None:
@@ -371,19 +384,28 @@ class RadarConfig:
         """Virtual-array positions of the board, shape ``(tx, rx, 2)``.
 
         Columns are (azimuth x, elevation z) in units of half the wavelength, for the
-        TX of :attr:`tx_indices` and the RX of :attr:`rx_indices` (the board's
-        :attr:`~mmphase.radar.boards.Board.tx_positions` plus its ``rx_positions``).
+        TX of :attr:`tx_indices` and the RX of :attr:`rx_indices`
+        (:attr:`antenna_positions`: the board's TX plus RX positions).
         """
-        board = self.board_spec
-        tx = np.asarray(board.tx_positions)[list(self.tx_indices)]
-        rx = np.asarray(board.rx_positions)[list(self.rx_indices)]
+        tx_all, rx_all, _ = self.antenna_positions
+        tx = np.asarray(tx_all)[list(self.tx_indices)]
+        rx = np.asarray(rx_all)[list(self.rx_indices)]
         return tx[:, None, :] + rx[None, :, :]
+
+    @property
+    def antenna_positions(self) -> tuple[Positions, Positions, tuple[bool, ...]]:
+        """(TX positions, RX positions, inverted RX) of every antenna: the file's
+        :attr:`antennas` when it gave them, else the board's."""
+        if self.antennas is not None:
+            return self.antennas
+        board = self.board_spec
+        return board.tx_positions, board.rx_positions, board.rx_inverted
 
     @property
     def channel_signs(self) -> np.ndarray | None:
         """+1/-1 of each virtual channel whose RX the board inverts, shape
         ``(n_tx * n_rx,)`` in channel order; None when the board inverts none."""
-        inverted = self.board_spec.rx_inverted
+        inverted = self.antenna_positions[2]
         if not any(inverted[r] for r in self.rx_indices):
             return None
         rx = np.array([-1.0 if inverted[r] else 1.0 for r in self.rx_indices])

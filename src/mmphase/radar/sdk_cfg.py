@@ -22,12 +22,14 @@ from dataclasses import dataclass
 from typing import Any
 
 from mmphase.errors import ConfigError
+from mmphase.radar.boards import Positions, board_of_geometry, positions_from_ant_geometry
 from mmphase.radar.config import LaneLayout, RadarConfig, build_config
 from mmphase.radar.devices import (
     ADC_BITS_BY_CODE,
     AWR1843_LIMITS,
     LVDS_DATA_FORMATS,
     MAX_RX,
+    MAX_TX,
     antenna_mask_problem,
     slope_problem,
 )
@@ -72,6 +74,9 @@ SDK_COMMANDS: dict[str, int] = {
     "frameCfg": 7,
     "lvdsStreamCfg": 4,
     "compRangeBiasAndRxChanPhase": 1 + 2 * MAX_RX,
+    "antGeometry0": MAX_TX * MAX_RX,
+    "antGeometry1": MAX_TX * MAX_RX,
+    "antPhaseRot": MAX_TX * MAX_RX,
 }
 """The commands read, and the least number of values each needs; others are ignored."""
 
@@ -93,6 +98,9 @@ SINGLE_COMMANDS = (
     "frameCfg",
     "lvdsStreamCfg",
     "compRangeBiasAndRxChanPhase",
+    "antGeometry0",
+    "antGeometry1",
+    "antPhaseRot",
 )
 """Commands a file may give once (a second one is refused, not silently preferred)."""
 
@@ -178,8 +186,67 @@ def parse_sdk_cfg(
     adc = adc_format(found, source)
     check_lvds(found, source)
     chirps = frame_chirps(found, source, channel_tx_mask=int(chan[1]))
+    geometry = ant_geometry(found, source)
+    if board is None and geometry is not None:  # a 60 GHz file whose lines say the board
+        board = board_of_geometry(geometry, found["profileCfg"][-1][1][1] * 1e9)
     fields = comp_fields | {"board": board}
-    return build_sdk_config(found, source, chirps, adc, notes, layout, fields)
+    config = build_sdk_config(found, source, chirps, adc, notes, layout, fields)
+    return with_ant_geometry(config, geometry, found)
+
+
+AntennaGeometry = tuple[Positions, Positions, tuple[bool, ...]]
+
+
+def ant_geometry(found: Commands, source: str) -> AntennaGeometry | None:
+    """(TX, RX, inverted RX) of the ``antGeometry0/1`` and ``antPhaseRot`` lines of TI's
+    people-tracking profiles (see :func:`~mmphase.radar.boards.positions_from_ant_geometry`),
+    or None without them.
+
+    Raises
+    ------
+    ConfigError
+        One of the two geometry rows without the other, rows that are no TX x RX array,
+        an ``antPhaseRot`` that is not +-1 and one inversion per RX.
+    """
+    g0, g1, rot = (_last(found, c) for c in ("antGeometry0", "antGeometry1", "antPhaseRot"))
+    if g0 is None and g1 is None:
+        return None
+    if g0 is None or g1 is None:
+        line = (g0 or g1 or (0, []))[0]
+        raise ConfigError(f"{source}:{line}: antGeometry0 and antGeometry1 go together")
+    n = MAX_TX * MAX_RX
+    try:
+        tx, rx = positions_from_ant_geometry(g0[1][:n], g1[1][:n], MAX_TX, MAX_RX)
+    except ConfigError as exc:
+        raise ConfigError(f"{source}:{g0[0]}: {exc}") from None
+    inverted = (False,) * MAX_RX
+    if rot is not None:
+        vals = rot[1][:n]
+        rel = [
+            [vals[t * MAX_RX + r] * vals[t * MAX_RX] for r in range(MAX_RX)] for t in range(MAX_TX)
+        ]
+        if any(abs(v) != 1 for v in vals) or any(row != rel[0] for row in rel):
+            raise ConfigError(
+                f"{source}:{rot[0]}: antPhaseRot must be 1 or -1 per virtual channel, the "
+                "same inversion of each RX for every TX"
+            )
+        inverted = tuple(v < 0 for v in rel[0])
+    return tx, rx, inverted
+
+
+def with_ant_geometry(
+    config: RadarConfig, geometry: AntennaGeometry | None, found: Commands
+) -> RadarConfig:
+    """The config with the file's antennas when they differ from its board's (noted)."""
+    spec = config.board_spec
+    if geometry is None or geometry == (spec.tx_positions, spec.rx_positions, spec.rx_inverted):
+        return config
+    line = found["antGeometry0"][-1][0]
+    note = (
+        f"{config.source}:{line}: antGeometry0/antGeometry1/antPhaseRot describe another "
+        f"array than the {spec.name}'s; the file's lines are used"
+    )
+    return config.replace(antennas=geometry, notes=(*config.notes, note))
 
 
 def tokenize_sdk_cfg(text: str, source: str) -> Commands:

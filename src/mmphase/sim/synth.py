@@ -180,9 +180,9 @@ class Synthesizer:
         self.path = PlatformPath.build(scenario.motion, *path_span_s)
         self.points = self._collect_points()
         c = self.config
-        board = c.board_spec
-        self.tx_pos = np.asarray(board.tx_positions, dtype=float)[list(c.tx_indices)]
-        self.rx_pos = np.asarray(board.rx_positions, dtype=float)[list(c.rx_indices)]
+        tx_all, rx_all, _ = c.antenna_positions  # the board's (or the file's) antennas
+        self.tx_pos = np.asarray(tx_all, dtype=float)[list(c.tx_indices)]
+        self.rx_pos = np.asarray(rx_all, dtype=float)[list(c.rx_indices)]
         self.amplitude = scenario.noise.signal_counts * 2.0 ** (c.adc_bits - 16)
         snr = 10 ** (scenario.noise.snr_db / 10)
         self.noise_sigma = self.amplitude / math.sqrt(2 * snr)

@@ -194,8 +194,10 @@ class PhaseEstimator(Estimator):
             z = self.positions[:, 1]
             if not o.angle or not o.elevation or np.unique(z).size < 2:
                 raise ConfigError(
-                    "motion 3d needs elevation: a waveform with the elevated TX (TX1 on the "
-                    "AWR1843BOOST), and angle and elevation estimation on"
+                    f"motion 3d needs elevation: the enabled TX of the {config.board} give "
+                    "one elevation row (enable a raised TX: TX1 on the AWR1843BOOST and "
+                    "IWR6843ISK; the xWR1642BOOST has none), and angle and elevation "
+                    "estimation on"
                 )
         n_chan = config.n_tx * config.n_rx
         cal = o.channel_calibration
