@@ -134,3 +134,30 @@ def test_info_prints_the_virtual_array_and_warns_without_elevation(tmp_path, cap
     assert "board: awr1642boost (AWR1642, 76-81 GHz)" in out
     assert "TX1: RX0 (4, 0)  RX1 (5, 0)  RX2 (6, 0)  RX3 (7, 0)" in out
     assert "give no elevation: --motion 3d is impossible" in err
+
+
+def test_a_written_scenario_keeps_its_board(tmp_path: Path) -> None:
+    toml = tmp_path / "aop.toml"
+    argv = ["simulate", str(tmp_path / "a"), "--frames", "2", "--quiet", "--board", "iwr6843aop"]
+    assert main([*argv, "--write-scenario", str(toml)]) == 0
+    assert 'board = "iwr6843aop"' in toml.read_text()
+    again = tmp_path / "b"
+    assert main(["simulate", str(again), "--scenario", str(toml), "--frames", "2", "--quiet"]) == 0
+    assert (again / "adc_data.bin").read_bytes() == (tmp_path / "a" / "adc_data.bin").read_bytes()
+    from mmphase.sim import get_scenario
+
+    assert get_scenario("default").config.board == "awr1843boost"
+
+
+@pytest.mark.parametrize("board", ["iwr6843aop", "awr1642boost"])
+def test_the_heatmap_puts_a_reflector_at_its_azimuth(board: str) -> None:
+    from mmphase.learned.heatmap import HeatmapGrid, range_azimuth_heatmap
+
+    config = small_waveform(board)
+    scenario = make_scenario(config, reflectors_at([3.0], 20.0), speed=0.0, snr_db=60, frames=1)
+    cube = Synthesizer(scenario).frame(0, quantized=False)
+    grid = HeatmapGrid(n_azimuth=81, max_azimuth_deg=60.0)
+    power = range_azimuth_heatmap(cube, config, grid)
+    _, a = np.unravel_index(np.argmax(power), power.shape)
+    # 20 degrees to the right is -20 in REP 103 (left positive)
+    assert grid.azimuth_deg[a] == pytest.approx(-20.0, abs=2.0)

@@ -131,6 +131,9 @@ def _operators(config: RadarConfig, grid: HeatmapGrid):
     # with the sign flipped; the received phase of channel c is -pi x_c u.
     u = -np.sin(np.radians(grid.azimuth_deg))
     steer = np.exp(1j * np.pi * np.multiply.outer(pos[:, 0], u)) / pos.shape[0]  # (C, A)
+    signs = config.channel_signs  # the RX an AOP board inverts, turned back
+    if signs is not None:
+        steer = steer * signs[:, None]
     return rmat, dwin, tdm.astype(np.complex64), steer.astype(np.complex64), valid, n_d
 
 

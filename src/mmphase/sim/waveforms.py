@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from mmphase.errors import ConfigError
-from mmphase.radar.boards import get_board
+from mmphase.radar.boards import DEFAULT_BOARD, get_board
 from mmphase.radar.config import LaneLayout, RadarConfig
 
 
@@ -130,6 +130,7 @@ RADAR_KEYS = (
     "tx_order",
     "rx",
     "layout",
+    "board",
 )
 
 
@@ -164,8 +165,9 @@ def radar_from_table(table: Mapping[str, Any], where: str = "[radar]") -> RadarC
     ``ramp_end_us``, ``slope_mhz_per_us``, ``samples``, ``sample_rate_ksps``,
     ``tx_order`` (TX of each chirp slot, e.g. ``[0, 2, 1]``), ``rx`` (enabled RX, e.g.
     ``[0, 1, 2, 3]``), ``loops``, ``frame_period_ms``, ``adc_bits``, ``iq_swap``,
-    ``is_complex``, ``layout`` (``2lane``/``4lane``), ``rx_gain_db``, ``num_frames``;
-    or any RadarConfig field name in SI units.
+    ``is_complex``, ``layout`` (``2lane``/``4lane``), ``rx_gain_db``, ``num_frames``,
+    ``board`` (:data:`~mmphase.radar.boards.BOARDS`); or any RadarConfig field name in
+    SI units.
     """
     fields: dict[str, Any] = {}
     if "waveform" in table:
@@ -254,6 +256,8 @@ def radar_to_table(config: RadarConfig) -> dict[str, Any]:
     out["iq_swap"] = config.iq_swap
     out["layout"] = config.layout.value
     out["rx_gain_db"] = float(config.rx_gain_db)
+    if config.board != DEFAULT_BOARD:  # the default board is left out, as before boards
+        out["board"] = config.board
     return out
 
 
