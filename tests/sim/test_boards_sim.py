@@ -161,3 +161,18 @@ def test_the_heatmap_puts_a_reflector_at_its_azimuth(board: str) -> None:
     _, a = np.unravel_index(np.argmax(power), power.shape)
     # 20 degrees to the right is -20 in REP 103 (left positive)
     assert grid.azimuth_deg[a] == pytest.approx(-20.0, abs=2.0)
+
+
+def test_batch_reads_the_board_of_a_simulated_run(tmp_path: Path) -> None:
+    import json
+
+    camp = tmp_path / "camp"
+    argv = ["simulate", str(camp / "aop-01"), "--frames", "6", "--quiet", "--board", "iwr6843aop"]
+    assert main(argv) == 0
+    out = tmp_path / "out"
+    assert (
+        main(["batch", str(camp), "--out", str(out), "--workers", "1", "--no-figures", "-q"]) == 0
+    )
+    metrics = json.loads((out / "aop-01" / "metrics.json").read_text())
+    assert metrics["estimate"] == "phase" and metrics["n_frames"] == 6
+    assert metrics["mae_mps"] < 5e-3  # against the Vicon truth, clock aligned on 6 frames

@@ -127,17 +127,12 @@ def resolve_board(args: argparse.Namespace, paths: list[Path] | None = None) -> 
     name = getattr(args, "radar_board", None)
     if name is not None:
         return get_board(name).name
-    for path in [] if getattr(args, "config", None) is not None else paths or []:
-        meta = (path if path.is_dir() else path.parent) / "simulation.json"
-        if meta.is_file():
-            import json
+    if getattr(args, "config", None) is not None or not paths:
+        return None
+    from mmphase.sim.recording import recorded_board
 
-            try:
-                board = json.loads(meta.read_text()).get("board")
-            except (OSError, ValueError, AttributeError):
-                return None
-            return get_board(board).name if isinstance(board, str) else None
-    return None
+    first = paths[0]
+    return recorded_board(first if first.is_dir() else first.parent)
 
 
 def load_config_from_args(args: argparse.Namespace):  # -> RadarConfig

@@ -37,6 +37,7 @@ from typing import Any, Literal
 from mmphase import __version__
 from mmphase.errors import ConfigError, MmphaseError
 from mmphase.files.text import printable
+from mmphase.radar.boards import BOARDS
 from mmphase.radar.mount import Mount
 
 DEFAULT_METHODS = ("phase", "doppler", "doppler-interp", "imu")
@@ -74,6 +75,7 @@ RUN_KEYS = {
     "zupt": bool,
     "packet_headers": str,
     "layout": str,
+    "board": str,
     "calibration": str,
 }
 SETTING_CHOICES = {
@@ -83,6 +85,7 @@ SETTING_CHOICES = {
     "imu_orientation": ("auto", "gyro", "fixed"),
     "packet_headers": ("auto", "yes", "no"),
     "layout": ("2lane", "4lane"),
+    "board": tuple(BOARDS),
 }
 
 
@@ -845,7 +848,12 @@ def load_run_config(spec: RunSpec) -> Any:
 
     if spec.config is None:
         raise ConfigError(f"run {spec.name}: no radar config")
-    return load_config(spec.config, layout=spec.settings.get("layout"))
+    board = spec.settings.get("board")
+    if board is None:  # a simulated recording's simulation.json names its board
+        from mmphase.sim.recording import recorded_board
+
+        board = recorded_board(spec.config.parent)
+    return load_config(spec.config, layout=spec.settings.get("layout"), board=board)
 
 
 def check_run(

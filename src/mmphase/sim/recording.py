@@ -22,10 +22,10 @@ from typing import Any
 import numpy as np
 
 from mmphase import __version__
-from mmphase.errors import MmphaseError
+from mmphase.errors import ConfigError, MmphaseError
 from mmphase.files import PendingDir, atomic_path
 from mmphase.files.atomic import named_error
-from mmphase.radar.boards import DEFAULT_BOARD
+from mmphase.radar.boards import DEFAULT_BOARD, get_board
 from mmphase.radar.capture_writer import write_capture
 from mmphase.radar.config import RadarConfig
 from mmphase.radar.config_writers import to_mmwave_json, to_sdk_cfg
@@ -277,6 +277,29 @@ def _write_recording(
     meta = simulation_metadata(scenario, config, synth, timing, seed, truth.velocity, paths)
     _write_text(paths["metadata"], json.dumps(meta, indent=2) + "\n")
     return truth
+
+
+def recorded_board(directory: Path) -> str | None:
+    """The board a simulated recording's ``simulation.json`` names (written only for a
+    board other than the default), or None (no file, no board).
+
+    Raises
+    ------
+    ConfigError
+        A board name that is not in :data:`~mmphase.radar.boards.BOARDS`.
+    """
+    from mmphase.files.reading import MAX_CONFIG_BYTES, read_bounded_bytes
+
+    meta = Path(directory) / FILE_NAMES["metadata"]
+    if not meta.is_file():
+        return None
+    try:
+        raw = read_bounded_bytes(meta, "simulation.json", MAX_CONFIG_BYTES, ConfigError)
+        data = json.loads(raw)
+        board = data.get("board")
+    except (ValueError, AttributeError, ConfigError):
+        return None  # not mmphase's metadata: no board from it
+    return get_board(board).name if isinstance(board, str) else None
 
 
 def simulation_metadata(
