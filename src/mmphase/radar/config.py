@@ -124,7 +124,7 @@ class RadarConfig:
         Where the configuration came from (a path), for messages; not compared.
     antennas : (tx positions, rx positions, inverted rx), optional
         An array read from the file (SDK ``antGeometry0/1``, ``antPhaseRot``) that
-        replaces the board's (:attr:`antenna_positions`); not compared.
+        replaces the board's (:attr:`antenna_positions`).
     notes : tuple of str
         Warnings found while parsing (a default taken for a missing command); reported
         by :meth:`warnings`; not compared.
@@ -151,9 +151,7 @@ class RadarConfig:
     source: str = field(default="<memory>", compare=False)
     notes: tuple[str, ...] = field(default=(), compare=False, repr=False)
     rx_channel_comp: tuple[complex, ...] | None = field(default=None, compare=False)
-    antennas: tuple[Positions, Positions, tuple[bool, ...]] | None = field(
-        default=None, compare=False, repr=False
-    )
+    antennas: tuple[Positions, Positions, tuple[bool, ...]] | None = field(default=None, repr=False)
     range_bias_m: float = field(default=0.0, compare=False)
 
     def __post_init__(self) -> None:
