@@ -24,3 +24,17 @@ def real_capture_dir() -> Path:
 def tiny_config() -> RadarConfig:
     """A small valid config: 2 TX (TX0 then TX2) x 2 RX, 16 complex samples, 4 loops."""
     return example_config(num_samples=16, rx_mask=0b0101, loops_per_frame=4, source="tiny_config")
+
+
+@pytest.fixture
+def two_tx_board(monkeypatch) -> str:
+    """A made-up 2-TX, azimuth-only board ``test2tx`` in the board table for one test (no
+    real board of the table has fewer than 3 TX): TX 4 half wavelengths apart."""
+    import dataclasses
+
+    from mmphase.radar.boards import BOARDS
+
+    base = BOARDS["awr1843boost"]
+    board = dataclasses.replace(base, name="test2tx", tx_positions=((0.0, 0.0), (4.0, 0.0)))
+    monkeypatch.setitem(BOARDS, "test2tx", board)
+    return "test2tx"

@@ -85,23 +85,12 @@ def test_isk_is_the_awr1843boost_array_and_aop_a_2d_one() -> None:
     assert sorted(set(v[:, 1])) == [0, 1, 2, 3]  # four elevation rows
 
 
-def test_xwr1642boost_is_two_tx_two_lambda_apart_in_azimuth() -> None:
-    for name in ("awr1642boost", "iwr1642boost"):
-        b = get_board(name)
-        assert b.tx_positions == ((0, 0), (4, 0))  # 2 lambda = 4 half wavelengths
-        assert b.rx_positions == ((0, 0), (1, 0), (2, 0), (3, 0))  # lambda/2
-        assert not b.has_elevation and b.band_hz == (76e9, 81e9)
-        np.testing.assert_array_equal(virtual(name)[:, 0], np.arange(8))
-
-
 def test_every_board_names_its_sources() -> None:
     assert set(BOARDS) == {
         "awr1843boost",
         "iwr1843boost",
         "iwr6843isk",
         "iwr6843aop",
-        "awr1642boost",
-        "iwr1642boost",
     }
     for b in BOARDS.values():
         assert {"geometry", "band", "limits"} <= set(b.sources)
@@ -136,9 +125,16 @@ def test_unknown_board_and_missing_tx_are_one_line() -> None:
         example_config(board="awr9999")
     assert "unknown board 'awr9999': known boards are awr1843boost, iwr1843boost" in str(err.value)
     assert "\n" not in str(err.value)
-    with pytest.raises(ConfigError, match="transmits on TX2; the awr1642boost has 2 TX"):
-        example_config(board="awr1642boost")  # chirps on TX0 and TX2
-    assert example_config(board="AWR1642BOOST", chirp_tx_masks=(1, 2)).board == "awr1642boost"
+    assert example_config(board="IWR1843BOOST").board == "iwr1843boost"
+
+
+def test_a_tx_the_board_lacks_is_one_line(two_tx_board) -> None:
+    with pytest.raises(ConfigError) as err:
+        example_config(board=two_tx_board)  # chirps on TX0 and TX2
+    assert str(err.value) == (
+        "example_config: chirp 1 of the loop transmits on TX2; the test2tx has 2 TX (TX0-TX1)"
+    )
+    assert example_config(board=two_tx_board, chirp_tx_masks=(1, 2)).n_tx == 2
 
 
 def test_aop_channel_signs_invert_rx1_and_rx3() -> None:

@@ -41,12 +41,12 @@ def test_a_reflector_is_seen_at_its_direction_on_every_board(board: str) -> None
         assert w == pytest.approx(math.sin(el), abs=0.02)
 
 
-def test_for_board_moves_the_band_and_drops_missing_tx() -> None:
+def test_for_board_moves_the_band_and_drops_missing_tx(two_tx_board: str) -> None:
     demo = get_waveform("demo")  # 77 GHz, TX0 TX2 TX1
     isk = for_board(demo, "iwr6843isk")
     assert isk.start_freq_hz == 61e9 and isk.board == "iwr6843isk" and isk.tx_order == (0, 2, 1)
     isk.check_device_limits()
-    tdm2 = for_board(demo, "awr1642boost")
+    tdm2 = for_board(demo, two_tx_board)
     assert tdm2.tx_order == (0, 1) and tdm2.start_freq_hz == 77e9
 
 
@@ -62,7 +62,7 @@ def _column(path: Path, name: str) -> np.ndarray:
         return np.array([float(row[name]) for row in csv.DictReader(f)])
 
 
-@pytest.mark.parametrize("board", ["iwr6843isk", "iwr6843aop", "awr1642boost"])
+@pytest.mark.parametrize("board", ["iwr6843isk", "iwr6843aop", "iwr1843boost"])
 def test_forward_velocity_on_a_ramp_per_board(tmp_path: Path, board: str) -> None:
     rec = _simulate(tmp_path, board)
     est = tmp_path / "est.csv"
@@ -114,26 +114,34 @@ def test_bad_boards_and_mismatches_exit_2_with_one_line(tmp_path: Path, capsys) 
     assert "(AWR1843 limit)" in _one_error(capsys)
     assert main(["simulate", str(tmp_path / "x"), "--board", "nosuch", "--quiet"]) == 2
     assert "unknown board 'nosuch'" in _one_error(capsys)
-    rec2 = _simulate(tmp_path, "awr1642boost", frames=2)
+    rec2 = tmp_path / "2tx"  # TX0 and TX2: one elevation row
+    argv = ["simulate", str(rec2), "--scenario", "static-2tx", "--frames", "2", "--quiet"]
+    assert main(argv) == 0
     capsys.readouterr()
     est = str(tmp_path / "e.csv")
     assert main(["estimate", str(rec2), "--out", est, "--motion", "3d", "--quiet"]) == 2
-    assert "motion 3d needs elevation" in _one_error(capsys)
-    # a 3-TX config on a 2-TX board
+    assert "motion 3d needs elevation: the enabled TX of the awr1843boost" in _one_error(capsys)
+
+
+def test_a_3tx_config_on_a_2tx_board_is_one_line(tmp_path: Path, capsys, two_tx_board) -> None:
     base = _simulate(tmp_path, "awr1843boost", frames=2)
     capsys.readouterr()
-    assert main(["info", "--config", str(base / "radar.cfg"), "--board", "awr1642boost"]) == 2
-    assert "the awr1642boost has 2 TX" in _one_error(capsys)
+    assert main(["info", "--config", str(base / "radar.cfg"), "--board", two_tx_board]) == 2
+    assert "the test2tx has 2 TX" in _one_error(capsys)
 
 
 def test_info_prints_the_virtual_array_and_warns_without_elevation(tmp_path, capsys) -> None:
-    rec = _simulate(tmp_path, "awr1642boost", frames=2)
+    rec = tmp_path / "2tx"
+    argv = ["simulate", str(rec), "--scenario", "static-2tx", "--frames", "2", "--quiet"]
+    assert main(argv) == 0
     capsys.readouterr()
-    assert main(["info", "--config", str(rec / "radar.cfg"), "--board", "awr1642boost"]) == 0
+    assert main(["info", "--config", str(rec / "radar.cfg"), "--board", "awr1843boost"]) == 0
     out, err = capsys.readouterr()
-    assert "board: awr1642boost (AWR1642, 76-81 GHz)" in out
-    assert "TX1: RX0 (4, 0)  RX1 (5, 0)  RX2 (6, 0)  RX3 (7, 0)" in out
-    assert "give no elevation: --motion 3d is impossible" in err
+    assert "board: awr1843boost (AWR1843, 76-81 GHz)" in out
+    assert "TX2: RX0 (4, 0)  RX1 (5, 0)  RX2 (6, 0)  RX3 (7, 0)" in out
+    assert "the enabled TX (TX0, TX2) of the awr1843boost give no elevation" in err
+    assert main(["info", "--config", str(rec / "radar.cfg")]) == 0  # no --board: no warning
+    assert "give no elevation" not in capsys.readouterr().err
 
 
 def test_a_written_scenario_keeps_its_board(tmp_path: Path) -> None:
@@ -149,7 +157,7 @@ def test_a_written_scenario_keeps_its_board(tmp_path: Path) -> None:
     assert get_scenario("default").config.board == "awr1843boost"
 
 
-@pytest.mark.parametrize("board", ["iwr6843aop", "awr1642boost"])
+@pytest.mark.parametrize("board", ["iwr6843aop", "iwr6843isk"])
 def test_the_heatmap_puts_a_reflector_at_its_azimuth(board: str) -> None:
     from mmphase.learned.heatmap import HeatmapGrid, range_azimuth_heatmap
 

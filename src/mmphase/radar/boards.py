@@ -152,10 +152,11 @@ def positions_from_ant_geometry(
 _LIMITS_60GHZ = {**AWR1843_LIMITS, "start_freq_hz": (60e9, 64e9)}
 
 _SRC_1843_GEOMETRY = (
-    "TI AWR1843BOOST / IWR1843BOOST EVM user guide (SPRUIM4, 'Antenna'): RX1-RX4 lambda/2 "
-    "apart, TX1 and TX3 2 lambda apart in azimuth, TX2 between them raised by lambda/2; "
-    "mmphase's numbers since the first release (AWR1843BOOST_TX/RX_POSITIONS), the same "
-    "array as TI's IWR6843ISK antGeometry rows"
+    "mmphase's AWR1843BOOST numbers since its first release (radar/devices.py): RX 1-4 "
+    "lambda/2 apart, TX1 and TX3 2 lambda apart in azimuth, TX2 between them raised by "
+    "lambda/2, as TI's xWR1843BOOST EVM user guide (one guide for the AWR and IWR parts) "
+    "shows the board (not re-read for this change); the same array as TI's IWR6843ISK "
+    "antGeometry rows below"
 )
 _SRC_ISK_GEOMETRY = (
     "TI 3D people tracking profiles for the IWR6843ISK (industrial toolbox, ISK .cfg): "
@@ -169,10 +170,6 @@ _SRC_AOP_GEOMETRY = (
     "'antPhaseRot 1 -1 1 -1 1 -1 1 -1 1 -1 1 -1' (some copies have the opposite signs, "
     "-1 1 -1 1 ...: a phase common to every channel, the same inversion of RX2 and RX4 "
     "relative to RX1 and RX3; followed as RX2, RX4 inverted)"
-)
-_SRC_1642_GEOMETRY = (
-    "TI AWR1642BOOST / IWR1642BOOST EVM user guides ('Antenna'): 2 TX 2 lambda apart and "
-    "4 RX lambda/2 apart, all in one row (8 virtual channels, azimuth only)"
 )
 _SRC_LIMITS = (
     "mmwavelink ranges of the AWR1843 (AWR1843_LIMITS), taken for the other single-chip "
@@ -254,30 +251,11 @@ BOARDS: dict[str, Board] = {
                 "position_freq": "assumed the band centre (62 GHz); not taken from TI",
             },
         ),
-        _board(
-            "awr1642boost",
-            "AWR1642",
-            _BAND_77,
-            position_freq_hz=77e9,
-            tx_positions=((0.0, 0.0), (4.0, 0.0)),
-            rx_positions=AWR1843BOOST_RX_POSITIONS,
-            rx_inverted=_NO_INVERSION,
-            sources={"geometry": _SRC_1642_GEOMETRY},
-        ),
-        _board(
-            "iwr1642boost",
-            "IWR1642",
-            _BAND_77,
-            position_freq_hz=77e9,
-            tx_positions=((0.0, 0.0), (4.0, 0.0)),
-            rx_positions=AWR1843BOOST_RX_POSITIONS,
-            rx_inverted=_NO_INVERSION,
-            sources={"geometry": _SRC_1642_GEOMETRY},
-        ),
     )
 }
-"""The known boards by name. Not in it (geometry not sourced in public material this
-project could cite): awr1843aop (third-party descriptions disagree), awr2944evm (4 TX)."""
+"""The known boards by name. Not in it (geometry not found in a public source this
+project could cite): awr1843aop (third-party descriptions disagree), awr1642boost and
+iwr1642boost (no source found to cite), awr2944evm (4 TX)."""
 
 DEFAULT_BOARD = "awr1843boost"
 """The board a configuration means without one (76-81 GHz): mmphase's first board."""

@@ -277,7 +277,7 @@ def for_board(config: RadarConfig, board: str) -> RadarConfig:
     """A waveform moved onto a board: its TX and RX, its band.
 
     Chirps of a TX the board does not have are dropped (a 3-TX loop becomes a 2-TX one
-    on an xWR1642 board), RX it does not have are disabled, and a start frequency
+    on a 2-TX board), RX it does not have are disabled, and a start frequency
     outside the board's band is moved by the same offset from the band's lower edge
     (77 GHz, 1 GHz above 76 GHz, becomes 61 GHz on a 60-64 GHz board).
 

@@ -196,8 +196,7 @@ class PhaseEstimator(Estimator):
                 raise ConfigError(
                     f"motion 3d needs elevation: the enabled TX of the {config.board} give "
                     "one elevation row (enable a raised TX: TX1 on the AWR1843BOOST and "
-                    "IWR6843ISK; the xWR1642BOOST has none), and angle and elevation "
-                    "estimation on"
+                    "IWR6843ISK), and angle and elevation estimation on"
                 )
         n_chan = config.n_tx * config.n_rx
         cal = o.channel_calibration
