@@ -159,12 +159,14 @@ _SRC_1843_GEOMETRY = (
     "antGeometry rows below"
 )
 _SRC_ISK_GEOMETRY = (
-    "TI 3D people tracking profiles for the IWR6843ISK (industrial toolbox, ISK .cfg): "
+    "TI's 3D people tracking profiles for the IWR6843ISK (mmWave industrial toolbox), as "
+    "copied in several public repositories (TI's own file not read): "
     "'antGeometry0 0 -1 -2 -3 -2 -3 -4 -5 -4 -5 -6 -7', "
     "'antGeometry1 -1 -1 -1 -1 0 0 0 0 -1 -1 -1 -1', 'antPhaseRot 1 1 1 1 1 1 1 1 1 1 1 1'"
 )
 _SRC_AOP_GEOMETRY = (
-    "TI 3D people tracking profiles for the IWR6843AOP (industrial toolbox, AOP .cfg): "
+    "TI's 3D people tracking profiles for the IWR6843AOP (mmWave industrial toolbox), as "
+    "copied in several public repositories (TI's own file not read): "
     "'antGeometry0 -1 -1 0 0 -3 -3 -2 -2 -1 -1 0 0', "
     "'antGeometry1 -1 0 -1 0 -3 -2 -3 -2 -3 -2 -3 -2', "
     "'antPhaseRot 1 -1 1 -1 1 -1 1 -1 1 -1 1 -1' (some copies have the opposite signs, "
@@ -192,7 +194,10 @@ _AOP_TX, _AOP_RX = positions_from_ant_geometry(
 
 def _board(name: str, family: str, band: tuple[float, float], **kw: Any) -> Board:
     limits = AWR1843_LIMITS if band == AWR1843_LIMITS["start_freq_hz"] else _LIMITS_60GHZ
-    sources = {"band": f"TI {family} data sheet: {band[0] / 1e9:g}-{band[1] / 1e9:g} GHz"}
+    sources = {
+        "band": f"the {family}'s RF band, {band[0] / 1e9:g}-{band[1] / 1e9:g} GHz (TI data "
+        "sheet; not re-read for this change)"
+    }
     sources.update(kw.pop("sources"))
     sources.setdefault("limits", _SRC_LIMITS)
     return Board(name, family, band, limits=limits, sources=sources, **kw)
