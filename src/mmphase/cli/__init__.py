@@ -128,7 +128,9 @@ def _deliver_later(signum: int) -> None:
     timer.start()
 
 
-def _on_sigterm(signum: int, frame: FrameType | None) -> None:
+def _on_signal(signum: int, frame: FrameType | None) -> None:
+    """SIGINT as :class:`KeyboardInterrupt`, SIGTERM and SIGHUP as :class:`Terminated`;
+    noted first, and sent again a moment later where an exception would be dropped."""
     from mmphase.files.atomic import note_signal
 
     if _NOTING:
@@ -136,18 +138,9 @@ def _on_sigterm(signum: int, frame: FrameType | None) -> None:
     if _swallowing(frame):
         _deliver_later(signum)
         return
+    if signum == signal.SIGINT:
+        raise KeyboardInterrupt
     raise Terminated(signum)
-
-
-def _on_sigint(signum: int, frame: FrameType | None) -> None:
-    from mmphase.files.atomic import note_signal
-
-    if _NOTING:
-        note_signal(signum)
-    if _swallowing(frame):
-        _deliver_later(signum)
-        return
-    raise KeyboardInterrupt
 
 
 TERMINATING = tuple(getattr(signal, n) for n in ("SIGTERM", "SIGHUP") if hasattr(signal, n))
@@ -177,9 +170,9 @@ def _process_guards(noting: bool = True):
     note_signal(None)
     previous = {}
     if threading.current_thread() is threading.main_thread():
-        previous = {s: signal.signal(s, _on_sigterm) for s in TERMINATING}
+        previous = {s: signal.signal(s, _on_signal) for s in TERMINATING}
         if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
-            previous[signal.SIGINT] = signal.signal(signal.SIGINT, _on_sigint)
+            previous[signal.SIGINT] = signal.signal(signal.SIGINT, _on_signal)
     show = warnings.showwarning
     warnings.showwarning = _one_line_warning
     try:

@@ -323,28 +323,20 @@ def _ros_options(args: argparse.Namespace, fmt: str | None, paths: list, config)
     return options
 
 
-def _recording_extras(args: argparse.Namespace) -> tuple[dict | None, str | None]:
-    """Arrival times (``frames.csv``) and layout (``recording.json``) of a recording dir."""
+def _recording_extras(args: argparse.Namespace) -> tuple[dict | None, str | None, Any]:
+    """What a directory written by ``mmphase record`` says of its capture: arrival times
+    and incomplete frames (``frames.csv``: those frames get the status ``incomplete``, no
+    velocity from zeros) and layout (``recording.json``); Nones for other captures."""
     paths = list(args.recording)
     if len(paths) != 1 or not paths[0].is_dir():
-        return None, None
-    from mmphase.live.recorder import LOG_NAME, read_frame_log, recording_layout
+        return None, None, None
+    from mmphase.live.recorder import LOG_NAME, read_frame_holes, read_frame_log, recording_layout
 
     log = paths[0] / LOG_NAME
-    arrivals = read_frame_log(log) if log.is_file() else None
-    return arrivals, recording_layout(paths[0])
-
-
-def _recorded_holes(args: argparse.Namespace):
-    """The frames a recording directory's ``frames.csv`` marks incomplete (they get the
-    status ``incomplete``, no velocity from zeros); None for other captures."""
-    paths = list(args.recording)
-    if len(paths) != 1 or not paths[0].is_dir():
-        return None
-    from mmphase.live.recorder import LOG_NAME, read_frame_holes
-
-    log = paths[0] / LOG_NAME
-    return read_frame_holes(log) if log.exists() else None  # a FIFO there is refused
+    if not log.exists():
+        return None, recording_layout(paths[0]), None
+    # a FIFO or a device there is refused (read_frame_log checks it is a regular file)
+    return read_frame_log(log), recording_layout(paths[0]), read_frame_holes(log)
 
 
 def _holes_marked(rows: list, holes) -> list:
@@ -406,8 +398,7 @@ def run(args: argparse.Namespace) -> int:
         require(args.format in (None, "csv"), "--format jsonl/parquet needs --out FILE")
     out_format = _check_output_format(args)
     # a directory written by `mmphase record`: its layout and per-frame arrival times
-    arrivals, recorded_layout = _recording_extras(args)
-    holes = _recorded_holes(args)  # frames that did not arrive whole: no estimate
+    arrivals, recorded_layout, holes = _recording_extras(args)
     config = load_config(
         config_path,
         layout=args.layout or recorded_layout,

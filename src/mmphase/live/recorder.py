@@ -46,7 +46,7 @@ import shutil
 import struct
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -434,6 +434,18 @@ def _fsync_dir(path: Path) -> None:
             os.close(fd)
 
 
+@contextlib.contextmanager
+def _frame_log_reader(path: Path) -> Iterator[csv.DictReader]:
+    """A ``frames.csv`` open for reading: a regular file, read errors as
+    :class:`CaptureError`."""
+    regular_file_size(path, "frame log", CaptureError)  # not a FIFO or a device
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            yield csv.DictReader(fh)
+    except OSError as exc:
+        raise CaptureError(f"{path}: cannot read: {exc.strerror or exc}") from None
+
+
 def read_frame_log(path: Path) -> dict[int, tuple[str, float]]:
     """``frame -> (arrival_utc, arrival_unix_s)`` of a ``frames.csv`` (see the module).
 
@@ -444,22 +456,17 @@ def read_frame_log(path: Path) -> dict[int, tuple[str, float]]:
     """
     path = Path(path)
     out: dict[int, tuple[str, float]] = {}
-    regular_file_size(path, "frame log", CaptureError)  # not a FIFO or a device
-    try:
-        with open(path, newline="", encoding="utf-8") as fh:
-            reader = csv.DictReader(fh)
-            if not reader.fieldnames or not {"frame", "arrival_unix_s"} <= set(reader.fieldnames):
-                raise DataError(f"{path}: not a frame log (needs frame and arrival_unix_s)")
-            for line_no, row in enumerate(reader, start=2):
-                try:
-                    frame = int(row["frame"])
-                    text = row.get("arrival_unix_s") or ""
-                    unix = float(text) if text else math.nan
-                except (TypeError, ValueError):
-                    raise DataError(f"{path}:{line_no}: malformed row") from None
-                out[frame] = (row.get("arrival_utc") or utc_iso(unix), unix)
-    except OSError as exc:
-        raise CaptureError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    with _frame_log_reader(path) as reader:
+        if not reader.fieldnames or not {"frame", "arrival_unix_s"} <= set(reader.fieldnames):
+            raise DataError(f"{path}: not a frame log (needs frame and arrival_unix_s)")
+        for line_no, row in enumerate(reader, start=2):
+            try:
+                frame = int(row["frame"])
+                text = row.get("arrival_unix_s") or ""
+                unix = float(text) if text else math.nan
+            except (TypeError, ValueError):
+                raise DataError(f"{path}:{line_no}: malformed row") from None
+            out[frame] = (row.get("arrival_utc") or utc_iso(unix), unix)
     return out
 
 
@@ -496,25 +503,20 @@ def read_frame_holes(path: Path) -> FrameHoles:
     path = Path(path)
     holes: set[int] = set()
     rows = 0
-    regular_file_size(path, "frame log", CaptureError)  # not a FIFO or a device
-    try:
-        with open(path, newline="", encoding="utf-8") as fh:
-            reader = csv.DictReader(fh)
-            names = set(reader.fieldnames or ())
-            column = "complete" if "complete" in names else "bytes_missing"
-            if not {"frame", column} <= names:
-                raise DataError(f"{path}: not a frame log (needs frame and complete)")
-            for line_no, row in enumerate(reader, start=2):
-                try:
-                    frame = int(row["frame"])
-                    value = int(row[column] or "")
-                except (TypeError, ValueError):
-                    raise DataError(f"{path}:{line_no}: malformed row") from None
-                if (value == 0) if column == "complete" else (value > 0):
-                    holes.add(frame)
-                rows = max(rows, frame + 1)
-    except OSError as exc:
-        raise CaptureError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    with _frame_log_reader(path) as reader:
+        names = set(reader.fieldnames or ())
+        column = "complete" if "complete" in names else "bytes_missing"
+        if not {"frame", column} <= names:
+            raise DataError(f"{path}: not a frame log (needs frame and complete)")
+        for line_no, row in enumerate(reader, start=2):
+            try:
+                frame = int(row["frame"])
+                value = int(row[column] or "")
+            except (TypeError, ValueError):
+                raise DataError(f"{path}:{line_no}: malformed row") from None
+            if (value == 0) if column == "complete" else (value > 0):
+                holes.add(frame)
+            rows = max(rows, frame + 1)
     return FrameHoles(holes, rows)
 
 
