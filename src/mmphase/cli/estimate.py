@@ -339,25 +339,6 @@ def _recording_extras(args: argparse.Namespace) -> tuple[dict | None, str | None
     return read_frame_log(log), recording_layout(paths[0]), read_frame_holes(log)
 
 
-def _holes_marked(rows: list, holes) -> list:
-    """The learned method's rows with the frames in ``holes`` marked ``incomplete``
-    (no velocity): the network saw their zeros, its answer there is not an estimate."""
-    if holes is None:
-        return rows
-    import dataclasses
-    import math
-
-    from mmphase.velocity.results import INCOMPLETE
-
-    nan = math.nan
-    empty = dict(velocity_mps=nan, velocity_std_mps=nan, velocity_y_mps=nan)
-    empty.update(velocity_y_std_mps=nan)
-    return [
-        dataclasses.replace(r, status=INCOMPLETE, **empty) if r.frame in holes else r
-        for r in rows
-    ]
-
-
 def _skipping(holes, config, method: str, options: dict):
     """The estimator of ``method``, which gives the frames in ``holes`` no estimate
     (None without a frame log: ``estimate_capture`` makes its own)."""
@@ -447,7 +428,10 @@ def run(args: argparse.Namespace) -> int:
             )
             # a model trained with lateral truth writes the planar columns (vy; no std)
             columns = estimate_columns(learned_motion)
-            rows = _holes_marked(rows, holes)
+            if holes is not None:  # the network saw their zeros: no estimate there
+                from mmphase.velocity.api import mark_incomplete
+
+                rows = mark_incomplete(rows, holes)
         else:
             rows = estimate_capture(
                 capture,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from collections.abc import Container, Iterable, Iterator, Mapping
 from typing import Any
@@ -116,6 +117,21 @@ class SkipFrames:
         if index in self.frames:
             return self._skipped(index)
         return self.estimator.process(cube, index)
+
+
+def mark_incomplete(rows: Iterable[FrameEstimate], frames: Container[int]) -> list[FrameEstimate]:
+    """``rows`` with those of ``frames`` given the status ``"incomplete"`` and no
+    velocity: for estimates made without :class:`SkipFrames` (the learned method), whose
+    answer for a zero-filled frame is not an estimate."""
+    nan = float("nan")
+
+    def marked(r: FrameEstimate) -> FrameEstimate:
+        return dataclasses.replace(
+            r, status=INCOMPLETE, velocity_mps=nan, velocity_std_mps=nan,
+            velocity_y_mps=nan, velocity_y_std_mps=nan,
+        )  # fmt: skip
+
+    return [marked(r) if r.frame in frames else r for r in rows]
 
 
 def estimate_capture(
