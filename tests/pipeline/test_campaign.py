@@ -692,3 +692,18 @@ def test_batch_with_the_learned_method(campaign_dir, tmp_path, scheduler):
     assert pooled["mae_mps"] < 0.5 * float(np.nanmean(np.abs(np.concatenate(speed))))
     assert "learned" in doc["methods"] and (out / "figures" / "error_boxplot.png").is_file()
     assert "| learned |" in (out / "campaign.md").read_text()
+
+
+def test_a_task_announces_its_frames_to_the_kernel_choice(tmp_path, monkeypatch):
+    """A batch task says how many frames it estimates (warm-up included) before its
+    estimators are made, as ``mmphase estimate`` does: a worker given a long chunk takes
+    the compiled kernels when they are installed and warm."""
+    from mmphase.sim import get_scenario, simulate
+    from mmphase.velocity import kernels
+
+    simulate(get_scenario("default"), tmp_path / "d", frames=6, seed=0)
+    spec = cp.run_from_directory(tmp_path / "d")
+    seen = []
+    monkeypatch.setattr(kernels, "expect_frames", seen.append)
+    cp.estimate_chunk(spec, ("phase",), 2, 6, 1)
+    assert seen == [5]

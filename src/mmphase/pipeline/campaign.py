@@ -140,8 +140,13 @@ def estimate_chunk(
         of the estimation), ``cpu_seconds`` (CPU time of the task's thread) and
         ``worker`` (process id).
     """
+    from mmphase.velocity import kernels
+
     t0 = time.perf_counter()
     c0 = time.thread_time()  # the task's own thread (the worker's comms are others)
+    # a worker's first task decides its kernels (the numba ones for a long chunk, when
+    # installed and compiled: the choice ``mmphase estimate`` makes for a run that long)
+    kernels.expect_frames(stop - warm_start)
     config = load_run_config(spec)
     stack = run_stack(spec)  # a stacked run is one chunk (its windows span chunks)
     estimators = {

@@ -8,7 +8,8 @@ kernels (:mod:`mmphase.velocity.compiled`) that give the same values to about 1e
 (other summation orders). The environment variable ``MMPHASE_KERNELS`` chooses:
 
 - unset, empty or ``default``: numba only where it pays: when the process said it is
-  about to estimate a long run (:func:`expect_frames`: at least
+  about to estimate a long run (:func:`expect_frames`, called by ``mmphase estimate``,
+  a ``mmphase batch`` task and ``mmphase stream``: at least
   :data:`LONG_RUN_FRAMES` frames, or an open-ended live stream), numba is installed and
   its on-disk cache of the kernels is warm (compiled before: compiling them costs
   15-30 s of CPU once, loading them about 0.7 s a process); the numpy path otherwise;
