@@ -9,7 +9,9 @@ lever arm, a rotation in place, an oblique mount); a **waveform** - every built-
 a **board** (``awr1843boost``, ``iwr6843isk``, ``iwr6843aop``: their arrays and bands); a
 **speed profile** up to 2.5 m/s (constant, ramp, steps, stop-and-go, triangle); random
 **SNR** (12-35 dB) and **channel calibration** errors (phase up to 25 deg, gain up to
-1.5 dB, DC offsets), vibration. 16 frames a run. After simulating, the run's cubes are
+1.5 dB, DC offsets), vibration. A scene's farthest content (reflectors, the end wall) is
+8-27 m away, within 90 % of the waveform's range (beyond 8 m drawn brighter, as the far
+walls and posts of the built-in scenes are). 16 frames a run. After simulating, the run's cubes are
 cached (:mod:`mmphase.learned.samples`) and, unless ``keep_adc``, its ``adc_data.bin``
 deleted (a few hundred kB a run instead of tens of MB). Resumable: a run with its cache is
 skipped. ``part=(i, n)`` makes run ``k`` this process's when ``k % n == i``.
@@ -73,17 +75,22 @@ def speed_profile(
 
 
 def _points(rng, n: int, far_m: float, max_az: float):
+    ranges = rng.uniform(1.0, far_m, n)
+    # beyond 8 m a reflector is drawn brighter (as the far walls and posts of the
+    # built-in scenes are), so that the far field is seen at every SNR
+    gain = np.maximum(ranges / 8.0, 1.0) ** 2
     return reflectors_at(
-        [float(x) for x in rng.uniform(1.0, far_m, n)],
+        [float(x) for x in ranges],
         azimuths_deg=[float(x) for x in rng.uniform(-max_az, max_az, n)],
         elevations_deg=[float(x) for x in rng.uniform(-12.0, 12.0, n)],
-        reflectivity=[float(x) for x in rng.uniform(0.3, 6.0, n)],
+        reflectivity=[float(x) for x in rng.uniform(0.3, 6.0, n) * gain],
     )
 
 
-def scene(rng, family: str, drive_m: float, turning: bool) -> Scene:
-    """A random scene of ``family`` that stays in view over a drive of ``drive_m``."""
-    far = 10.0 + drive_m
+def scene(rng, family: str, drive_m: float, turning: bool, reach_m: float = 27.0) -> Scene:
+    """A random scene of ``family`` that stays in view over a drive of ``drive_m``, its
+    farthest content (reflectors, the end wall) at most ``reach_m`` away."""
+    far = min(max(float(rng.uniform(8.0, reach_m)), drive_m + 6.0), reach_m)
     max_az = 180.0 if turning else 70.0
     dense = family == "dense" or (family == "movers" and rng.random() < 0.5)
     n = int(rng.integers(15, 41)) if dense else int(rng.integers(3, 9))
@@ -91,10 +98,10 @@ def scene(rng, family: str, drive_m: float, turning: bool) -> Scene:
     objects = [
         ExtendedObject(
             "wall",
-            (float(rng.uniform(-2, 2)), float(rng.uniform(10.0, 14.0) + drive_m), 0.0),
+            (float(rng.uniform(-2, 2)), float(rng.uniform(min(drive_m + 4.0, far), far)), 0.0),
             size_m=(float(rng.uniform(2.0, 10.0)), 0.0, 0.0),
             points=7,
-            reflectivity=float(rng.uniform(1.0, 6.0)),
+            reflectivity=float(rng.uniform(1.0, 6.0) * max(far / 8.0, 1.0) ** 2),
             name="end-wall",
         )
     ]
@@ -129,7 +136,11 @@ def scene(rng, family: str, drive_m: float, turning: bool) -> Scene:
             heading = float(rng.uniform(0, 2 * np.pi))
             walkers.append(
                 Walker(
-                    start_m=(float(rng.uniform(-3, 3)), float(rng.uniform(2.0, 12.0)), 0.0),
+                    start_m=(
+                        float(rng.uniform(-3, 3)),
+                        float(rng.uniform(2.0, min(far, 16.0))),
+                        0.0,
+                    ),
                     velocity_mps=(speed * np.cos(heading), speed * np.sin(heading), 0.0),
                     reflectivity=float(rng.uniform(5.0, 40.0)),
                     limb_reflectivity=float(rng.uniform(0.0, 6.0)),
@@ -202,7 +213,8 @@ def random_run(rng, k: int) -> Scenario:
     duration = FRAMES * config.frame_period_s
     mot, tag = motion(rng, family, duration)
     drive = VMAX * duration if family != "planar" else 2.0 * duration
-    sc = scene(rng, family, drive, tag in ("planar-diff-drive", "planar-rotate"))
+    reach = min(0.9 * config.max_range_m, 27.0)
+    sc = scene(rng, family, drive, tag in ("planar-diff-drive", "planar-rotate"), reach)
     if rng.random() < 0.5:
         vib = Vibration(float(rng.uniform(0.01, 0.15)) * 1e-3, float(rng.uniform(5, 25)))
         mot = dataclasses.replace(mot, vibration=(vib,))

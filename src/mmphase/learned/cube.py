@@ -70,7 +70,7 @@ class CubeGrid:
         dB below the peak that :func:`normalise_cube` maps to 0.
     """
 
-    range_edges_m: tuple[float, ...] = (0.3, 1.5, 3.0, 5.0, 7.5, 10.0, 13.0)
+    range_edges_m: tuple[float, ...] = (0.3, 1.5, 3.0, 5.0, 7.5, 10.0, 13.0, 17.0, 22.0, 28.0)
     n_velocity: int = 128
     max_velocity_mps: float = 3.2
     n_azimuth: int = 16

@@ -60,16 +60,17 @@ class VelNetSpec:
         Width of the hidden linear layer.
     min_sigma_mps : float
         Floor of the output standard deviation, m/s.
-    sigma_scale : float
+    sigma_scale : float or tuple of float
         Factor on the output standard deviations, set after training so that 68.3 % of the
-        validation frames fall within one sigma (:func:`with_sigma_scale`); 1 in training.
+        validation frames fall within one sigma (:func:`with_sigma_scale`): one per axis
+        ``(v_x, v_y)``, or one for both (models before per-axis calibration); 1 in training.
     """
 
     grid: dict
     channels: tuple[int, int, int, int] = (8, 16, 24, 32)
     hidden: int = 128
     min_sigma_mps: float = 0.002
-    sigma_scale: float = 1.0
+    sigma_scale: float | tuple[float, float] = 1.0
 
     def cube_grid(self) -> CubeGrid:
         """The :class:`CubeGrid` the model reads."""
@@ -84,6 +85,8 @@ class VelNetSpec:
     def from_dict(cls, d: dict[str, Any]) -> VelNetSpec:
         d = dict(d)
         d["channels"] = tuple(d["channels"])
+        if isinstance(d.get("sigma_scale"), list):
+            d["sigma_scale"] = tuple(float(x) for x in d["sigma_scale"])
         return cls(**d)
 
     @classmethod
@@ -164,7 +167,8 @@ class VelNet(eqx.Module):
         for conv in self.convs[1:]:
             x = jax.nn.relu(conv(x))
         z = self.head(jax.nn.relu(self.fc(x.reshape(-1))))
-        sigma = (jax.nn.softplus(z[2:]) + self.spec.min_sigma_mps) * self.spec.sigma_scale
+        scale = jnp.asarray(self.spec.sigma_scale, dtype=z.dtype)  # () or (2,)
+        sigma = (jax.nn.softplus(z[2:]) + self.spec.min_sigma_mps) * scale
         return jnp.concatenate([jnp.stack([vx_soft + z[0], z[1]]), sigma])
 
 
@@ -183,11 +187,15 @@ def gaussian_nll(out: jax.Array, target: jax.Array, mask: jax.Array) -> jax.Arra
     return jnp.sum(nll * mask) / jnp.maximum(jnp.sum(mask), 1.0)
 
 
-def with_sigma_scale(model: VelNet, scale: float) -> VelNet:
-    """The same weights with ``spec.sigma_scale = scale``."""
+def with_sigma_scale(model: VelNet, scale: float | tuple[float, float]) -> VelNet:
+    """The same weights with ``spec.sigma_scale = scale`` (one factor, or one per axis)."""
     import dataclasses
 
-    spec = dataclasses.replace(model.spec, sigma_scale=float(scale))
+    if isinstance(scale, tuple):
+        value: float | tuple[float, float] = (float(scale[0]), float(scale[1]))
+    else:
+        value = float(scale)
+    spec = dataclasses.replace(model.spec, sigma_scale=value)
     skeleton = eqx.filter_eval_shape(VelNet, spec, key=jax.random.PRNGKey(0))
     leaves = jax.tree_util.tree_leaves(eqx.filter(model, eqx.is_array))
     shapes, static = eqx.partition(skeleton, lambda x: isinstance(x, jax.ShapeDtypeStruct))

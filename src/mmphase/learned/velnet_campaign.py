@@ -164,9 +164,13 @@ def velnet_card_markdown(card: dict) -> str:
 def _calibration_lines(c: dict | None) -> list[str]:
     if not c:
         return []
+    scale = np.atleast_1d(np.asarray(c["sigma_scale"], dtype=float))
+    factor = (
+        f"{scale[0]:.3f}" if scale.size == 1 else f"{scale[0]:.3f} (v_x) and {scale[1]:.3f} (v_y)"
+    )
     return [
-        f"- sigmas scaled by {c['sigma_scale']:.3f} after training (68.3 % of the validation "
-        f"frames within one sigma); then within 1 / 2 sigma: v_x "
+        f"- sigmas scaled by {factor} after training (68.3 % of the validation "
+        f"frames within one sigma on each axis); then within 1 / 2 sigma: v_x "
         f"{_num(c.get('val_within_1sigma'))} / {_num(c.get('val_within_2sigma'))}, v_y "
         f"{_num(c.get('val_vy_within_1sigma'))} / {_num(c.get('val_vy_within_2sigma'))}"
     ]
@@ -202,8 +206,9 @@ def _write(outputs: dict[str, Path], model, card: dict) -> None:
 
 
 def calibrate(model, val_runs) -> tuple[Any, dict]:
-    """Scale the model's sigmas so that 68.3 % of the validation frames fall within one
-    (:func:`~mmphase.learned.velnet_train.sigma_scale`); the model and what was done."""
+    """Scale the model's sigmas so that 68.3 % of the validation frames fall within one on
+    each axis (:func:`~mmphase.learned.velnet_train.sigma_scale`); the model and what was
+    done."""
     from mmphase.learned.velnet import with_sigma_scale
     from mmphase.learned.velnet_train import score_runs, sigma_scale
 

@@ -103,19 +103,26 @@ def score_runs(model: VelNet, runs: list[CubeRun]) -> dict:
     }
 
 
-def sigma_scale(model: VelNet, runs: list[CubeRun]) -> float:
-    """The factor on the model's sigmas that puts 68.3 % of the frames of ``runs`` (the
-    validation runs) within one sigma, for ``v_x`` and ``v_y`` together (1 without runs)."""
-    z = []
+def sigma_scale(model: VelNet, runs: list[CubeRun]) -> tuple[float, float]:
+    """The factors ``(v_x, v_y)`` on the model's sigmas that put 68.3 % of the frames of
+    ``runs`` (the validation runs) within one sigma on each axis (1 without runs; the
+    ``v_x`` factor for ``v_y`` without lateral truth)."""
+    zx, zy = [], []
     for run in runs:
         p = predict_cubes(model, run.cubes)
         ok = np.isfinite(run.vx)
-        z.append(np.abs(p[ok, 0] - run.vx[ok]) / p[ok, 2])
+        zx.append(np.abs(p[ok, 0] - run.vx[ok]) / p[ok, 2])
         if run.vy is not None:
             ok = np.isfinite(run.vy)
-            z.append(np.abs(p[ok, 1] - run.vy[ok]) / p[ok, 3])
-    a = np.concatenate(z) if z else np.zeros(0)
-    return float(np.quantile(a, 0.6827)) if a.size else 1.0
+            zy.append(np.abs(p[ok, 1] - run.vy[ok]) / p[ok, 3])
+
+    def quantile(parts) -> float | None:
+        a = np.concatenate(parts) if parts else np.zeros(0)
+        return float(np.quantile(a, 0.6827)) if a.size else None
+
+    sx = quantile(zx) or 1.0
+    sy = quantile(zy)
+    return sx, sx if sy is None else sy
 
 
 def _stack(runs: list[CubeRun]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
