@@ -3,6 +3,7 @@ the IMU fusion against a broken network, the shipped model on fixed recordings, 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -36,6 +37,23 @@ def test_cube_peak_is_at_the_radial_velocity_of_a_static_reflector(waveform):
     assert abs(grid.azimuth_deg[a]) <= 2 * grid.max_azimuth_deg / grid.n_azimuth
     n = normalise_cube(db)
     assert n.max() == 1.0 and n.min() >= 0.0
+
+
+@pytest.mark.parametrize("waveform, range_m", [("paper", 20.0), ("2tx-128", 24.0)])
+def test_cube_sees_the_far_field_of_the_waveform(waveform, range_m):
+    # the built-in scenes keep walls and posts at 15-24 m: the grid reaches 28 m
+    s = make_scenario(
+        waveform,
+        reflectors_at([range_m], azimuths_deg=[0.0], reflectivity=60.0),
+        speed=0.8,
+        frames=1,
+        snr_db=30,
+    )
+    grid = CubeGrid()
+    db = range_doppler_azimuth(next(synthesize_frames(s, 1, seed=1)), s.config, grid)
+    b, d, _ = np.unravel_index(np.argmax(db), db.shape)
+    assert grid.range_edges_m[b] <= range_m < grid.range_edges_m[b + 1]
+    assert abs(grid.velocity_mps[d] - (-0.8)) <= 2 * grid.max_velocity_mps / grid.n_velocity
 
 
 def test_cube_velocity_follows_the_cosine_of_the_azimuth():
@@ -297,6 +315,24 @@ def test_training_resumes_from_its_checkpoint(tmp_path, monkeypatch):
     assert np.allclose(a, b, atol=1e-6)  # the same as the uninterrupted training
 
 
+def test_sigma_scale_per_axis_and_a_single_one_round_trip(tmp_path):
+    """Models calibrated per axis ``(v_x, v_y)`` and older ones with one factor both load
+    and scale their sigmas as written."""
+    from mmphase.learned.velnet import VelNet, load_velnet, save_velnet, with_sigma_scale
+    from mmphase.learned.velnet_train import predict_cubes
+
+    spec, runs = _tiny_runs(1, 4)
+    base = VelNet(spec, key=jax.random.PRNGKey(5))
+    ref = predict_cubes(base, runs[0].cubes)
+    for scale, factors in ((0.5, (0.5, 0.5)), ((0.75, 0.25), (0.75, 0.25))):
+        p = save_velnet(tmp_path / "m.npz", with_sigma_scale(base, scale), {})
+        loaded, _ = load_velnet(p)
+        assert loaded.spec.sigma_scale == scale
+        got = predict_cubes(loaded, runs[0].cubes)
+        np.testing.assert_array_equal(got[:, :2], ref[:, :2])
+        np.testing.assert_allclose(got[:, 2:], ref[:, 2:] * np.array(factors), rtol=1e-6)
+
+
 def test_save_load_round_trip_and_non_finite_weights_refused(tmp_path):
     from mmphase.learned.velnet import VelNet, load_velnet, save_velnet
     from mmphase.learned.velnet_train import predict_cubes
@@ -337,11 +373,11 @@ def _column(path, name):
     return np.asarray(read_estimates(path)[name], dtype=float)
 
 
-SHIPPED_MAE_BOUND_MPS = 0.073
-"""Bound of the shipped network's MAE (alone) on :func:`demo_recording`: measured 29.1 mm/s
-(Doppler FFT 32.4, IMU baseline 7.0, fused 7.0); 2.5x the measurement, so a broken or much
-worse model fails. (The previous model, trained on 3,296 frames, measured 6.1 here: the
-retrained one is better on every held-out set overall but worse on this slow ramp.)"""
+SHIPPED_MAE_BOUND_MPS = 0.020
+"""Bound of the shipped network's MAE (alone) on :func:`demo_recording`: measured 8.0 mm/s
+(Doppler FFT 32.4, doppler-interp 4.7, IMU baseline 7.0, fused 7.0); 2.5x the measurement,
+so a broken or much worse model fails. (The previous model, trained on 10,016 frames with a
+grid that stopped at 13 m, measured 29.1 here.)"""
 
 
 @pytest.mark.slow
@@ -373,12 +409,12 @@ def test_shipped_network_and_fusion_on_a_fixed_recording(demo_recording, tmp_pat
 
 OTHER_WAVEFORM_CASES = {
     # scenario: (seed, bound of the network's MAE alone, m/s; does it beat the Doppler FFT)
-    "multipath": (13, 0.028, True),  # measured 11.4 mm/s; Doppler 16.2, IMU 4.4, fused 4.4
-    "turn": (12, 0.047, False),  # measured 18.7 mm/s; Doppler 16.2, IMU 12.9, fused 13.1
+    "multipath": (13, 0.017, True),  # measured 6.7 mm/s; Doppler 16.2, IMU 4.4, fused 4.4
+    "turn": (12, 0.039, True),  # measured 15.5 mm/s; Doppler 16.2, IMU 12.9, fused 12.9
 }
 """Fixed recordings on a waveform other than the training's main one (``2tx-128``, 2 TX, 255
 loops; 30 frames): the shipped network's MAE bounds (2.5x the measurement) and whether it
-beats the Doppler FFT there (it does not on ``turn``: measured, not hidden)."""
+beats the Doppler FFT there (the previous model did not on ``turn``: 18.7 mm/s)."""
 
 
 @pytest.mark.slow
@@ -405,9 +441,7 @@ def test_shipped_network_on_another_waveform_within_bounds(scenario, tmp_path):
     mae = {k: float(np.mean(np.abs(_column(p, "velocity_mps") - truth))) for k, p in files.items()}
     assert mae["alone"] < bound, mae
     assert (mae["alone"] < mae["doppler"]) == beats_doppler, mae
-    # the fusion stays within 0.5 mm/s of the IMU alone here (turn: +0.16 mm/s, a network
-    # error that drifts like an IMU error; multipath: equal)
-    assert mae["fused"] <= mae["imu"] + 5e-4, mae
+    assert mae["fused"] <= mae["imu"] + 1e-6, mae  # never worse than the IMU (CSV rounding)
 
 
 @pytest.mark.slow
@@ -461,7 +495,17 @@ def test_sigma_calibration_puts_68_percent_within_one_sigma():
 
     spec, runs = _tiny_runs(3, 16, seed=6)
     model = VelNet(spec, key=jax.random.PRNGKey(2))
+    _, info = calibrate(model, runs)  # no lateral truth: the v_x factor for both axes
+    assert info["sigma_scale"][0] == info["sigma_scale"][1] > 0
+    rng = np.random.default_rng(3)
+    runs = [
+        dataclasses.replace(r, vy=rng.uniform(-0.4, 0.4, r.n_frames).astype(np.float32))
+        for r in runs
+    ]
     calibrated, info = calibrate(model, runs)
-    assert info["sigma_scale"] > 0 and calibrated.spec.sigma_scale == info["sigma_scale"]
-    got = score_runs(calibrated, runs)["val_within_1sigma"]
-    assert abs(got - 0.683) < 0.1  # v_x alone; the scale is fitted on v_x and v_y together
+    assert min(info["sigma_scale"]) > 0 and calibrated.spec.sigma_scale == info["sigma_scale"]
+    got = score_runs(calibrated, runs)
+    # one factor per axis: each axis's share within one sigma is 68.3 % (quantiles of 48
+    # frames)
+    assert abs(got["val_within_1sigma"] - 0.683) < 0.05
+    assert abs(got["val_vy_within_1sigma"] - 0.683) < 0.05
