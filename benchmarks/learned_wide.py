@@ -13,7 +13,7 @@ a **board** (``awr1843boost``, ``iwr6843isk``, ``iwr6843aop``: their arrays and 
 8-27 m away, within 90 % of the waveform's range (beyond 8 m drawn brighter, as the far
 walls and posts of the built-in scenes are). 16 frames a run. After simulating, the run's cubes are
 cached (:mod:`mmphase.learned.samples`) and, unless ``keep_adc``, its ``adc_data.bin``
-deleted (a few hundred kB a run instead of tens of MB). Resumable: a run with its cache is
+deleted (under 1 MB a run instead of tens of MB). Resumable: a run with its cache is
 skipped. ``part=(i, n)`` makes run ``k`` this process's when ``k % n == i``.
 """
 

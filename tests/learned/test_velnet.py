@@ -17,12 +17,16 @@ from mmphase.learned.fusion import FusionOptions, fuse_with_imu
 from mmphase.sim import make_scenario, reflectors_at, synthesize_frames
 
 
-@pytest.mark.parametrize("waveform", ["demo", "2tx-128", "3tx-64loops"])
-def test_cube_peak_is_at_the_radial_velocity_of_a_static_reflector(waveform):
+@pytest.mark.parametrize(
+    "waveform, range_m",
+    # the far ones: the built-in scenes keep walls and posts at 15-24 m, the grid reaches 28 m
+    [("demo", 4.2), ("2tx-128", 4.2), ("3tx-64loops", 4.2), ("paper", 20.0), ("2tx-128", 24.0)],
+)
+def test_cube_peak_is_at_the_radial_velocity_of_a_static_reflector(waveform, range_m):
     # one reflector straight ahead, the radar driving at 1.3 m/s: it approaches at 1.3 m/s
     s = make_scenario(
         waveform,
-        reflectors_at([4.2], azimuths_deg=[0.0], reflectivity=5.0),
+        reflectors_at([range_m], azimuths_deg=[0.0], reflectivity=5.0 * (range_m / 4.2) ** 2),
         speed=1.3,
         frames=1,
         snr_db=30,
@@ -33,27 +37,10 @@ def test_cube_peak_is_at_the_radial_velocity_of_a_static_reflector(waveform):
     b, d, a = np.unravel_index(np.argmax(db), db.shape)
     step = 2 * grid.max_velocity_mps / grid.n_velocity
     assert abs(grid.velocity_mps[d] - (-1.3)) <= step  # v_r = -v cos(0)
-    assert grid.range_edges_m[b] <= 4.2 < grid.range_edges_m[b + 1]
+    assert grid.range_edges_m[b] <= range_m < grid.range_edges_m[b + 1]
     assert abs(grid.azimuth_deg[a]) <= 2 * grid.max_azimuth_deg / grid.n_azimuth
     n = normalise_cube(db)
     assert n.max() == 1.0 and n.min() >= 0.0
-
-
-@pytest.mark.parametrize("waveform, range_m", [("paper", 20.0), ("2tx-128", 24.0)])
-def test_cube_sees_the_far_field_of_the_waveform(waveform, range_m):
-    # the built-in scenes keep walls and posts at 15-24 m: the grid reaches 28 m
-    s = make_scenario(
-        waveform,
-        reflectors_at([range_m], azimuths_deg=[0.0], reflectivity=60.0),
-        speed=0.8,
-        frames=1,
-        snr_db=30,
-    )
-    grid = CubeGrid()
-    db = range_doppler_azimuth(next(synthesize_frames(s, 1, seed=1)), s.config, grid)
-    b, d, _ = np.unravel_index(np.argmax(db), db.shape)
-    assert grid.range_edges_m[b] <= range_m < grid.range_edges_m[b + 1]
-    assert abs(grid.velocity_mps[d] - (-0.8)) <= 2 * grid.max_velocity_mps / grid.n_velocity
 
 
 def test_cube_velocity_follows_the_cosine_of_the_azimuth():
