@@ -320,6 +320,33 @@ def test_sigma_scale_per_axis_and_a_single_one_round_trip(tmp_path):
         np.testing.assert_allclose(got[:, 2:], ref[:, 2:] * np.array(factors), rtol=1e-6)
 
 
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("sigma_scale", [0.5, 0.5, 0.5]),
+        ("sigma_scale", -1.0),
+        ("sigma_scale", "wide"),
+        ("sigma_scale", [0.5, None]),
+        ("min_sigma_mps", 0.0),
+        ("channels", [4, 4, 4]),
+        ("hidden", 2.5),
+    ],
+)
+def test_a_model_whose_spec_a_forward_pass_cannot_use_is_refused(tmp_path, field, value):
+    from mmphase.learned.velnet import VelNet, load_velnet, save_velnet
+
+    spec, _ = _tiny_runs(1, 2)
+    p = save_velnet(tmp_path / "m.npz", VelNet(spec, key=jax.random.PRNGKey(5)), {})
+    with np.load(p, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    d = json.loads(str(arrays["__spec__"]))
+    d[field] = value
+    arrays["__spec__"] = np.array(json.dumps(d))
+    np.savez(tmp_path / "bad.npz", **arrays)
+    with pytest.raises(MmphaseError, match=rf"bad\.npz: cannot read the model: .*{field}"):
+        load_velnet(tmp_path / "bad.npz")
+
+
 def test_save_load_round_trip_and_non_finite_weights_refused(tmp_path):
     from mmphase.learned.velnet import VelNet, load_velnet, save_velnet
     from mmphase.learned.velnet_train import predict_cubes

@@ -17,6 +17,7 @@ refused at load (:func:`~mmphase.learned.model.fill_weights`).
 from __future__ import annotations
 
 import json
+import math
 import os
 import zipfile
 from dataclasses import asdict, dataclass
@@ -72,6 +73,24 @@ class VelNetSpec:
     min_sigma_mps: float = 0.002
     sigma_scale: float | tuple[float, float] = 1.0
 
+    def __post_init__(self) -> None:
+        # a model file's spec is data: anything a forward pass could not use is refused
+        # here (load_velnet turns it into one line naming the file)
+        ch = self.channels
+        if len(ch) != 4 or not all(isinstance(c, int) and c >= 1 for c in ch):
+            raise ValueError(f"channels must be four integers >= 1, got {list(ch)}")
+        if not (isinstance(self.hidden, int) and self.hidden >= 1):
+            raise ValueError(f"hidden must be an integer >= 1, got {self.hidden!r}")
+        if not _positive(self.min_sigma_mps):
+            raise ValueError(
+                f"min_sigma_mps must be a finite number > 0, got {self.min_sigma_mps!r}"
+            )
+        scales = self.sigma_scale if isinstance(self.sigma_scale, tuple) else (self.sigma_scale,)
+        if len(scales) not in (1, 2) or not all(_positive(v) for v in scales):
+            raise ValueError(
+                f"sigma_scale must be one or two finite numbers > 0, got {self.sigma_scale!r}"
+            )
+
     def cube_grid(self) -> CubeGrid:
         """The :class:`CubeGrid` the model reads."""
         return CubeGrid.from_dict(self.grid)
@@ -86,12 +105,16 @@ class VelNetSpec:
         d = dict(d)
         d["channels"] = tuple(d["channels"])
         if isinstance(d.get("sigma_scale"), list):
-            d["sigma_scale"] = tuple(float(x) for x in d["sigma_scale"])
+            d["sigma_scale"] = tuple(d["sigma_scale"])  # checked by __post_init__
         return cls(**d)
 
     @classmethod
     def default(cls) -> VelNetSpec:
         return cls(grid=CubeGrid().to_dict())
+
+
+def _positive(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) and v > 0
 
 
 def _out(n: int, k: int, s: int, p: int) -> int:

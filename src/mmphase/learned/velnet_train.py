@@ -118,7 +118,8 @@ def sigma_scale(model: VelNet, runs: list[CubeRun]) -> tuple[float, float]:
 
     def quantile(parts) -> float | None:
         a = np.concatenate(parts) if parts else np.zeros(0)
-        return float(np.quantile(a, 0.6827)) if a.size else None
+        q = float(np.quantile(a, 0.6827)) if a.size else math.nan
+        return q if math.isfinite(q) and q > 0 else None  # no frames, or errors all zero
 
     sx = quantile(zx) or 1.0
     sy = quantile(zy)
