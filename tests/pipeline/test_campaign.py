@@ -647,6 +647,23 @@ def test_batch_learned_without_the_extra_fails_up_front(campaign_dir, tmp_path, 
     assert not out.exists()
 
 
+def _assert_same_float32_table(got: str, want: str) -> None:
+    """The same CSV up to float32 arithmetic: the same header, row count and text cells,
+    numbers within the golden file's tolerance (``tests/golden/commands.py``): the learned
+    network runs in float32, and a Dask worker's XLA thread pool sums in another order than
+    the test process's, which can flip the last digit of a 6-decimal cell."""
+    a, b = got.splitlines(), want.splitlines()
+    assert a[0] == b[0] and len(a) == len(b)
+    for x, y in zip(a[1:], b[1:], strict=True):
+        for u, v in zip(x.split(","), y.split(","), strict=True):
+            try:
+                fu, fv = float(u), float(v)
+            except ValueError:
+                assert u == v
+                continue
+            assert math.isclose(fu, fv, rel_tol=1e-5, abs_tol=2e-6), (u, v)
+
+
 @pytest.mark.slow  # about 20 s: JAX start-up and compilation in the workers
 def test_batch_with_the_learned_method(campaign_dir, tmp_path, scheduler):
     """``--methods ...,learned``: each run's learned table is the one ``mmphase estimate
@@ -666,14 +683,18 @@ def test_batch_with_the_learned_method(campaign_dir, tmp_path, scheduler):
     out = tmp_path / "out"
     assert main(["batch", str(manifest), "--out", str(out), "--scheduler", scheduler,
                  "-q"]) == 0  # fmt: skip
-    for run, status in (("mid-01", "ok"), ("alone", "ok-radar-only")):
+    # without an IMU log the velocity network alone is a whole estimate: status ok (the
+    # ``ok-radar-only`` of milliego's IMU-less runs does not apply)
+    for run, status in (("mid-01", "ok"), ("alone", "ok")):
         hand = tmp_path / f"{run}.csv"
         rec = camp / run
         assert main(["estimate", str(rec / "adc_data.bin"), "--config", str(rec / "radar.cfg"),
                      "--method", "learned", "--out", str(hand), "-q"]) == 0  # fmt: skip
         table = (out / run / "estimates" / "learned.csv").read_bytes()
-        assert table == hand.read_bytes()
-        assert {line.split(",")[-1] for line in table.decode().splitlines()[1:]} == {status}
+        _assert_same_float32_table(table.decode(), hand.read_text())
+        lines = table.decode().splitlines()
+        col = lines[0].split(",").index("status")
+        assert {line.split(",")[col] for line in lines[1:]} == {status}
     doc = json.loads((out / "campaign.json").read_text())
     runs = {r["name"]: r for r in doc["runs"]}
     assert runs["mid-01"]["methods"] == ["phase", "doppler", "doppler-interp", "imu", "learned"]
