@@ -237,29 +237,41 @@ def _tree(root):
 
 
 @pytest.mark.slow
-def test_velnet_train_never_writes_into_its_campaign_and_caches_in_cache_dir(tmp_path):
-    """``learned train`` (velocity network): the input campaign byte-identical afterwards;
-    ``--cache DIR`` holds one cube file per run, which a later training reads (it trains
-    with the runs' ADC files gone); without ``--cache`` the temporary cache is removed."""
+@pytest.mark.parametrize(
+    "arch, frames, cached, options",
+    [
+        # the velocity network: one cube file per run
+        ("learned", 6, "cube", ["--batch", "4"]),
+        # milliEgo: one point-cloud file per run (pairs 5 frames apart need 12 frames)
+        ("milliego", 12, "points", ["--batch", "2", "--seq-len", "2"]),
+    ],
+)
+def test_train_never_writes_into_its_campaign_and_caches_in_cache_dir(
+    tmp_path, arch, frames, cached, options
+):
+    """``learned train --arch ARCH``: the input campaign byte-identical afterwards;
+    ``--cache DIR`` holds one file of the run's inputs per run, which a later training reads
+    (it trains with the runs' ADC files gone); without ``--cache`` the temporary cache is
+    removed."""
     import tempfile
 
     from mmphase.sim import get_scenario, simulate
 
     camp = tmp_path / "camp"
     for k in range(3):
-        simulate(get_scenario("default"), camp / f"run{k}", frames=6, seed=k)
+        simulate(get_scenario("default"), camp / f"run{k}", frames=frames, seed=k)
     before = _tree(camp)
-    quick = ["--epochs", "1", "--steps-per-epoch", "1", "--batch", "4", "-q"]
+    quick = ["--arch", arch, "--epochs", "1", "--steps-per-epoch", "1", *options, "-q"]
     temps = set(Path(tempfile.gettempdir()).glob("mmphase-cache-*"))
     assert main(["learned", "train", str(camp), "--out", str(tmp_path / "a.npz"), *quick]) == 0
     assert _tree(camp) == before
     assert set(Path(tempfile.gettempdir()).glob("mmphase-cache-*")) == temps  # cleaned up
-    cache = tmp_path / "cubes"
+    cache = tmp_path / "cache"
     argv = ["learned", "train", str(camp), "--cache", str(cache), *quick]
     assert main([*argv, "--out", str(tmp_path / "b.npz")]) == 0
     assert _tree(camp) == before
-    assert len(list(cache.glob("run*-cube-*.npz"))) == 3
-    for k in range(3):  # the cache alone now carries the cubes
+    assert len(list(cache.glob(f"run*-{cached}-*.npz"))) == 3
+    for k in range(3):  # the cache alone now carries the inputs
         (camp / f"run{k}" / "adc_data.bin").rename(tmp_path / f"adc{k}.bin")
     assert main([*argv, "--out", str(tmp_path / "c.npz")]) == 0
     # without the cache there is nothing to train on: refused in one line

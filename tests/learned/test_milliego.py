@@ -386,38 +386,3 @@ def test_mirror_window_is_its_own_inverse_and_flips_the_lateral_axes():
     assert np.array_equal(u[..., 1], -imu[..., 1]) and np.array_equal(u[..., 0], imu[..., 0])
     back = mirror_window(c, u, t)
     assert all(np.array_equal(a, b) for a, b in zip(back, (cells, imu, pose), strict=True))
-
-
-def _tree(root):
-    return {p.relative_to(root): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
-
-
-@pytest.mark.slow
-def test_milliego_train_never_writes_into_its_campaign_and_caches_in_cache_dir(tmp_path):
-    """``learned train --arch milliego``: the campaign byte-identical afterwards, the point
-    clouds in ``--cache DIR`` (one file per run, read by a later training with the ADC
-    files gone); without ``--cache`` the temporary cache is removed."""
-    import tempfile
-    from pathlib import Path
-
-    from mmphase.sim import get_scenario, simulate
-
-    camp = tmp_path / "camp"
-    for k in range(3):
-        simulate(get_scenario("default"), camp / f"run{k}", frames=12, seed=k)
-    before = _tree(camp)
-    quick = ["--arch", "milliego", "--epochs", "1", "--steps-per-epoch", "1", "--batch", "2"]
-    quick += ["--seq-len", "2", "-q"]
-    temps = set(Path(tempfile.gettempdir()).glob("mmphase-cache-*"))
-    assert main(["learned", "train", str(camp), "--out", str(tmp_path / "a.npz"), *quick]) == 0
-    assert _tree(camp) == before
-    assert set(Path(tempfile.gettempdir()).glob("mmphase-cache-*")) == temps  # cleaned up
-    cache = tmp_path / "points"
-    argv = ["learned", "train", str(camp), "--cache", str(cache), *quick]
-    assert main([*argv, "--out", str(tmp_path / "b.npz")]) == 0
-    assert _tree(camp) == before
-    assert len(list(cache.glob("run*-points-*.npz"))) == 3
-    for k in range(3):  # the cache alone now carries the point clouds
-        (camp / f"run{k}" / "adc_data.bin").rename(tmp_path / f"adc{k}.bin")
-    assert main([*argv, "--out", str(tmp_path / "c.npz")]) == 0
-    assert main(["learned", "train", str(camp), "--out", str(tmp_path / "d.npz"), *quick]) == 2
