@@ -53,6 +53,7 @@ def main(argv: list[str] | None = None) -> int:
         p.error("--frames >= 7 and --repeat >= 1")
 
     from mmphase.learned import DEFAULT_MODEL
+    from mmphase.learned.infer import training_window
     from mmphase.learned.milliego_data import cell_images
     from mmphase.learned.model import load_model
     from mmphase.learned.pointcloud import point_cloud
@@ -61,8 +62,9 @@ def main(argv: list[str] | None = None) -> int:
     from mmphase.sim import get_scenario, get_waveform, simulate
     from mmphase.velocity import make_estimator
 
-    model, _ = load_model(DEFAULT_MODEL)
+    model, card = load_model(DEFAULT_MODEL)
     spec = model.spec
+    window = training_window(card)  # pairs per LSTM run, as estimate --method milliego
     opts, grid = spec.point_options(), spec.depth_grid()
     with tempfile.TemporaryDirectory() as tmp:
         s = get_scenario("default").replace(config=get_waveform(a.waveform))
@@ -80,9 +82,9 @@ def main(argv: list[str] | None = None) -> int:
         cells = clouds()
         imu = np.zeros((a.frames - spec.gap, spec.imu_samples, spec.imu_channels), np.float32)
         t0 = time.perf_counter()
-        predict_pairs(model, cells, imu)
+        predict_pairs(model, cells, imu, window)
         compile_s = time.perf_counter() - t0
-        t_net = _best(lambda: predict_pairs(model, cells, imu), a.repeat) / a.frames
+        t_net = _best(lambda: predict_pairs(model, cells, imu, window), a.repeat) / a.frames
 
         def phase():
             est = make_estimator(config, "phase")
