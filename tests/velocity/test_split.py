@@ -206,13 +206,24 @@ def test_two_column_least_squares_matches_the_svd_solution() -> None:
     assert np.array_equal(b, np.linalg.lstsq(e, a, rcond=None)[0])
 
 
+def _numpy_parabola_offset(values: np.ndarray, i: int) -> float:
+    """The reference: the vertex offset in numpy scalar arithmetic."""
+    if i <= 0 or i >= len(values) - 1:
+        return 0.0
+    a, b, c = values[i - 1], values[i], values[i + 1]
+    den = a - 2 * b + c
+    if den >= 0:
+        return 0.0
+    return float(np.clip(0.5 * (a - c) / den, -0.5, 0.5))
+
+
 def test_parabola_offset_in_floats_equals_the_numpy_one() -> None:
-    from mmphase.velocity import dsp, split
+    from mmphase.velocity import dsp
 
     rng = np.random.default_rng(4)
     for _ in range(200):
         v = rng.normal(size=5)
         i = int(rng.integers(0, 5))
-        assert split._parabola_offset(v, i) == dsp.parabola_offset(v, i)
+        assert dsp.parabola_offset(v, i) == _numpy_parabola_offset(v, i)
     v = np.array([1.0, np.nan, 0.5])
-    assert math.isnan(split._parabola_offset(v, 1)) == math.isnan(dsp.parabola_offset(v, 1))
+    assert math.isnan(dsp.parabola_offset(v, 1)) == math.isnan(_numpy_parabola_offset(v, 1))

@@ -734,14 +734,16 @@ class AngleEstimator:
 
 
 def parabola_offset(values: np.ndarray, i: int | np.integer) -> float:
-    """Vertex offset (in samples, within +-0.5) of a parabola through ``values[i-1:i+2]``."""
+    """Vertex offset (in samples, within +-0.5) of a parabola through ``values[i-1:i+2]``
+    (in float arithmetic: it runs per cell of the angle searches)."""
     if i <= 0 or i >= len(values) - 1:
         return 0.0
-    a, b, c = values[i - 1], values[i], values[i + 1]
+    a, b, c = (float(x) for x in values[i - 1 : i + 2])
     den = a - 2 * b + c
     if den >= 0:
         return 0.0
-    return float(np.clip(0.5 * (a - c) / den, -0.5, 0.5))
+    off = 0.5 * (a - c) / den
+    return min(max(off, -0.5), 0.5) if off == off else off  # NaN stays NaN, as np.clip
 
 
 def angle_of_arrival(

@@ -36,6 +36,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mmphase.velocity.dsp import parabola_offset
+
 __all__ = ["DirectionSplitter", "TwoDirections", "separate_cell"]
 
 
@@ -180,10 +182,10 @@ class DirectionSplitter:
         jf = self._criterion(eu, ew, a, e_other)
         jf *= np.add.outer(fu**2, fw**2) < 1.0
         ii, jj = divmod(int(np.argmax(jf)), jf.shape[1])
-        u = float(fu[ii]) + _parabola_offset(jf[:, jj], ii) * self.du / 4
+        u = float(fu[ii]) + parabola_offset(jf[:, jj], ii) * self.du / 4
         w = float(fw[jj])
         if self.use_el:
-            w += _parabola_offset(jf[ii, :], jj) * self.dw / 4
+            w += parabola_offset(jf[ii, :], jj) * self.dw / 4
         return u, w
 
     def fit(self, channel_vector: np.ndarray, u0: float, w0: float = 0.0) -> TwoDirections:
@@ -299,19 +301,6 @@ class DirectionSplitter:
             return np.full(2, np.inf)
         ratio = np.diag(inv) * alone
         return np.where(np.isfinite(ratio) & (ratio > 0), np.maximum(ratio, 1.0), np.inf)
-
-
-def _parabola_offset(values: np.ndarray, i: int) -> float:
-    """:func:`mmphase.velocity.dsp.parabola_offset` in float arithmetic (the same value,
-    without numpy's per-scalar overhead)."""
-    if i <= 0 or i >= len(values) - 1:
-        return 0.0
-    a, b, c = (float(x) for x in values[i - 1 : i + 2])
-    den = a - 2 * b + c
-    if den >= 0:
-        return 0.0
-    off = 0.5 * (a - c) / den
-    return min(max(off, -0.5), 0.5) if off == off else off
 
 
 GRAM_MIN = 1e-4
