@@ -123,7 +123,6 @@ class _Measured:
     coh: np.ndarray = field(init=False)
     v: np.ndarray = field(init=False)
     az0: np.ndarray = field(init=False)
-    el0: np.ndarray = field(init=False)
     dirs: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
@@ -138,8 +137,7 @@ class _Measured:
         put(self, "v", v)
         # NaN angles as 0 (np.nan_to_num, once a frame) and the 3-D lines of sight
         put(self, "az0", np.nan_to_num(self.az))
-        put(self, "el0", np.nan_to_num(self.el))
-        put(self, "dirs", line_of_sight(self.az0, self.el0, 3))
+        put(self, "dirs", line_of_sight(self.az0, np.nan_to_num(self.el), 3))
 
     def reflectors(self) -> list[ReflectorEstimate]:
         """One :class:`ReflectorEstimate` per cell (tracks and use filled in later)."""
@@ -571,7 +569,6 @@ class PhaseEstimator(Estimator):
             return self._empty(frame_index, NO_REFLECTORS)
         m = self._measure(rd_map, found, get_bins)
         refl = m.reflectors()
-        dirs = m.dirs
         # a track's radial velocity may change as fast as the platform accelerates
         self.tracker.max_accel_mps2 = max(TRACK_ACCEL_MPS2, self._adapted_accel(frame.time_s))
         assoc = self.tracker.associate(
@@ -579,7 +576,7 @@ class PhaseEstimator(Estimator):
             frame.time_s,
             frame.predicted(self.dims),
             m.vr,
-            directions=dirs if self.dims > 1 and self.use_angle else None,
+            directions=m.dirs if self.dims > 1 and self.use_angle else None,
             yaw_rate_rps=frame.yaw_rate,
         )
         for r, tid, c in zip(refl, assoc.track_ids, assoc.consistent, strict=True):
