@@ -269,20 +269,29 @@ def _run_rio(spec: RunSpec, config: Any, velocities: Any, out: Path) -> Any:
     return odo
 
 
+def _simulation_meta(imu: Path) -> dict[str, Any]:
+    """The ``simulation.json`` beside an IMU log (empty when there is none or it is not a
+    JSON object): what the simulator recorded of the IMU it drew."""
+    import json
+
+    try:
+        meta = json.loads((imu.parent / "simulation.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+    return meta if isinstance(meta, dict) else {}
+
+
 def simulated_imu(imu: Path) -> tuple[str | None, float]:
     """The extrinsic ``X,Y,Z,ROLL,PITCH,YAW`` (m, deg) and the IMU time offset, s, of a
     6-DoF simulated recording (its ``simulation.json`` beside the IMU log); ``(None, 0)``
     for any other log. The simulator's IMU sample is the mean over the interval ending at
     its stamp: its middle is half a sample period earlier (IMU minus radar time ``+dt/2``)."""
-    import json
-
-    meta_path = imu.parent / "simulation.json"
+    meta = _simulation_meta(imu)
     try:
-        meta = json.loads(meta_path.read_text(encoding="utf-8"))
         ext = meta["imu_extrinsic"]
         values = [float(x) for x in (*ext["translation_m"], *ext["rpy_deg"])]
         rate = float(meta["imu_rate_hz"])
-    except (OSError, ValueError, KeyError, TypeError):
+    except (ValueError, KeyError, TypeError):
         return None, 0.0
     if len(values) != 6 or not rate > 0:
         return None, 0.0
@@ -294,16 +303,14 @@ def simulated_imu_walks(imu: Path) -> dict[str, float]:
     ``imu_bias_walk``) as :class:`mmphase.odometry.rio.RioOptions` ``gyro_walk`` and
     ``accel_walk`` (per sqrt(s) = /sqrt(Hz)), what a data sheet gives for a real IMU; empty
     for any other log or a walk of 0 (the odometry's defaults then)."""
-    import json
-
+    meta = _simulation_meta(imu)
     try:
-        meta = json.loads((imu.parent / "simulation.json").read_text(encoding="utf-8"))
         walk = meta["imu_bias_walk"]
         values = {
             "gyro_walk": float(walk["gyro_radps_per_sqrt_s"]),
             "accel_walk": float(walk["accel_mps2_per_sqrt_s"]),
         }
-    except (OSError, ValueError, KeyError, TypeError):
+    except (ValueError, KeyError, TypeError):
         return {}
     return {k: v for k, v in values.items() if 0 < v < 1e3}
 
