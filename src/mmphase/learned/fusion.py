@@ -157,18 +157,19 @@ def _segments(z: np.ndarray, sig: np.ndarray, use: np.ndarray, gate: float):
     """Spikes left out, then a segment index per frame: a new segment where the network's
     frame-to-frame change disagrees with the IMU's (a jump of ``z`` beyond ``gate`` robust
     sigmas). A spike: a frame whose change in and change out both jump, in opposite
-    directions (an isolated outlier, e.g. an aliased frame). Returns ``(use, seg)``."""
+    directions (an isolated outlier, e.g. an aliased frame). Returns ``(use, seg, d)``,
+    ``d`` the normalised changes over the frames kept (:func:`_jumps`)."""
     use = use.copy()
     idx = np.flatnonzero(use)
     d, jump = _jumps(z, sig, idx, gate)
     spike = jump[:-1] & jump[1:] & (np.sign(d[:-1]) != np.sign(d[1:]))
     use[idx[1:-1][spike]] = False
     idx = np.flatnonzero(use)
-    _d, jump = _jumps(z, sig, idx, gate)
+    d, jump = _jumps(z, sig, idx, gate)
     seg = np.full(z.size, -1)
     if idx.size:
         seg[idx] = np.concatenate([[0], np.cumsum(jump)])
-    return use, seg
+    return use, seg, d
 
 
 @dataclass
@@ -278,8 +279,7 @@ def fuse_with_imu(
     use = covered & np.isfinite(z) & (raw <= o.max_sigma_mps)
     if int(use.sum()) < o.min_frames:
         return _imu_only(imu, net, covered, env, network_consistent=bool(use.any()))
-    use, seg = _segments(z, sig, use, o.gate_sigma)
-    d, _jump = _jumps(z, sig, np.flatnonzero(use), o.gate_sigma)
+    use, seg, d = _segments(z, sig, use, o.gate_sigma)
     # the network's noise against the IMU's own increments (which are accurate over a frame)
     scale = max(o.min_sigma_scale, 1.4826 * float(np.median(np.abs(d))))
     r = np.maximum(scale * sig, o.min_sigma_mps) ** 2
