@@ -10,7 +10,7 @@ written atomically, in one of two places (:func:`cache_file`):
   into its input campaign;
 - **inside the run**, ``cube-<key>.npz``, only where the run's own writer put it: the large
   training campaigns of ``benchmarks/learned_campaign.py wide`` cache each run's cubes as
-  part of the run and delete its ADC file (a few hundred kB a run instead of tens of MB).
+  part of the run and delete its ADC file (under 1 MB a run instead of tens of MB).
   Such a cache is read (never written) by a training.
 
 ``key``: a hash of the :class:`~mmphase.learned.cube.CubeGrid`.
