@@ -21,8 +21,10 @@ Usage::
     python benchmarks/learned_campaign.py test /tmp/learned/test
     python benchmarks/learned_campaign.py finetune /tmp/learned/target --runs 4
     python benchmarks/learned_campaign.py wide /tmp/learned/wide --runs 3000 --part 0/2
+    python benchmarks/learned_campaign.py far /tmp/learned/wide --runs 600 --part 0/2
 
-``wide``: the training set of the ``learned`` velocity network (``learned_wide.py``).
+``wide``: the training set of the ``learned`` velocity network (``learned_wide.py``);
+``far``: its far-field supplement (runs ``f00000 ...``, written beside the ``wide`` runs).
 ``ood-test``: the built-in hand-made scenarios on a waveform no training set uses.
 """
 
@@ -317,6 +319,7 @@ def main(argv: list[str] | None = None) -> int:
             "planar-test",
             "finetune",
             "wide",
+            "far",
             "id-test",
             "ood-test",
         ),
@@ -327,12 +330,19 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--part", default="0/1", help="wide: this process's share, i/n")
     p.add_argument("--keep-adc", action="store_true", help="wide: keep adc_data.bin")
     a = p.parse_args(argv)
-    if a.which in ("wide", "id-test"):
+    if a.which in ("wide", "far", "id-test"):
         from learned_wide import write_wide
 
         i, n = (int(x) for x in a.part.split("/"))
-        seed = a.seed if a.which == "wide" else 5000 + a.seed
-        write_wide(a.out, a.runs, seed, part=(i, n), keep_adc=a.keep_adc or a.which == "id-test")
+        seed = {"wide": a.seed, "far": 3000 + a.seed}.get(a.which, 5000 + a.seed)
+        write_wide(
+            a.out,
+            a.runs,
+            seed,
+            part=(i, n),
+            keep_adc=a.keep_adc or a.which == "id-test",
+            far=a.which == "far",
+        )
         return 0
     if a.runs < 1 or not math.isfinite(a.seed):
         p.error("--runs must be >= 1")

@@ -11,7 +11,9 @@ a **board** (``awr1843boost``, ``iwr6843isk``, ``iwr6843aop``: their arrays and 
 **SNR** (12-35 dB) and **channel calibration** errors (phase up to 25 deg, gain up to
 1.5 dB, DC offsets), vibration. A scene's farthest content (reflectors, the end wall) is
 8-27 m away, within 90 % of the waveform's range (beyond 8 m drawn brighter, as the far
-walls and posts of the built-in scenes are). 16 frames a run. After simulating, the run's cubes are
+walls and posts of the built-in scenes are). 16 frames a run. The far-field supplement
+(:func:`far_run`) adds open spaces whose only content is 60-95 % of the range away and
+10-40 deg off boresight.  After simulating, the run's cubes are
 cached (:mod:`mmphase.learned.samples`) and, unless ``keep_adc``, its ``adc_data.bin``
 deleted (under 1 MB a run instead of tens of MB). Resumable: a run with its cache is
 skipped. ``part=(i, n)`` makes run ``k`` this process's when ``k % n == i``.
@@ -237,17 +239,80 @@ def random_run(rng, k: int) -> Scenario:
     )
 
 
-def write_wide(out: Path, runs: int, seed: int, *, part=(0, 1), keep_adc: bool = False) -> None:
-    """Write runs ``0 .. runs - 1`` (this process's share) with their cube caches."""
+def far_scene(rng, reach_m: float) -> Scene:
+    """An open space: 2-8 bright reflectors, all 10-40 deg off boresight and between 60 %
+    and all of ``reach_m`` away, sometimes a far railing; nothing near the radar."""
+    n = int(rng.integers(2, 9))
+    side = np.where(rng.random(n) < 0.5, -1.0, 1.0)
+    refl = reflectors_at(
+        ranges_m=[float(x) for x in rng.uniform(0.6 * reach_m, reach_m, n)],
+        azimuths_deg=[float(x) for x in side * rng.uniform(10.0, 40.0, n)],
+        elevations_deg=[float(x) for x in rng.uniform(-3.0, 3.0, n)],
+        reflectivity=[float(x) for x in rng.uniform(5.0, 30.0, n)],
+    )
+    objects = []
+    if rng.random() < 0.5:
+        r = float(rng.uniform(0.6, 0.95) * reach_m)
+        az = np.deg2rad(float(rng.choice([-1.0, 1.0]) * rng.uniform(15.0, 35.0)))
+        objects.append(
+            ExtendedObject(
+                "line",
+                (float(r * np.sin(az)), float(r * np.cos(az)), 0.0),
+                size_m=(0.0, float(rng.uniform(1.0, 4.0)), 0.0),
+                points=4,
+                reflectivity=float(rng.uniform(5.0, 20.0)),
+                name="railing",
+            )
+        )
+    return Scene(
+        reflectors=refl,
+        objects=tuple(objects),
+        platform=(PlatformReturn(float(rng.uniform(0.03, 0.1)), reflectivity=0.02, name="leak"),),
+    )
+
+
+def far_run(rng, k: int) -> Scenario:
+    """Run ``k`` of the far-field supplement: :func:`far_scene` driven forward (sometimes
+    turning gently) on any waveform and board, its content within 95 % of the range (the
+    cube's own limit)."""
+    waveform = str(rng.choice(WAVEFORMS[:1] + WAVEFORMS[2:]))  # each waveform equally
+    board = str(rng.choice(BOARDS))
+    config = get_waveform(waveform)
+    if board != config.board:
+        config = for_board(config, board)
+    mot, _ = motion(rng, "sparse", FRAMES * config.frame_period_s)
+    sc = far_scene(rng, min(0.95 * config.max_range_m, 27.0))
+    return Scenario(
+        name=f"far-{k:05d}",
+        description=f"far-field run {k} on {waveform} ({board})",
+        config=config,
+        frames=FRAMES,
+        scene=sc,
+        motion=mot,
+        noise=Noise(snr_db=float(rng.uniform(12.0, 45.0))),
+    )
+
+
+def write_wide(
+    out: Path,
+    runs: int,
+    seed: int,
+    *,
+    part=(0, 1),
+    keep_adc: bool = False,
+    far: bool = False,
+) -> None:
+    """Write runs ``0 .. runs - 1`` (this process's share) with their cube caches
+    (``far``: the far-field supplement, :func:`far_run`, runs ``f00000 ...``)."""
     grid = CubeGrid()
     for k in range(runs):
         rng = np.random.default_rng([seed, k])
         if k % part[1] != part[0]:
             continue
-        run = out / f"w{k:05d}"
+        run = out / f"{'f' if far else 'w'}{k:05d}"
         if cache_path(run, grid).is_file() and (run / "groundtruth.csv").is_file():
             continue
-        s = random_run(rng, k)
+        s = far_run(rng, k) if far else random_run(rng, k)
         try:
             simulate(s, run, seed=seed * 100000 + k)
         except Exception as exc:  # a draw the simulator refuses: skip it, say so

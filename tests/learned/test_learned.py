@@ -183,9 +183,17 @@ def test_learned_train_rejects_bad_options(tmp_path, capsys):
         ["--out", str(tmp_path / "m.npz"), "--cache", str(tmp_path / "cubes")],  # in CAMPAIGN
         ["--out", str(tmp_path / "m.npz"), "--cache", str(tmp_path)],
         ["--out", str(tmp_path / "m.npz"), "--cache", "/tmp", "--arch", "milliego"],
+        ["--out", str(tmp_path / "m.npz"), "--depth-range", "20"],  # milliego only
+        ["--out", str(tmp_path / "m.npz"), "--arch", "milliego", "--depth-range", "0.5"],
+        ["--out", str(tmp_path / "m.npz"), "--arch", "milliego", "--depth-range", "nan"],
     ):
         assert _status(["learned", "train", str(tmp_path), *argv]) == 2
         assert len(capsys.readouterr().err.strip().splitlines()) == 1
+    (tmp_path / "m.npz").write_bytes(b"")
+    tune = ["--arch", "milliego", "--init", str(tmp_path / "m.npz"), "--depth-range", "20"]
+    assert main(["learned", "train", str(tmp_path), "--out", str(tmp_path / "t.npz"), *tune]) == 2
+    assert "a fine-tuned model keeps its --init model's" in capsys.readouterr().err
+    (tmp_path / "m.npz").unlink()
     assert main(["learned", "train", str(tmp_path), "--out", str(tmp_path / "m.npz")]) == 2
     assert "no run directory" in capsys.readouterr().err
 
@@ -219,9 +227,11 @@ def test_learned_train_command_end_to_end(tmp_path):
         "2",
         "-q",
     ]
-    assert main(argv) == 0
+    assert main([*argv, "--depth-range", "20"]) == 0
     card = json.loads((tmp_path / "m.card.json").read_text())
     assert card["data"]["n_train_runs"] == 1 and card["data"]["n_val_runs"] == 1
+    assert card["model"]["spec"]["depth"]["max_range_m"] == 20.0
+    assert "--depth-range 20" in card["command"]
     assert len(card["history"]) == 2 and card["result"]["best_epoch"] in (1, 2)
     assert (tmp_path / "m.card.md").read_text().startswith("# Model card")
     assert (tmp_path / "m.loss.png").stat().st_size > 1000

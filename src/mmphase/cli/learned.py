@@ -145,6 +145,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="F",
         help="fraction of runs held out for validation (default: 0.1; milliego 0.2)",
     )
+    t.add_argument(
+        "--depth-range",
+        type=finite_float(1, 100),
+        default=None,
+        metavar="M",
+        help="milliego: the depth image's range in m (default: the authors' 10)",
+    )
     t.add_argument("--seed", type=seed_int, default=0, help="random seed (default: 0)")
     t.add_argument(
         "--no-imu", action="store_true", help="milliego: ignore the runs' imu.csv (radar only)"
@@ -175,6 +182,7 @@ def _setup(args: argparse.Namespace):
         resume=args.resume,
         time_limit_min=args.time_limit,
         cache_dir=_cache_dir(args),
+        depth_range_m=args.depth_range,
     )
     _check_model_outputs(args, check_setup(setup))
     return setup
@@ -191,8 +199,8 @@ def _vel_setup(args: argparse.Namespace):
     from mmphase.learned.options import VelTrainOptions
     from mmphase.learned.velnet_campaign import VelSetup
 
-    if args.no_imu or args.seq_len is not None:
-        raise ConfigError("--no-imu and --seq-len need --arch milliego")
+    if args.no_imu or args.seq_len is not None or args.depth_range is not None:
+        raise ConfigError("--no-imu, --seq-len and --depth-range need --arch milliego")
     if args.out.suffix.lower() != ".npz":
         raise ConfigError(f"{args.out}: the model file must end in .npz")
     if not args.campaign.is_dir():

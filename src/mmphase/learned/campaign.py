@@ -88,6 +88,8 @@ def train_campaign(setup: TrainSetup, *, progress: bool = True) -> TrainedModel:
     if setup.init is not None:
         init, init_card = load_model(setup.init)
         spec = init.spec
+    elif setup.depth_range_m is not None:
+        spec = ModelSpec(depth={"max_range_m": setup.depth_range_m})
     else:
         spec = ModelSpec()
     opts = setup.options

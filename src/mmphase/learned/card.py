@@ -76,6 +76,8 @@ def train_command(setup: TrainSetup, quote: Callable[[str], str] = shlex.quote) 
         parts += ["--time-limit", f"{setup.time_limit_min:g}"]
     if not setup.use_imu:
         parts.append("--no-imu")
+    if setup.depth_range_m is not None:
+        parts += ["--depth-range", f"{setup.depth_range_m:g}"]
     return " ".join(parts)
 
 

@@ -84,6 +84,9 @@ class TrainSetup:
     cache_dir : Path, optional
         Where the runs' point clouds are cached (None: not cached; a campaign's own in-run
         caches are read, never written).
+    depth_range_m : float, optional
+        The depth image's range, m (None: the authors' 10 m); a fresh training only (a
+        model given by ``init`` keeps its own).
     """
 
     campaign: Path
@@ -95,12 +98,18 @@ class TrainSetup:
     resume: bool = False
     time_limit_min: float | None = None
     cache_dir: Path | None = None
+    depth_range_m: float | None = None
 
     def __post_init__(self) -> None:
         if Path(self.out).suffix.lower() != ".npz":
             raise ConfigError(f"{self.out}: the model file must end in .npz")
         if not 0 <= self.val_fraction < 1:
             raise ConfigError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
+        if self.depth_range_m is not None:
+            if self.init is not None:
+                raise ConfigError("--depth-range: a fine-tuned model keeps its --init model's")
+            if not 1.0 <= self.depth_range_m <= 100.0:
+                raise ConfigError(f"depth range must be in [1, 100] m, got {self.depth_range_m}")
 
 
 @dataclass(frozen=True)
