@@ -74,9 +74,12 @@ def family(run: Path) -> str:
     return head if head and tail.isdigit() else name
 
 
-def _commands(run: Path, files: dict, model: Path | None, planar: bool) -> dict[str, list[str]]:
+def _commands(
+    run: Path, files: dict, model: Path | None, planar: bool, ego_model: Path | None = None
+) -> dict[str, list[str]]:
     cfg = str(run / "radar.cfg")
     m = ["--model", str(model)] if model is not None else []
+    me = ["--model", str(ego_model)] if ego_model is not None else []
     motion = ["--motion", "planar"] if planar else []
     return {
         "phase": ["estimate", str(run), "--method", "phase", *motion],
@@ -85,7 +88,7 @@ def _commands(run: Path, files: dict, model: Path | None, planar: bool) -> dict[
         "imu": ["imu", str(run / "imu.csv"), "--config", cfg],
         "learned": ["estimate", str(run), "--method", "learned", "--no-imu", *m],
         "learned-imu": ["estimate", str(run), "--method", "learned", *m],
-        "milliego": ["estimate", str(run), "--method", "milliego"],
+        "milliego": ["estimate", str(run), "--method", "milliego", *me],
     }
 
 
@@ -105,11 +108,14 @@ def _imu_baseline(run: Path, out: Path) -> None:
     out.write_text("\n".join(lines) + "\n")
 
 
-def evaluate_run(run: Path, out: Path, model, methods, reuse=False, planar=False) -> dict:
-    """Per-frame estimates of every method for one run, the truth, the learned sigma."""
+def evaluate_run(
+    run: Path, out: Path, model, methods, reuse=False, planar=False, ego_model=None
+) -> dict:
+    """Per-frame estimates of every method for one run, the truth, the learned sigma
+    (``model``: the velocity network's, ``ego_model``: milliEgo's; None: the shipped)."""
     out.mkdir(parents=True, exist_ok=True)
     files = {m: out / f"{m}.csv" for m in methods}
-    for m, argv in _commands(run, files, model, planar).items():
+    for m, argv in _commands(run, files, model, planar, ego_model).items():
         keep = reuse == "all" or (reuse and m not in MODEL_METHODS)
         if m not in methods or (keep and files[m].is_file()):
             continue
@@ -260,6 +266,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("campaign", type=Path)
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--model", type=Path, default=None, help="default: the shipped model")
+    p.add_argument(
+        "--milliego-model", type=Path, default=None, help="default: the shipped milliego model"
+    )
     p.add_argument("--label", default=None)
     p.add_argument("--reuse", action="store_true", help="keep the model-free CSVs already in OUT")
     p.add_argument("--reuse-all", action="store_true", help="keep every CSV already in OUT")
@@ -282,12 +291,14 @@ def main(argv: list[str] | None = None) -> int:
         only = tuple(a.only.split(","))
         for run in find_runs(a.campaign):
             print(f"{run.name} ...", file=sys.stderr, flush=True)
-            evaluate_run(run, a.out / run.name, a.model, only, a.reuse, a.planar)
+            evaluate_run(run, a.out / run.name, a.model, only, a.reuse, a.planar, a.milliego_model)
         return 0
     per_run = {}
     for run in find_runs(a.campaign):
         print(f"{run.name} ...", file=sys.stderr, flush=True)
-        per_run[run.name] = evaluate_run(run, a.out / run.name, a.model, methods, a.reuse, a.planar)
+        per_run[run.name] = evaluate_run(
+            run, a.out / run.name, a.model, methods, a.reuse, a.planar, a.milliego_model
+        )
     summary = summarise(per_run, methods)
     summary["campaign"] = str(a.campaign)
     summary["model"] = str(a.model) if a.model else "shipped"
