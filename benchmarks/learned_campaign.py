@@ -24,7 +24,8 @@ Usage::
     python benchmarks/learned_campaign.py far /tmp/learned/wide --runs 600 --part 0/2
 
 ``wide``: the training set of the ``learned`` velocity network (``learned_wide.py``);
-``far``: its far-field supplement (runs ``f00000 ...``, written beside the ``wide`` runs).
+``far``: its far-field supplement (runs ``f00000 ...``, written beside the ``wide`` runs);
+``bounce``: its multipath supplement (runs ``b00000 ...``, the same).
 ``ood-test``: the built-in hand-made scenarios on a waveform no training set uses.
 """
 
@@ -320,6 +321,7 @@ def main(argv: list[str] | None = None) -> int:
             "finetune",
             "wide",
             "far",
+            "bounce",
             "id-test",
             "ood-test",
         ),
@@ -330,18 +332,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--part", default="0/1", help="wide: this process's share, i/n")
     p.add_argument("--keep-adc", action="store_true", help="wide: keep adc_data.bin")
     a = p.parse_args(argv)
-    if a.which in ("wide", "far", "id-test"):
+    if a.which in ("wide", "far", "bounce", "id-test"):
         from learned_wide import write_wide
 
         i, n = (int(x) for x in a.part.split("/"))
-        seed = {"wide": a.seed, "far": 3000 + a.seed}.get(a.which, 5000 + a.seed)
+        seed = {"wide": a.seed, "far": 3000 + a.seed, "bounce": 4000 + a.seed}
         write_wide(
             a.out,
             a.runs,
-            seed,
+            seed.get(a.which, 5000 + a.seed),
             part=(i, n),
             keep_adc=a.keep_adc or a.which == "id-test",
-            far=a.which == "far",
+            kind="wide" if a.which == "id-test" else a.which,
         )
         return 0
     if a.runs < 1 or not math.isfinite(a.seed):

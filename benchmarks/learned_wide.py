@@ -13,7 +13,8 @@ a **board** (``awr1843boost``, ``iwr6843isk``, ``iwr6843aop``: their arrays and 
 8-27 m away, within 90 % of the waveform's range (beyond 8 m drawn brighter, as the far
 walls and posts of the built-in scenes are). 16 frames a run. The far-field supplement
 (:func:`far_run`) adds open spaces whose only content is 60-95 % of the range away and
-10-40 deg off boresight.  After simulating, the run's cubes are
+10-40 deg off boresight; the multipath supplement (:func:`bounce_run`) reflectors beside
+metal side walls with their ghosts.  After simulating, the run's cubes are
 cached (:mod:`mmphase.learned.samples`) and, unless ``keep_adc``, its ``adc_data.bin``
 deleted (under 1 MB a run instead of tens of MB). Resumable: a run with its cache is
 skipped. ``part=(i, n)`` makes run ``k`` this process's when ``k % n == i``.
@@ -30,6 +31,7 @@ from mmphase.learned.cube import CubeGrid
 from mmphase.learned.samples import cache_path, load_cube_run
 from mmphase.sim import (
     ExtendedObject,
+    Ghost,
     Impairments,
     Motion,
     Mount,
@@ -293,6 +295,90 @@ def far_run(rng, k: int) -> Scenario:
     )
 
 
+def bounce_scene(rng, reach_m: float) -> Scene:
+    """Multipath: 3-10 reflectors beside a metal side wall (sometimes one on each side),
+    1-4 of them with a ghost via the wall (radar -> reflector -> wall -> radar: a range
+    rate that does not match its angle), sometimes an end wall; the content within
+    ``reach_m``."""
+    n = int(rng.integers(3, 11))
+    names = [f"r{k}" for k in range(n)]
+    far = float(rng.uniform(8.0, min(reach_m, 18.0)))
+    refl = reflectors_at(
+        [float(x) for x in rng.uniform(2.0, far, n)],
+        azimuths_deg=[float(x) for x in rng.uniform(-30.0, 30.0, n)],
+        elevations_deg=[float(x) for x in rng.uniform(-8.0, 8.0, n)],
+        reflectivity=[float(x) for x in rng.uniform(1.0, 8.0, n)],
+        names=names,
+    )
+    sides = [1.0 if rng.random() < 0.5 else -1.0]
+    if rng.random() < 0.3:
+        sides.append(-sides[0])
+    objects, ghosts = [], []
+    for side in sides:
+        wall_x = side * float(rng.uniform(1.5, 4.0))
+        objects.append(
+            ExtendedObject(
+                "line",
+                (wall_x, far / 2, 0.0),
+                size_m=(0.0, far, 0.0),
+                points=int(rng.integers(6, 13)),
+                reflectivity=float(rng.uniform(0.5, 2.0)),
+                name=f"wall{int(side)}",
+            )
+        )
+        for k in rng.choice(n, size=int(rng.integers(1, min(4, n) + 1)), replace=False):
+            ghosts.append(
+                Ghost(
+                    of=names[int(k)],
+                    wall_point_m=(wall_x, 0.0, 0.0),
+                    wall_normal=(1.0, 0.0, 0.0),
+                    reflectivity=float(rng.uniform(0.2, 0.7)),
+                    name=f"ghost{int(side)}-{int(k)}",
+                )
+            )
+    if rng.random() < 0.5:
+        objects.append(
+            ExtendedObject(
+                "wall",
+                (0.0, far, 0.0),
+                size_m=(float(rng.uniform(2.0, 8.0)), 0.0, 0.0),
+                points=7,
+                reflectivity=float(rng.uniform(1.0, 6.0)),
+                name="end-wall",
+            )
+        )
+    return Scene(
+        reflectors=refl,
+        objects=tuple(objects),
+        ghosts=tuple(ghosts),
+        platform=(PlatformReturn(float(rng.uniform(0.03, 0.1)), reflectivity=0.02, name="leak"),),
+    )
+
+
+def bounce_run(rng, k: int) -> Scenario:
+    """Run ``k`` of the multipath supplement: :func:`bounce_scene` driven forward
+    (sometimes turning gently) on any waveform and board."""
+    waveform = str(rng.choice(WAVEFORMS[:1] + WAVEFORMS[2:]))  # each waveform equally
+    board = str(rng.choice(BOARDS))
+    config = get_waveform(waveform)
+    if board != config.board:
+        config = for_board(config, board)
+    mot, _ = motion(rng, "sparse", FRAMES * config.frame_period_s)
+    return Scenario(
+        name=f"bounce-{k:05d}",
+        description=f"multipath run {k} on {waveform} ({board})",
+        config=config,
+        frames=FRAMES,
+        scene=bounce_scene(rng, min(0.95 * config.max_range_m, 27.0)),
+        motion=mot,
+        noise=Noise(snr_db=float(rng.uniform(12.0, 45.0))),
+    )
+
+
+SUPPLEMENTS = {"wide": ("w", random_run), "far": ("f", far_run), "bounce": ("b", bounce_run)}
+"""Campaign kinds: (run-name prefix, run generator)."""
+
+
 def write_wide(
     out: Path,
     runs: int,
@@ -300,19 +386,21 @@ def write_wide(
     *,
     part=(0, 1),
     keep_adc: bool = False,
-    far: bool = False,
+    kind: str = "wide",
 ) -> None:
     """Write runs ``0 .. runs - 1`` (this process's share) with their cube caches
-    (``far``: the far-field supplement, :func:`far_run`, runs ``f00000 ...``)."""
+    (``kind``: a key of :data:`SUPPLEMENTS`: ``far`` the far-field supplement, runs
+    ``f00000 ...``, ``bounce`` the multipath one, ``b00000 ...``)."""
     grid = CubeGrid()
+    prefix, make_run = SUPPLEMENTS[kind]
     for k in range(runs):
         rng = np.random.default_rng([seed, k])
         if k % part[1] != part[0]:
             continue
-        run = out / f"{'f' if far else 'w'}{k:05d}"
+        run = out / f"{prefix}{k:05d}"
         if cache_path(run, grid).is_file() and (run / "groundtruth.csv").is_file():
             continue
-        s = far_run(rng, k) if far else random_run(rng, k)
+        s = make_run(rng, k)
         try:
             simulate(s, run, seed=seed * 100000 + k)
         except Exception as exc:  # a draw the simulator refuses: skip it, say so

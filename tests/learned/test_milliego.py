@@ -304,10 +304,11 @@ def test_estimate_writes_vy_only_for_a_model_trained_with_lateral_truth(
     assert len(err) == 1 and "a pair needs" in err[0], err
 
 
-SHIPPED_MAE_BOUND_MPS = 0.45
+SHIPPED_MAE_BOUND_MPS = 0.31
 """The shipped model's forward MAE on the fixed turn below must stay under this: measured
-0.363 m/s (it answers 0.63 m/s on average where the truth is 0.30: worse than answering 0,
-which scores 0.30; the model is weak, docs/learned.md). 1.25x the measurement: a retrained
+0.250 m/s (it answers 0.55 m/s on average where the truth is 0.30: better than answering 0,
+which scores 0.30, but not by much; the model is weak, docs/learned.md; the model before
+scored 0.363). 1.25x the measurement: a retrained
 model that does worse, or a broken input chain, fails."""
 
 
