@@ -387,11 +387,11 @@ def _column(path, name):
     return np.asarray(read_estimates(path)[name], dtype=float)
 
 
-SHIPPED_MAE_BOUND_MPS = 0.020
-"""Bound of the shipped network's MAE (alone) on :func:`demo_recording`: measured 8.0 mm/s
+SHIPPED_MAE_BOUND_MPS = 0.011
+"""Bound of the shipped network's MAE (alone) on :func:`demo_recording`: measured 4.35 mm/s
 (Doppler FFT 32.4, doppler-interp 4.7, IMU baseline 7.0, fused 7.0); 2.5x the measurement,
-so a broken or much worse model fails. (The previous model, trained on 10,016 frames with a
-grid that stopped at 13 m, measured 29.1 here.)"""
+so a broken or much worse model fails. (The previous models measured 8.0 and, trained on
+10,016 frames with a grid that stopped at 13 m, 29.1 here.)"""
 
 
 @pytest.mark.slow
@@ -423,12 +423,13 @@ def test_shipped_network_and_fusion_on_a_fixed_recording(demo_recording, tmp_pat
 
 OTHER_WAVEFORM_CASES = {
     # scenario: (seed, bound of the network's MAE alone, m/s; does it beat the Doppler FFT)
-    "multipath": (13, 0.017, True),  # measured 6.7 mm/s; Doppler 16.2, IMU 4.4, fused 4.4
-    "turn": (12, 0.039, True),  # measured 15.5 mm/s; Doppler 16.2, IMU 12.9, fused 12.9
+    "multipath": (13, 0.028, True),  # measured 11.05 mm/s; Doppler 16.2, IMU 4.37, fused 4.37
+    "turn": (12, 0.031, True),  # measured 12.38 mm/s; Doppler 16.2, IMU 12.9, fused 12.9
 }
 """Fixed recordings on a waveform other than the training's main one (``2tx-128``, 2 TX, 255
 loops; 30 frames): the shipped network's MAE bounds (2.5x the measurement) and whether it
-beats the Doppler FFT there (the previous model did not on ``turn``: 18.7 mm/s)."""
+beats the Doppler FFT there (the model of stop 28 did not on ``turn``: 18.7 mm/s; the one
+before this one measured 6.7 on ``multipath`` and 15.5 on ``turn``)."""
 
 
 @pytest.mark.slow
