@@ -120,13 +120,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="batches per epoch (default: training frames / (seq-len x batch))",
     )
     t.add_argument(
-        "--seq-len",
-        type=int_range(1),
-        default=None,
-        metavar="L",
-        help="milliego: pairs per training window (default: 4)",
-    )
-    t.add_argument(
         "--batch",
         type=positive_int,
         default=None,
@@ -145,6 +138,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="F",
         help="fraction of runs held out for validation (default: 0.1; milliego 0.2)",
     )
+    t.add_argument("--seed", type=seed_int, default=0, help="random seed (default: 0)")
+    _add_milliego_options(t)
+    t.add_argument("--quiet", "-q", action="store_true", help="no progress bars or summary")
+    t.set_defaults(run=run)
+
+
+def _add_milliego_options(t: argparse.ArgumentParser) -> None:
+    """The options of ``learned train`` that only the milliEgo reproduction takes."""
+    t.add_argument(
+        "--seq-len",
+        type=int_range(1),
+        default=None,
+        metavar="L",
+        help="milliego: pairs per training window (default: 4)",
+    )
     t.add_argument(
         "--depth-range",
         type=finite_float(1, 100),
@@ -152,12 +160,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="M",
         help="milliego: the depth image's range in m (default: the authors' 10)",
     )
-    t.add_argument("--seed", type=seed_int, default=0, help="random seed (default: 0)")
     t.add_argument(
         "--no-imu", action="store_true", help="milliego: ignore the runs' imu.csv (radar only)"
     )
-    t.add_argument("--quiet", "-q", action="store_true", help="no progress bars or summary")
-    t.set_defaults(run=run)
 
 
 def _setup(args: argparse.Namespace):
