@@ -273,26 +273,31 @@ def far_scene(rng, reach_m: float) -> Scene:
     )
 
 
-def far_run(rng, k: int) -> Scenario:
-    """Run ``k`` of the far-field supplement: :func:`far_scene` driven forward (sometimes
-    turning gently) on any waveform and board, its content within 95 % of the range (the
-    cube's own limit)."""
-    waveform = str(rng.choice(WAVEFORMS[:1] + WAVEFORMS[2:]))  # each waveform equally
+def _forward_run(rng, name: str, description: str, make_scene) -> Scenario:
+    """A supplement's run: ``make_scene(rng, reach_m)`` driven forward (sometimes turning
+    gently) on any waveform (each equally) and board, its content within 95 % of the range
+    (the cube's own limit), SNR 12-45 dB."""
+    waveform = str(rng.choice(WAVEFORMS[:1] + WAVEFORMS[2:]))
     board = str(rng.choice(BOARDS))
     config = get_waveform(waveform)
     if board != config.board:
         config = for_board(config, board)
     mot, _ = motion(rng, "sparse", FRAMES * config.frame_period_s)
-    sc = far_scene(rng, min(0.95 * config.max_range_m, 27.0))
+    sc = make_scene(rng, min(0.95 * config.max_range_m, 27.0))
     return Scenario(
-        name=f"far-{k:05d}",
-        description=f"far-field run {k} on {waveform} ({board})",
+        name=name,
+        description=f"{description} on {waveform} ({board})",
         config=config,
         frames=FRAMES,
         scene=sc,
         motion=mot,
         noise=Noise(snr_db=float(rng.uniform(12.0, 45.0))),
     )
+
+
+def far_run(rng, k: int) -> Scenario:
+    """Run ``k`` of the far-field supplement (:func:`far_scene`, :func:`_forward_run`)."""
+    return _forward_run(rng, f"far-{k:05d}", f"far-field run {k}", far_scene)
 
 
 def bounce_scene(rng, reach_m: float) -> Scene:
@@ -356,23 +361,8 @@ def bounce_scene(rng, reach_m: float) -> Scene:
 
 
 def bounce_run(rng, k: int) -> Scenario:
-    """Run ``k`` of the multipath supplement: :func:`bounce_scene` driven forward
-    (sometimes turning gently) on any waveform and board."""
-    waveform = str(rng.choice(WAVEFORMS[:1] + WAVEFORMS[2:]))  # each waveform equally
-    board = str(rng.choice(BOARDS))
-    config = get_waveform(waveform)
-    if board != config.board:
-        config = for_board(config, board)
-    mot, _ = motion(rng, "sparse", FRAMES * config.frame_period_s)
-    return Scenario(
-        name=f"bounce-{k:05d}",
-        description=f"multipath run {k} on {waveform} ({board})",
-        config=config,
-        frames=FRAMES,
-        scene=bounce_scene(rng, min(0.95 * config.max_range_m, 27.0)),
-        motion=mot,
-        noise=Noise(snr_db=float(rng.uniform(12.0, 45.0))),
-    )
+    """Run ``k`` of the multipath supplement (:func:`bounce_scene`, :func:`_forward_run`)."""
+    return _forward_run(rng, f"bounce-{k:05d}", f"multipath run {k}", bounce_scene)
 
 
 SUPPLEMENTS = {"wide": ("w", random_run), "far": ("f", far_run), "bounce": ("b", bounce_run)}
