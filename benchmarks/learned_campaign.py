@@ -336,11 +336,11 @@ def main(argv: list[str] | None = None) -> int:
         from learned_wide import write_wide
 
         i, n = (int(x) for x in a.part.split("/"))
-        seed = {"wide": a.seed, "far": 3000 + a.seed, "bounce": 4000 + a.seed}
+        offset = {"wide": 0, "far": 3000, "bounce": 4000, "id-test": 5000}[a.which]
         write_wide(
             a.out,
             a.runs,
-            seed.get(a.which, 5000 + a.seed),
+            a.seed + offset,
             part=(i, n),
             keep_adc=a.keep_adc or a.which == "id-test",
             kind="wide" if a.which == "id-test" else a.which,

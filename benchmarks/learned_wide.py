@@ -14,7 +14,7 @@ a **board** (``awr1843boost``, ``iwr6843isk``, ``iwr6843aop``: their arrays and 
 walls and posts of the built-in scenes are). 16 frames a run. The far-field supplement
 (:func:`far_run`) adds open spaces whose only content is 60-95 % of the range away and
 10-40 deg off boresight; the multipath supplement (:func:`bounce_run`) reflectors beside
-metal side walls with their ghosts.  After simulating, the run's cubes are
+metal side walls with their ghosts. After simulating, the run's cubes are
 cached (:mod:`mmphase.learned.samples`) and, unless ``keep_adc``, its ``adc_data.bin``
 deleted (under 1 MB a run instead of tens of MB). Resumable: a run with its cache is
 skipped. ``part=(i, n)`` makes run ``k`` this process's when ``k % n == i``.
@@ -91,6 +91,11 @@ def _points(rng, n: int, far_m: float, max_az: float):
     )
 
 
+def _leakage(rng) -> tuple[PlatformReturn]:
+    """The platform's own leakage return, 3-10 cm away (every scene of the campaign)."""
+    return (PlatformReturn(float(rng.uniform(0.03, 0.1)), reflectivity=0.02, name="leak"),)
+
+
 def scene(rng, family: str, drive_m: float, turning: bool, reach_m: float = 27.0) -> Scene:
     """A random scene of ``family`` that stays in view over a drive of ``drive_m``, its
     farthest content (reflectors, the end wall) at most ``reach_m`` away."""
@@ -157,7 +162,7 @@ def scene(rng, family: str, drive_m: float, turning: bool, reach_m: float = 27.0
         reflectors=refl,
         objects=tuple(objects),
         walkers=tuple(walkers),
-        platform=(PlatformReturn(float(rng.uniform(0.03, 0.1)), reflectivity=0.02, name="leak"),),
+        platform=_leakage(rng),
     )
 
 
@@ -269,7 +274,7 @@ def far_scene(rng, reach_m: float) -> Scene:
     return Scene(
         reflectors=refl,
         objects=tuple(objects),
-        platform=(PlatformReturn(float(rng.uniform(0.03, 0.1)), reflectivity=0.02, name="leak"),),
+        platform=_leakage(rng),
     )
 
 
@@ -356,7 +361,7 @@ def bounce_scene(rng, reach_m: float) -> Scene:
         reflectors=refl,
         objects=tuple(objects),
         ghosts=tuple(ghosts),
-        platform=(PlatformReturn(float(rng.uniform(0.03, 0.1)), reflectivity=0.02, name="leak"),),
+        platform=_leakage(rng),
     )
 
 
