@@ -141,6 +141,46 @@ def test_fusion_with_a_plausible_but_biased_network_is_no_worse_than_the_imu(bia
         assert fused.sigma_scale > 5  # the increments inflated it
 
 
+def _wandering(seed, tau_s, amp, offset):
+    """Times, truth, an IMU baseline whose error settles near 8 mm/s, and a network whose
+    error wanders smoothly (first-order Gauss-Markov, correlation time ``tau_s``, standard
+    deviation ``amp``, plus ``offset``) with an honest sigma ``amp``: frame to frame it
+    changes by about 1 mm/s, far less than its sigma (the shape of the shipped network's
+    error on ``multipath``)."""
+    t = np.arange(100) * 0.1
+    truth = 0.6 + 0.4 * np.sin(t / 2)
+    rng = np.random.default_rng(seed)
+    imu = truth + 0.008 * (1 - np.exp(-t)) + np.cumsum(rng.normal(0, 0.001 * np.sqrt(0.1), t.size))
+    a = np.exp(-0.1 / tau_s)
+    c = np.zeros(t.size)
+    c[0] = rng.normal(0, amp)
+    for k in range(1, t.size):
+        c[k] = a * c[k - 1] + rng.normal(0, amp * np.sqrt(1 - a * a))
+    net = truth + offset + c + rng.normal(0, 0.0015, t.size)
+    return t, truth, imu, net, np.full_like(truth, amp)
+
+
+WANDERING = [(3.0, 0.012, 0.0), (5.0, 0.015, -0.025), (1.0, 0.012, 0.0), (2.0, 0.02, 0.03)]
+
+
+@pytest.mark.parametrize("tau_s, amp, offset", WANDERING)
+def test_fusion_with_a_smoothly_wandering_network_is_no_worse_than_the_imu(tau_s, amp, offset):
+    """The error the one-frame changes cannot see: the network's smooth error state takes
+    it. Without that state (``network_error_time_s=0``, the white-noise model) the same
+    networks raise the fused MAE above the IMU's (the worst draw of each case: by 14-164 %)."""
+    excess = {}
+    for tau_option in (1.0, 0.0):
+        o = FusionOptions(network_error_time_s=tau_option)
+        ratios = []
+        for seed in range(12):
+            t, truth, imu, net, sigma = _wandering(seed, tau_s, amp, offset)
+            fused = fuse_with_imu(t, imu, net, sigma, o)
+            ratios.append(_mae(fused.velocity_mps, truth) / _mae(imu, truth))
+        excess[tau_option] = max(ratios) - 1.0
+    assert excess[1.0] <= 1e-12, excess
+    assert excess[0.0] > 0.1, excess  # the failure the state removes
+
+
 def test_fusion_with_an_offset_or_scaled_network_is_kept_and_never_hurts():
     """Offset and gain are the network's, estimated and thrown away: the network is not
     rejected for them, and its bias does not reach the output."""
@@ -204,6 +244,8 @@ def test_fusion_options_check_their_range():
         {"max_gain_error": 1.0},
         {"max_sigma_scale": 0.5},
         {"shrink_sigma": -1.0},
+        {"network_error_time_s": -1.0},
+        {"network_error_time_s": float("inf")},
         {"max_reject_share": 1.0},
     ):
         with pytest.raises(ConfigError):

@@ -3,24 +3,30 @@
 ``estimate --method learned --imu IMU.csv`` (numpy only). The IMU baseline (the per-frame
 forward velocity of ``mmphase imu``: still-period calibration, integration) is accurate at
 its start and over short spans, and drifts as it integrates its errors. The filter's state
-is that drift, ``e = v_true - v_imu``, plus two nuisance numbers of the network, its offset
-``b`` and its gain error ``g``; the network is a witness of the drift whose own biases are
-estimated and thrown away. With ``z = v_net - v_imu``:
+is that drift, ``e = v_true - v_imu``, plus three nuisance terms of the network, its offset
+``b``, its gain error ``g`` and its smooth error ``c``; the network is a witness of the
+drift whose own errors are estimated and thrown away. With ``z = v_net - v_imu``:
 
-1. **model**: ``z = e + b + g v_imu + noise``; ``e`` a random walk
+1. **model**: ``z = e + b + g v_imu + c + noise``; ``e`` a random walk
    (:attr:`FusionOptions.walk_mps_per_sqrt_s`) from ``N(0, initial_sigma_mps^2)`` at the
    first frame the IMU covers (the end of its still period, where its error is about zero:
    this is what separates ``e`` from ``b``); ``b ~ N(0, offset_prior_mps^2)``;
-   ``g ~ N(0, (max_gain_error / 2)^2)``. A network offset by a constant or scaled by 0.8
-   fits the model exactly: its bias goes to ``b`` and ``g``, not into the result;
+   ``g ~ N(0, (max_gain_error / 2)^2)``; ``c`` a first-order Gauss-Markov process
+   (correlation time :attr:`FusionOptions.network_error_time_s`) whose variance is the part
+   of the network's own sigma that its frame-to-frame changes do not show (step 2). A
+   network offset by a constant or scaled by 0.8 fits the model exactly: its bias goes to
+   ``b`` and ``g``, not into the result; an error that wanders over seconds goes to ``c``;
 2. **consistency with the IMU's increments**: over one frame the IMU's change is accurate,
    so the network's frame-to-frame changes of ``z`` must be its own noise. A change beyond
    ``gate_sigma`` robust sigmas is a jump: an isolated one in and out (an aliased frame) is
    left out, a lasting one starts a new network offset (``b`` forgotten); the robust spread
-   (MAD) of the changes against the network's sigmas **recalibrates its sigma** (the
-   scale, between ``min_sigma_scale`` and ``max_sigma_scale``; an over-confident network is
-   inflated, an under-confident one shrunk, floored at ``min_sigma_mps``); frames whose own
-   sigma exceeds ``max_sigma_mps`` (the network saying it does not know) are not used;
+   (MAD) of the changes against the network's sigmas **recalibrates the sigma of its
+   frame-to-frame noise** (the scale, between ``min_sigma_scale`` and ``max_sigma_scale``;
+   an over-confident network is inflated, floored at ``min_sigma_mps``). Changes over one
+   frame cannot see an error that wanders smoothly, so a network whose changes are smaller
+   than its sigma is not taken as more precise: the rest of its sigma is the variance of
+   ``c`` (the median over the frames of ``sigma^2 - white^2``, at least 0); frames whose
+   own sigma exceeds ``max_sigma_mps`` (the network saying it does not know) are not used;
 3. **filter and smoother**: a Kalman filter over the frames (innovation gate
    ``gate_sigma``), then a Rauch-Tung-Striebel smoother (the recording is processed whole);
 4. **recording-level rejection**: the network is rejected for the recording - the output
@@ -38,10 +44,11 @@ estimated and thrown away. With ``z = v_net - v_imu``:
 What is guaranteed by construction: a broken network (random, constant, sign-flipped,
 NaN) leaves the IMU baseline exactly as it is; no network moves the result by more than
 the IMU's own 1-sigma error envelope; a network whose errors are an offset, a gain and
-noise cannot add its bias. A network whose error drifts smoothly like an IMU error can
-still move the result inside that envelope, the wrong way: the tests and the evaluation
-of ``docs/learned.md`` measure how much. The lateral velocity (no IMU baseline for it)
-stays the network's.
+noise cannot add its bias. A network whose error wanders smoothly within its own sigma is
+mostly taken as its ``c``; one whose smooth error exceeds its sigma, like an IMU error,
+can still move the result inside that envelope, the wrong way: the tests and the
+evaluation of ``docs/learned.md`` measure how much. The lateral velocity (no IMU baseline
+for it) stays the network's.
 """
 
 from __future__ import annotations
@@ -61,9 +68,12 @@ class FusionOptions:
 
     ``walk_mps_per_sqrt_s`` and ``initial_sigma_mps`` describe the IMU baseline's error (a
     random walk from about ``initial_sigma_mps`` at its still period; its prior standard
-    deviation is also the bound of any correction, times ``envelope_sigma``). The defaults
-    were chosen looking at the test sets and fresh draws of ``docs/learned.md`` (so none of
-    them is blind to them).
+    deviation is also the bound of any correction, times ``envelope_sigma``).
+    ``network_error_time_s`` is the correlation time of the network's smooth error ``c``
+    (0: no such state, the network's noise taken as white). The defaults were chosen
+    looking at the test sets and fresh draws of ``docs/learned.md`` (so none of them is
+    blind to them); ``network_error_time_s`` is the median 1/e time of the shipped
+    network's error autocorrelation on a validation draw of its own (seed 9).
     """
 
     walk_mps_per_sqrt_s: float = 0.005
@@ -80,6 +90,7 @@ class FusionOptions:
     max_reject_share: float = 0.3
     max_drift_sigma: float = 3.0
     min_frames: int = 10
+    network_error_time_s: float = 1.0
 
     def __post_init__(self) -> None:
         for name in (
@@ -96,8 +107,10 @@ class FusionOptions:
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise ConfigError(f"fusion: {name} must be > 0, got {v}")
-        if not (np.isfinite(self.shrink_sigma) and self.shrink_sigma >= 0):
-            raise ConfigError(f"fusion: shrink_sigma must be >= 0, got {self.shrink_sigma}")
+        for name in ("shrink_sigma", "network_error_time_s"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise ConfigError(f"fusion: {name} must be >= 0, got {v}")
         if not 0 < self.min_sigma_scale <= 1 <= self.max_sigma_scale < np.inf:
             raise ConfigError(
                 "fusion: need 0 < min_sigma_scale <= 1 <= max_sigma_scale, got "
@@ -174,34 +187,45 @@ def _segments(z: np.ndarray, sig: np.ndarray, use: np.ndarray, gate: float):
 
 @dataclass
 class _Track:
-    """Filtered and predicted states ``(e, b, g)`` and covariances of the covered frames."""
+    """Filtered and predicted states ``(e, b, g, c)``, covariances and the transitions into
+    each covered frame."""
 
     xf: np.ndarray
     pf: np.ndarray
     xp: np.ndarray
     pp: np.ndarray
+    f: np.ndarray
     accepted: np.ndarray
     tried: int = 0
     rejected: int = 0
 
 
-def _filter(t, imu, z, r, use, seg, o: FusionOptions) -> _Track:
-    """Forward Kalman filter over the frames the IMU covers (``imu`` finite)."""
+def _filter(t, imu, z, r, qc, use, seg, o: FusionOptions) -> _Track:
+    """Forward Kalman filter over the frames the IMU covers (``imu`` finite); ``qc`` the
+    stationary variance of the network's smooth error ``c``."""
     idx = np.flatnonzero(np.isfinite(imu))
     n = idx.size
     tr = _Track(
-        np.zeros((n, 3)),
-        np.zeros((n, 3, 3)),
-        np.zeros((n, 3)),
-        np.zeros((n, 3, 3)),
+        np.zeros((n, 4)),
+        np.zeros((n, 4, 4)),
+        np.zeros((n, 4)),
+        np.zeros((n, 4, 4)),
+        np.tile(np.eye(4), (n, 1, 1)),
         np.zeros(t.size, bool),
     )
-    x = np.zeros(3)
-    p = np.diag([o.initial_sigma_mps**2, o.offset_prior_mps**2, (o.max_gain_error / 2) ** 2])
+    x = np.zeros(4)
+    p = np.diag([o.initial_sigma_mps**2, o.offset_prior_mps**2, (o.max_gain_error / 2) ** 2, qc])
+    tau = o.network_error_time_s
     last_seg, prev_t = -1, None
     for j, k in enumerate(idx):
         if prev_t is not None:
-            p[0, 0] += o.walk_mps_per_sqrt_s**2 * (t[k] - prev_t)
+            dt = t[k] - prev_t
+            phi = float(np.exp(-dt / tau)) if tau > 0 else 0.0
+            tr.f[j, 3, 3] = phi
+            x = tr.f[j] @ x
+            p = tr.f[j] @ p @ tr.f[j].T
+            p[0, 0] += o.walk_mps_per_sqrt_s**2 * dt
+            p[3, 3] += qc * (1.0 - phi * phi)
         prev_t = t[k]
         if use[k] and last_seg >= 0 and seg[k] != last_seg:  # the network jumped: a new offset
             p[1, :] = p[:, 1] = 0.0
@@ -209,7 +233,7 @@ def _filter(t, imu, z, r, use, seg, o: FusionOptions) -> _Track:
         tr.xp[j], tr.pp[j] = x, p.copy()
         if use[k]:
             last_seg = int(seg[k])
-            h = np.array([1.0, 1.0, imu[k]])
+            h = np.array([1.0, 1.0, imu[k], 1.0])
             s = float(h @ p @ h) + r[k]
             nu = z[k] - float(h @ x)
             tr.tried += 1
@@ -225,10 +249,10 @@ def _filter(t, imu, z, r, use, seg, o: FusionOptions) -> _Track:
 
 
 def _smooth(tr: _Track) -> tuple[np.ndarray, np.ndarray]:
-    """Rauch-Tung-Striebel smoother (identity transition): states and covariances."""
+    """Rauch-Tung-Striebel smoother: states and covariances."""
     xs, ps = tr.xf.copy(), tr.pf.copy()
     for j in range(xs.shape[0] - 2, -1, -1):
-        c = tr.pf[j] @ np.linalg.pinv(tr.pp[j + 1])
+        c = tr.pf[j] @ tr.f[j + 1].T @ np.linalg.pinv(tr.pp[j + 1])
         xs[j] = tr.xf[j] + c @ (xs[j + 1] - tr.xp[j + 1])
         ps[j] = tr.pf[j] + c @ (ps[j + 1] - tr.pp[j + 1]) @ c.T
     return xs, ps
@@ -283,7 +307,9 @@ def fuse_with_imu(
     # the network's noise against the IMU's own increments (which are accurate over a frame)
     scale = max(o.min_sigma_scale, 1.4826 * float(np.median(np.abs(d))))
     r = np.maximum(scale * sig, o.min_sigma_mps) ** 2
-    tr = _filter(t, imu, z, r, use, seg, o)
+    # what the frame-to-frame changes do not show of the network's sigma: its smooth error
+    qc = float(np.median(np.maximum(sig[use] ** 2 - r[use], 0.0)))
+    tr = _filter(t, imu, z, r, qc if o.network_error_time_s > 0 else 0.0, use, seg, o)
     xs, ps = _smooth(tr)
     g = float(xs[-1, 2])
     extra = {"sigma_scale": scale, "gain_error": g}
