@@ -199,6 +199,29 @@ def test_a_signal_a_library_swallows_still_stops_the_command(monkeypatch, capsys
     assert os.listdir(tmp_path) == []
 
 
+def test_no_delivery_thread_outlives_the_command(monkeypatch) -> None:
+    """A signal deferred out of a ``__del__`` is sent again from a timer thread; when the
+    command ends first, the send is cancelled and the thread joined, so none runs into
+    the interpreter's shutdown (a daemon thread there can abort the process: seen once as
+    "Fatal Python error: PyThreadState_Get ... finalizing" after a SIGHUP)."""
+    import threading
+
+    import mmphase.cli as cli
+    import mmphase.cli.info as info_cmd
+
+    sent = []
+    monkeypatch.setattr(cli.os, "kill", lambda pid, signum: sent.append(signum))
+
+    def deferring_run(args) -> int:
+        cli._deliver_later(signal.SIGHUP, delay_s=30.0)  # still pending when the run ends
+        return 0
+
+    monkeypatch.setattr(info_cmd, "run", deferring_run)
+    assert main(["info", "--config", "x.cfg"]) == 0
+    assert sent == [] and cli._DELIVERIES == []
+    assert not [t for t in threading.enumerate() if isinstance(t, threading.Timer)]
+
+
 def test_control_characters_never_reach_the_terminal(capsys) -> None:
     with pytest.raises(SystemExit) as exit_info:
         main(["simulate", "x", "--iq-order", "I\x1b[2JQ"])

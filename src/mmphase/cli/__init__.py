@@ -121,11 +121,37 @@ def _swallowing(frame: FrameType | None) -> bool:
     return False
 
 
-def _deliver_later(signum: int) -> None:
-    """Send ``signum`` to this process again in a few milliseconds (from a thread)."""
-    timer = threading.Timer(0.005, os.kill, (os.getpid(), signum))
+_DELIVERIES: list[threading.Timer] = []
+_DELIVERY_LOCK = threading.Lock()
+_DELIVERING = [True]  # False once the command ends: no signal is sent again after it
+
+
+def _send_again(signum: int) -> None:
+    with _DELIVERY_LOCK:
+        if _DELIVERING[0]:
+            os.kill(os.getpid(), signum)
+
+
+def _deliver_later(signum: int, delay_s: float = 0.005) -> None:
+    """Send ``signum`` to this process again in a few milliseconds (from a thread, ended
+    with the command by :func:`_end_deliveries`)."""
+    timer = threading.Timer(delay_s, _send_again, (signum,))
     timer.daemon = True
+    with _DELIVERY_LOCK:
+        _DELIVERIES.append(timer)
     timer.start()
+
+
+def _end_deliveries() -> None:
+    """Cancel the sends not yet made and wait for the threads: none is left running into
+    the interpreter's shutdown (where a daemon thread can abort the process)."""
+    with _DELIVERY_LOCK:
+        _DELIVERING[0] = False
+        timers = _DELIVERIES[:]
+        _DELIVERIES.clear()
+    for timer in timers:
+        timer.cancel()
+        timer.join(1.0)
 
 
 def _on_signal(signum: int, frame: FrameType | None) -> None:
@@ -168,6 +194,7 @@ def _process_guards(noting: bool = True):
     global _NOTING
     _NOTING = noting
     note_signal(None)
+    _DELIVERING[0] = True
     previous = {}
     if threading.current_thread() is threading.main_thread():
         previous = {s: signal.signal(s, _on_signal) for s in TERMINATING}
@@ -178,6 +205,7 @@ def _process_guards(noting: bool = True):
     try:
         yield
     finally:
+        _end_deliveries()
         warnings.showwarning = show
         for signum, handler in previous.items():
             signal.signal(signum, handler)
