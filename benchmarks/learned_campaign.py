@@ -25,7 +25,8 @@ Usage::
 
 ``wide``: the training set of the ``learned`` velocity network (``learned_wide.py``);
 ``far``: its far-field supplement (runs ``f00000 ...``, written beside the ``wide`` runs);
-``bounce``: its multipath supplement (runs ``b00000 ...``, the same).
+``bounce``: its multipath supplement (runs ``b00000 ...``, the same);
+``walk``: its people supplement (runs ``p00000 ...``, the same).
 ``ood-test``: the built-in hand-made scenarios on a waveform no training set uses.
 """
 
@@ -322,6 +323,7 @@ def main(argv: list[str] | None = None) -> int:
             "wide",
             "far",
             "bounce",
+            "walk",
             "id-test",
             "ood-test",
         ),
@@ -332,11 +334,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--part", default="0/1", help="wide: this process's share, i/n")
     p.add_argument("--keep-adc", action="store_true", help="wide: keep adc_data.bin")
     a = p.parse_args(argv)
-    if a.which in ("wide", "far", "bounce", "id-test"):
+    if a.which in ("wide", "far", "bounce", "walk", "id-test"):
         from learned_wide import write_wide
 
         i, n = (int(x) for x in a.part.split("/"))
-        offset = {"wide": 0, "far": 3000, "bounce": 4000, "id-test": 5000}[a.which]
+        offset = {"wide": 0, "far": 3000, "bounce": 4000, "walk": 6000, "id-test": 5000}[a.which]
         write_wide(
             a.out,
             a.runs,

@@ -14,10 +14,11 @@ a **board** (``awr1843boost``, ``iwr6843isk``, ``iwr6843aop``: their arrays and 
 walls and posts of the built-in scenes are). 16 frames a run. The far-field supplement
 (:func:`far_run`) adds open spaces whose only content is 60-95 % of the range away and
 10-40 deg off boresight; the multipath supplement (:func:`bounce_run`) reflectors beside
-metal side walls with their ghosts. After simulating, the run's cubes are
-cached (:mod:`mmphase.learned.samples`) and, unless ``keep_adc``, its ``adc_data.bin``
-deleted (under 1 MB a run instead of tens of MB). Resumable: a run with its cache is
-skipped. ``part=(i, n)`` makes run ``k`` this process's when ``k % n == i``.
+metal side walls with their ghosts; the people supplement (:func:`walk_run`) bright
+walkers heading toward or away from the radar in a sparse scene. After simulating, the
+run's cubes are cached (:mod:`mmphase.learned.samples`) and, unless ``keep_adc``, its
+``adc_data.bin`` deleted (under 1 MB a run instead of tens of MB). Resumable: a run with
+its cache is skipped. ``part=(i, n)`` makes run ``k`` this process's when ``k % n == i``.
 """
 
 from __future__ import annotations
@@ -370,7 +371,78 @@ def bounce_run(rng, k: int) -> Scenario:
     return _forward_run(rng, f"bounce-{k:05d}", f"multipath run {k}", bounce_scene)
 
 
-SUPPLEMENTS = {"wide": ("w", random_run), "far": ("f", far_run), "bounce": ("b", bounce_run)}
+def walk_scene(rng, reach_m: float) -> Scene:
+    """People as the strongest return: 1-2 walkers 5-20x brighter than anything static,
+    walking toward or away from the radar (within 25 deg of their line of sight) at
+    0.5-1.6 m/s, some stopping within the run (0.2-1.2 s), in a sparse scene (2-6
+    reflectors, sometimes an end wall and a pillar); the content within ``reach_m``."""
+    far = float(rng.uniform(8.0, min(reach_m, 20.0)))
+    n = int(rng.integers(2, 7))
+    refl = _points(rng, n, far, 50.0)
+    objects = []
+    if rng.random() < 0.6:
+        objects.append(
+            ExtendedObject(
+                "wall",
+                (float(rng.uniform(-2, 2)), far, 0.0),
+                size_m=(float(rng.uniform(2.0, 8.0)), 0.0, 0.0),
+                points=7,
+                reflectivity=float(rng.uniform(1.0, 6.0)),
+                name="end-wall",
+            )
+        )
+    if rng.random() < 0.4:
+        objects.append(
+            ExtendedObject(
+                "pillar",
+                (float(rng.uniform(-3, 3)), float(rng.uniform(3.0, far)), 0.0),
+                size_m=(0.4, 0.4, 1.2),
+                points=3,
+                reflectivity=float(rng.uniform(1.0, 4.0)),
+                name="pillar",
+            )
+        )
+    walkers = []
+    for k in range(int(rng.integers(1, 3))):
+        r0 = float(rng.uniform(3.0, min(far, 14.0)))
+        az = np.deg2rad(float(rng.uniform(-35.0, 35.0)))
+        pos = np.array([r0 * np.sin(az), r0 * np.cos(az)])
+        toward = 1.0 if rng.random() < 0.6 else -1.0  # toward the radar, or away
+        heading = np.arctan2(-pos[0], -pos[1]) if toward > 0 else np.arctan2(pos[0], pos[1])
+        heading += np.deg2rad(float(rng.uniform(-25.0, 25.0)))
+        speed = float(rng.uniform(0.5, 1.6))
+        walkers.append(
+            Walker(
+                start_m=(float(pos[0]), float(pos[1]), 0.0),
+                velocity_mps=(speed * float(np.sin(heading)), speed * float(np.cos(heading)), 0.0),
+                start_s=0.0,
+                stop_s=float(rng.uniform(0.2, 1.2)) if rng.random() < 0.3 else 1e9,
+                reflectivity=float(rng.uniform(10.0, 40.0)),
+                limb_reflectivity=float(rng.uniform(1.0, 6.0)),
+                gait_hz=float(rng.uniform(1.4, 2.2)),
+                swing_m=float(rng.uniform(0.1, 0.3)),
+                name=f"person-{k}",
+            )
+        )
+    return Scene(
+        reflectors=refl,
+        objects=tuple(objects),
+        walkers=tuple(walkers),
+        platform=_leakage(rng),
+    )
+
+
+def walk_run(rng, k: int) -> Scenario:
+    """Run ``k`` of the people supplement (:func:`walk_scene`, :func:`_forward_run`)."""
+    return _forward_run(rng, f"walk-{k:05d}", f"people run {k}", walk_scene)
+
+
+SUPPLEMENTS = {
+    "wide": ("w", random_run),
+    "far": ("f", far_run),
+    "bounce": ("b", bounce_run),
+    "walk": ("p", walk_run),
+}
 """Campaign kinds: (run-name prefix, run generator)."""
 
 
@@ -385,7 +457,8 @@ def write_wide(
 ) -> None:
     """Write runs ``0 .. runs - 1`` (this process's share) with their cube caches
     (``kind``: a key of :data:`SUPPLEMENTS`: ``far`` the far-field supplement, runs
-    ``f00000 ...``, ``bounce`` the multipath one, ``b00000 ...``)."""
+    ``f00000 ...``, ``bounce`` the multipath one, ``b00000 ...``, ``walk`` the people
+    one, ``p00000 ...``)."""
     grid = CubeGrid()
     prefix, make_run = SUPPLEMENTS[kind]
     for k in range(runs):

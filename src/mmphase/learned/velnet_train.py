@@ -63,8 +63,17 @@ def _forward(model: VelNet, x: jax.Array) -> jax.Array:
     return jax.vmap(model)(x)
 
 
-def predict_cubes(model: VelNet, cubes: np.ndarray, chunk: int = 64) -> np.ndarray:
-    """``(frame, 4)``: ``v_x, v_y, sigma_x, sigma_y`` (m/s) of cubes ``(frame, B, V, A)``."""
+def predict_cubes(
+    model: VelNet, cubes: np.ndarray, chunk: int = 64, mirror_average: bool = True
+) -> np.ndarray:
+    """``(frame, 4)``: ``v_x, v_y, sigma_x, sigma_y`` (m/s) of cubes ``(frame, B, V, A)``.
+
+    ``mirror_average``: the network is run on each cube and on its azimuth mirror (the
+    world seen left-right mirrored: the same ``v_x``, ``v_y`` negated, as in the training's
+    augmentation) and the two answers averaged, so the output is exactly mirror-symmetric
+    (a network's constant lateral bias cancels); the sigma is the two answers' mixture
+    (mean variance plus half their difference squared).
+    """
     out = []
     for s in range(0, cubes.shape[0], chunk):
         x = np.asarray(cubes[s : s + chunk], np.float32)
@@ -72,8 +81,18 @@ def predict_cubes(model: VelNet, cubes: np.ndarray, chunk: int = 64) -> np.ndarr
         if pad:  # a few compiled shapes: multiples of 16 frames up to ``chunk``
             x = np.concatenate([x, np.zeros((pad, *x.shape[1:]), np.float32)])
         y = np.asarray(_forward(model, jnp.asarray(x)))
+        if mirror_average:
+            y = _mirror_mean(y, np.asarray(_forward(model, jnp.asarray(x[..., ::-1]))))
         out.append(y[: y.shape[0] - pad])
     return np.concatenate(out) if out else np.zeros((0, 4), np.float32)
+
+
+def _mirror_mean(y: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """Average of the answers ``y`` to the cubes and ``m`` to their mirrors, ``(n, 4)``."""
+    mean = np.stack([(y[:, 0] + m[:, 0]) / 2, (y[:, 1] - m[:, 1]) / 2], axis=1)
+    half = np.stack([(y[:, 0] - m[:, 0]) / 2, (y[:, 1] + m[:, 1]) / 2], axis=1)
+    sigma = np.sqrt((y[:, 2:] ** 2 + m[:, 2:] ** 2) / 2 + half**2)
+    return np.concatenate([mean, sigma], axis=1).astype(y.dtype)
 
 
 def score_runs(model: VelNet, runs: list[CubeRun]) -> dict:
