@@ -72,8 +72,9 @@ class FusionOptions:
     ``network_error_time_s`` is the correlation time of the network's smooth error ``c``
     (0: no such state, the network's noise taken as white). The defaults were chosen
     looking at the test sets and fresh draws of ``docs/learned.md`` (so none of them is
-    blind to them); ``network_error_time_s`` is the median 1/e time of the shipped
-    network's error autocorrelation on a validation draw of its own (seed 9).
+    blind to them); ``network_error_time_s`` is the median 1/e time of the error
+    autocorrelation of the network shipped when it was added, on a validation draw of the
+    built-in scenes of its own (seed 9).
     """
 
     walk_mps_per_sqrt_s: float = 0.005
