@@ -144,26 +144,29 @@ def scene(rng, family: str, drive_m: float, turning: bool, reach_m: float = 27.0
         for k in range(int(rng.integers(1, 4))):
             speed = float(rng.uniform(0.4, 1.6))
             heading = float(rng.uniform(0, 2 * np.pi))
-            walkers.append(
-                Walker(
-                    start_m=(
-                        float(rng.uniform(-3, 3)),
-                        float(rng.uniform(2.0, min(far, 16.0))),
-                        0.0,
-                    ),
-                    velocity_mps=(speed * np.cos(heading), speed * np.sin(heading), 0.0),
-                    reflectivity=float(rng.uniform(5.0, 40.0)),
-                    limb_reflectivity=float(rng.uniform(0.0, 6.0)),
-                    gait_hz=float(rng.uniform(1.4, 2.2)),
-                    swing_m=float(rng.uniform(0.1, 0.3)),
-                    name=f"person-{k}",
-                )
-            )
+            start = (float(rng.uniform(-3, 3)), float(rng.uniform(2.0, min(far, 16.0))), 0.0)
+            velocity = (speed * np.cos(heading), speed * np.sin(heading), 0.0)
+            walkers.append(_person(rng, k, start, velocity))
     return Scene(
         reflectors=refl,
         objects=tuple(objects),
         walkers=tuple(walkers),
         platform=_leakage(rng),
+    )
+
+
+def _person(rng, k: int, start, velocity, bright=(5.0, 40.0), limb=(0.0, 6.0), stop_s=1e9):
+    """Walker ``person-k`` from ``start`` at ``velocity``: its torso's reflectivity drawn
+    from ``bright``, its limbs' from ``limb``, its gait and swing at random."""
+    return Walker(
+        start_m=start,
+        velocity_mps=velocity,
+        stop_s=stop_s,
+        reflectivity=float(rng.uniform(*bright)),
+        limb_reflectivity=float(rng.uniform(*limb)),
+        gait_hz=float(rng.uniform(1.4, 2.2)),
+        swing_m=float(rng.uniform(0.1, 0.3)),
+        name=f"person-{k}",
     )
 
 
@@ -411,19 +414,10 @@ def walk_scene(rng, reach_m: float) -> Scene:
         heading = np.arctan2(-pos[0], -pos[1]) if toward > 0 else np.arctan2(pos[0], pos[1])
         heading += np.deg2rad(float(rng.uniform(-25.0, 25.0)))
         speed = float(rng.uniform(0.5, 1.6))
-        walkers.append(
-            Walker(
-                start_m=(float(pos[0]), float(pos[1]), 0.0),
-                velocity_mps=(speed * float(np.sin(heading)), speed * float(np.cos(heading)), 0.0),
-                start_s=0.0,
-                stop_s=float(rng.uniform(0.2, 1.2)) if rng.random() < 0.3 else 1e9,
-                reflectivity=float(rng.uniform(10.0, 40.0)),
-                limb_reflectivity=float(rng.uniform(1.0, 6.0)),
-                gait_hz=float(rng.uniform(1.4, 2.2)),
-                swing_m=float(rng.uniform(0.1, 0.3)),
-                name=f"person-{k}",
-            )
-        )
+        velocity = (speed * float(np.sin(heading)), speed * float(np.cos(heading)), 0.0)
+        stop = float(rng.uniform(0.2, 1.2)) if rng.random() < 0.3 else 1e9
+        start = (float(pos[0]), float(pos[1]), 0.0)
+        walkers.append(_person(rng, k, start, velocity, (10.0, 40.0), (1.0, 6.0), stop))
     return Scene(
         reflectors=refl,
         objects=tuple(objects),
