@@ -105,16 +105,8 @@ def scene(rng, family: str, drive_m: float, turning: bool, reach_m: float = 27.0
     dense = family == "dense" or (family == "movers" and rng.random() < 0.5)
     n = int(rng.integers(15, 41)) if dense else int(rng.integers(3, 9))
     refl = _points(rng, n + (8 if turning else 0), far, max_az)
-    objects = [
-        ExtendedObject(
-            "wall",
-            (float(rng.uniform(-2, 2)), float(rng.uniform(min(drive_m + 4.0, far), far)), 0.0),
-            size_m=(float(rng.uniform(2.0, 10.0)), 0.0, 0.0),
-            points=7,
-            reflectivity=float(rng.uniform(1.0, 6.0) * max(far / 8.0, 1.0) ** 2),
-            name="end-wall",
-        )
-    ]
+    x, y = float(rng.uniform(-2, 2)), float(rng.uniform(min(drive_m + 4.0, far), far))
+    objects = [_end_wall(rng, x, y, max_width_m=10.0, gain=max(far / 8.0, 1.0) ** 2)]
     if dense:
         for side in (-1.0, 1.0):
             if rng.random() < 0.7:
@@ -129,16 +121,7 @@ def scene(rng, family: str, drive_m: float, turning: bool, reach_m: float = 27.0
                     )
                 )
     for k in range(int(rng.integers(0, 4 if dense else 2))):
-        objects.append(
-            ExtendedObject(
-                "pillar" if rng.random() < 0.6 else "box",
-                (float(rng.uniform(-3, 3)), float(rng.uniform(3.0, far)), 0.0),
-                size_m=(0.4, 0.4, 1.2),
-                points=3,
-                reflectivity=float(rng.uniform(1.0, 4.0)),
-                name=f"obj-{k}",
-            )
-        )
+        objects.append(_post(rng, "pillar" if rng.random() < 0.6 else "box", far, f"obj-{k}"))
     walkers = []
     if family == "movers":
         for k in range(int(rng.integers(1, 4))):
@@ -152,6 +135,31 @@ def scene(rng, family: str, drive_m: float, turning: bool, reach_m: float = 27.0
         objects=tuple(objects),
         walkers=tuple(walkers),
         platform=_leakage(rng),
+    )
+
+
+def _end_wall(rng, x: float, y: float, max_width_m: float = 8.0, gain: float = 1.0):
+    """The end wall at ``(x, y)``: 2 m to ``max_width_m`` wide, reflectivity 1-6 times
+    ``gain``."""
+    return ExtendedObject(
+        "wall",
+        (x, y, 0.0),
+        size_m=(float(rng.uniform(2.0, max_width_m)), 0.0, 0.0),
+        points=7,
+        reflectivity=float(rng.uniform(1.0, 6.0)) * gain,
+        name="end-wall",
+    )
+
+
+def _post(rng, kind: str, far_m: float, name: str):
+    """A pillar or box 3 m to ``far_m`` ahead within +-3 m, reflectivity 1-4."""
+    return ExtendedObject(
+        kind,
+        (float(rng.uniform(-3, 3)), float(rng.uniform(3.0, far_m)), 0.0),
+        size_m=(0.4, 0.4, 1.2),
+        points=3,
+        reflectivity=float(rng.uniform(1.0, 4.0)),
+        name=name,
     )
 
 
@@ -351,16 +359,7 @@ def bounce_scene(rng, reach_m: float) -> Scene:
                 )
             )
     if rng.random() < 0.5:
-        objects.append(
-            ExtendedObject(
-                "wall",
-                (0.0, far, 0.0),
-                size_m=(float(rng.uniform(2.0, 8.0)), 0.0, 0.0),
-                points=7,
-                reflectivity=float(rng.uniform(1.0, 6.0)),
-                name="end-wall",
-            )
-        )
+        objects.append(_end_wall(rng, 0.0, far))
     return Scene(
         reflectors=refl,
         objects=tuple(objects),
@@ -384,27 +383,9 @@ def walk_scene(rng, reach_m: float) -> Scene:
     refl = _points(rng, n, far, 50.0)
     objects = []
     if rng.random() < 0.6:
-        objects.append(
-            ExtendedObject(
-                "wall",
-                (float(rng.uniform(-2, 2)), far, 0.0),
-                size_m=(float(rng.uniform(2.0, 8.0)), 0.0, 0.0),
-                points=7,
-                reflectivity=float(rng.uniform(1.0, 6.0)),
-                name="end-wall",
-            )
-        )
+        objects.append(_end_wall(rng, float(rng.uniform(-2, 2)), far))
     if rng.random() < 0.4:
-        objects.append(
-            ExtendedObject(
-                "pillar",
-                (float(rng.uniform(-3, 3)), float(rng.uniform(3.0, far)), 0.0),
-                size_m=(0.4, 0.4, 1.2),
-                points=3,
-                reflectivity=float(rng.uniform(1.0, 4.0)),
-                name="pillar",
-            )
-        )
+        objects.append(_post(rng, "pillar", far, "pillar"))
     walkers = []
     for k in range(int(rng.integers(1, 3))):
         r0 = float(rng.uniform(3.0, min(far, 14.0)))
