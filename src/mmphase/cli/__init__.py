@@ -123,12 +123,12 @@ def _swallowing(frame: FrameType | None) -> bool:
 
 _DELIVERIES: list[threading.Timer] = []
 _DELIVERY_LOCK = threading.Lock()
-_DELIVERING = [True]  # False once the command ends: no signal is sent again after it
+_DELIVERING = True  # False once the command ends: no signal is sent again after it
 
 
 def _send_again(signum: int) -> None:
     with _DELIVERY_LOCK:
-        if _DELIVERING[0]:
+        if _DELIVERING:
             os.kill(os.getpid(), signum)
 
 
@@ -145,8 +145,9 @@ def _deliver_later(signum: int, delay_s: float = 0.005) -> None:
 def _end_deliveries() -> None:
     """Cancel the sends not yet made and wait for the threads: none is left running into
     the interpreter's shutdown (where a daemon thread can abort the process)."""
+    global _DELIVERING
     with _DELIVERY_LOCK:
-        _DELIVERING[0] = False
+        _DELIVERING = False
         timers = _DELIVERIES[:]
         _DELIVERIES.clear()
     for timer in timers:
@@ -191,10 +192,10 @@ def _process_guards(noting: bool = True):
     callback) and one-line warnings, restored afterwards."""
     from mmphase.files.atomic import note_signal
 
-    global _NOTING
+    global _NOTING, _DELIVERING
     _NOTING = noting
     note_signal(None)
-    _DELIVERING[0] = True
+    _DELIVERING = True
     previous = {}
     if threading.current_thread() is threading.main_thread():
         previous = {s: signal.signal(s, _on_signal) for s in TERMINATING}
