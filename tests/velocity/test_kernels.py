@@ -345,3 +345,65 @@ def test_origin_correction_kernel_agrees(numba_or_skip, backend, seed, n_loop, k
     z = (z * np.exp(-1j * np.pi * x[None, :, None] * drift * times[:, :, None])).astype(z.dtype)
     ref, got = both(backend, lambda: origin_step_correction(z, times, steps, x))
     assert_close(ref, got)
+
+
+@SETTINGS
+@given(
+    seed=st.integers(0, 2**31),
+    gap_deg=st.floats(2.0, 40.0),
+    weaker=st.floats(0.2, 1.0),
+    noise=st.sampled_from([0.0, 1e-3, 0.05]),
+    raised_tx=st.booleans(),
+)
+def test_splitter_kernel_agrees(numba_or_skip, backend, seed, gap_deg, weaker, noise, raised_tx):
+    """The compiled two-direction search reaches the numpy path's directions (within
+    the polish's own stopping step) and so its amplitudes, residuals and CRB ratios."""
+    from mmphase.radar.config import example_config
+    from mmphase.velocity.split import DirectionSplitter
+
+    cfg = example_config(chirp_tx_masks=(1, 2, 4) if raised_tx else (1, 4))
+    sp = DirectionSplitter(cfg.virtual_positions.reshape(-1, 2))
+    rng = np.random.default_rng(seed)
+    mid = rng.uniform(-40, 40)
+    u = np.sin(np.radians([mid - gap_deg / 2, mid + gap_deg / 2]))
+    w = rng.uniform(-0.2, 0.2, 2) if sp.use_el else np.zeros(2)
+    b = np.array([1.0, weaker * np.exp(1j * rng.uniform(0, 2 * np.pi))])
+    a = sp.steering(u, w).T @ b
+    a = a + noise * (rng.standard_normal(a.size) + 1j * rng.standard_normal(a.size))
+    start = float(np.sin(np.radians(mid)))
+    ref, got = both(backend, lambda: sp.fit(a, start, float(np.mean(w))))
+    np.testing.assert_allclose(got.u, ref.u, atol=1e-6)
+    np.testing.assert_allclose(got.w, ref.w, atol=1e-6)
+    np.testing.assert_allclose(got.amplitude, ref.amplitude, rtol=1e-4, atol=1e-6)
+    np.testing.assert_allclose(got.residual_two, ref.residual_two, rtol=1e-4, atol=1e-9)
+    assert got.residual_one == ref.residual_one
+    # up to where it decides (the estimator splits at most 50): two directions that
+    # cannot be told apart have ratios of 1e7 that move by 1e-4 with the last step
+    cap = 1e3
+    np.testing.assert_allclose(
+        np.minimum(got.crb_ratio, cap), np.minimum(ref.crb_ratio, cap), rtol=1e-4
+    )
+
+
+def test_splitter_kernel_solves_nearly_parallel_steering_as_numpy(numba_or_skip):
+    """The kernel's two-column least squares, closed form and (nearly parallel
+    columns) ``lstsq``, and its small solve give numpy's values."""
+    from mmphase.velocity import compiled_split, split
+
+    rng = np.random.default_rng(5)
+    x = np.arange(8.0)
+    a = rng.standard_normal(8) + 1j * rng.standard_normal(8)
+    for gap in (0.3, 1e-5):
+        e = np.exp(-1j * np.pi * np.outer(x, [0.1, 0.1 + gap]))
+        b_ref, g_ref = split._least_squares_2(e, a)
+        b, g_inv, closed = compiled_split._least_squares_2(e, a, split.GRAM_MIN)
+        assert closed == (g_ref is not None) == (gap > 1e-3)
+        np.testing.assert_allclose(b, b_ref, rtol=1e-9)
+        if closed:
+            np.testing.assert_allclose(g_inv, g_ref, rtol=1e-12)
+    m = rng.standard_normal((4, 4))
+    rhs = rng.standard_normal(4)
+    got, ok = compiled_split._solve(m, rhs)
+    assert ok
+    np.testing.assert_allclose(got, np.linalg.solve(m, rhs), rtol=1e-12)
+    assert not compiled_split._solve(np.zeros((2, 2)), np.ones(2))[1]

@@ -18,6 +18,10 @@ import math
 import numba
 import numpy as np
 
+from mmphase.velocity.compiled_split import two_directions
+
+__all__ = ["two_directions"]  # the splitter's search, compiled in its own module
+
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 

@@ -504,15 +504,20 @@ class PhaseEstimator(Estimator):
         ratio = np.array([f.crb_ratio for _, f, _ in splits])  # (m, 2)
         both = p2.sum(axis=1, keepdims=True) / p2
 
+        # ``concatenate((old, new))`` along the cells, taken in this order: the old
+        # cells with ``idx`` replaced by the first direction of each pair of ``new``,
+        # then the second directions
+        n_old = cells.fbins.size
+        order = np.concatenate((np.arange(n_old), n_old + 2 * np.arange(idx.size) + 1))
+        order[idx] = n_old + 2 * np.arange(idx.size)
+
         def merge(old: np.ndarray | None, new: np.ndarray | None, axis: int = -1):
             """``old`` with the cells ``idx`` replaced by the first directions of ``new``
             (pairs along ``axis``) and the second ones appended."""
             if old is None or new is None:
                 return None
-            new = np.moveaxis(np.asarray(new), axis, -1)
-            out = np.concatenate((np.moveaxis(np.asarray(old), axis, -1), new[..., 1::2]), -1)
-            out[..., idx] = new[..., 0::2]
-            return np.moveaxis(out, -1, axis)
+            both = np.concatenate((np.asarray(old), np.asarray(new)), axis=axis)
+            return np.take(both, order, axis=axis)
 
         def pairs(first: np.ndarray, second: np.ndarray) -> np.ndarray:
             return np.stack((first, second), axis=1).reshape(-1)

@@ -36,6 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mmphase.velocity import kernels
 from mmphase.velocity.dsp import parabola_offset
 
 __all__ = ["DirectionSplitter", "TwoDirections", "separate_cell"]
@@ -100,7 +101,7 @@ class DirectionSplitter:
         min_separation: float = 0.95,
     ) -> None:
         pos = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
-        self.x, self.z = pos[:, 0], pos[:, 1]
+        self.x, self.z = np.ascontiguousarray(pos[:, 0]), np.ascontiguousarray(pos[:, 1])
         self.use_el = bool(elevation and np.unique(self.z).size > 1)
         self.grid_u = np.linspace(-1.0, 1.0, grid)
         self.grid_w = np.linspace(-0.8, 0.8, 33) if self.use_el else np.zeros(1)
@@ -111,6 +112,7 @@ class DirectionSplitter:
         levels = np.unique(self.z) if self.use_el else np.zeros(1)
         self._levels = levels
         group = np.searchsorted(levels, self.z) if self.use_el else np.zeros(self.z.size, int)
+        self._group = np.ascontiguousarray(group, dtype=np.intp)
         self._onehot = (group[:, None] == np.arange(levels.size)[None, :]).astype(np.float64)
         self._coarse_u = np.exp(1j * np.pi * np.multiply.outer(self.grid_u, self.x))  # (U, C)
         self._coarse_w = np.exp(1j * np.pi * np.multiply.outer(levels, self.grid_w))  # (L, W)
@@ -122,6 +124,22 @@ class DirectionSplitter:
         n = self.x.size
         self._spread = float(((self.x - self.x.mean()) ** 2).sum())
         self._n = n
+        # the grids and the array as the compiled search takes them
+        # (:func:`mmphase.velocity.compiled_split.two_directions`)
+        self._kernel_args = (
+            (
+                self.grid_u,
+                self.grid_w,
+                self._coarse_u,
+                self._coarse_w,
+                self._coarse_ok,
+                self._fine,
+                self.du,
+                self.dw,
+                self.min_separation,
+            ),
+            (self.x, self.z, self._group, np.asarray(levels, dtype=np.float64), self.use_el),
+        )
 
     def steering(self, u: np.ndarray | float, w: np.ndarray | float) -> np.ndarray:
         """Steering vectors ``exp(-i pi (x u + z w))``, shape ``(len(u), channel)``."""
@@ -202,12 +220,30 @@ class DirectionSplitter:
         -------
         TwoDirections
         """
-        a = np.asarray(channel_vector, dtype=np.complex128).reshape(-1)
+        a = np.ascontiguousarray(channel_vector, dtype=np.complex128).reshape(-1)
         n = self._n
         w0 = w0 if self.use_el else 0.0
         e1 = self.steering(u0, w0)[0]
         energy = float(np.vdot(a, a).real)
         r1 = max(energy - abs(np.vdot(e1, a)) ** 2 / n, 0.0)
+        fast = kernels.compiled()
+        if fast is not None:
+            grid, geometry = self._kernel_args
+            u, w = fast.two_directions(
+                a, float(u0), float(w0), grid, geometry, self.iterations, self.tolerance, GRAM_MIN
+            )
+        else:
+            u, w = self._search(a, e1, u0, w0)
+        steer = self.steering(u, w).T
+        b, g_inv = _least_squares_2(steer, a)
+        r2 = float(np.linalg.norm(a - steer @ b) ** 2)
+        return TwoDirections(u, w, b, steer, r1, r2, self.crb_ratio(steer, b, g_inv))
+
+    def _search(
+        self, a: np.ndarray, e1: np.ndarray, u0: float, w0: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The alternating projection from ``(u0, w0)`` (steering vector ``e1``), then
+        :meth:`_polish`: the two directions ``(u, w)``."""
         u = np.array([u0, np.nan])
         w = np.array([w0, 0.0])
         coarse = self._beams(a, self._coarse_u, self._coarse_w)  # the same every pass
@@ -224,11 +260,7 @@ class DirectionSplitter:
                 and np.all(np.abs(w - last[1]) < self.tolerance)
             ):
                 break
-        u, w = self._polish(a, u, w)
-        steer = self.steering(u, w).T
-        b = _least_squares_2(steer, a)[0]
-        r2 = float(np.linalg.norm(a - steer @ b) ** 2)
-        return TwoDirections(u, w, b, steer, r1, r2, self.crb_ratio(steer, b))
+        return self._polish(a, u, w)
 
     def _polish(
         self, a: np.ndarray, u: np.ndarray, w: np.ndarray, steps: int = 8
@@ -276,13 +308,18 @@ class DirectionSplitter:
                 break
         return u, w
 
-    def crb_ratio(self, steering: np.ndarray, amplitude: np.ndarray) -> np.ndarray:
+    def crb_ratio(
+        self, steering: np.ndarray, amplitude: np.ndarray, gram_inverse: np.ndarray | None = None
+    ) -> np.ndarray:
         """Azimuth-cosine variance of each direction beside the other over alone.
 
         Parameters
         ----------
         steering : ndarray of complex, shape ``(channel, 2)``
         amplitude : ndarray of complex, shape ``(2,)``
+        gram_inverse : ndarray of complex, shape ``(2, 2)``, optional
+            ``(e^H e)^-1`` of ``steering`` when known (:func:`_least_squares_2`): the
+            projection onto the steering vectors without an SVD.
 
         Returns
         -------
@@ -291,7 +328,10 @@ class DirectionSplitter:
         e = np.asarray(steering)
         b = np.asarray(amplitude)
         d = -1j * np.pi * self.x[:, None] * e  # de/du, (C, 2)
-        proj = e @ np.linalg.pinv(e)
+        if gram_inverse is None:
+            proj = e @ np.linalg.pinv(e)
+        else:
+            proj = e @ (gram_inverse @ e.conj().T)
         pd = d - proj @ d
         g = (np.conj(b)[:, None] * b[None, :] * (d.conj().T @ pd)).real  # Fisher / (2/s^2)
         alone = np.abs(b) ** 2 * np.pi**2 * self._spread
