@@ -407,3 +407,18 @@ def test_splitter_kernel_solves_nearly_parallel_steering_as_numpy(numba_or_skip)
     assert ok
     np.testing.assert_allclose(got, np.linalg.solve(m, rhs), rtol=1e-12)
     assert not compiled_split._solve(np.zeros((2, 2)), np.ones(2))[1]
+
+
+def test_vector_estimator_loads_the_splitter_kernel_before_any_frame(numba_or_skip, backend):
+    """With the kernels, a planar estimator loads the splitter's compiled search when it
+    is made (a first compile in a live stream's middle would stall it); the forward
+    model and the numpy path make no splitter up front."""
+    from mmphase.radar.config import example_config
+    from mmphase.velocity import make_estimator
+
+    cfg = example_config(loops_per_frame=16)
+    backend("numba")
+    assert make_estimator(cfg, "phase", {"motion": "planar"})._splitter is not None
+    assert make_estimator(cfg, "phase", {"motion": "forward"})._splitter is None
+    backend("numpy")
+    assert make_estimator(cfg, "phase", {"motion": "planar"})._splitter is None

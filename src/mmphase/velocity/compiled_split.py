@@ -125,12 +125,13 @@ def _best_given(
         c_other += e_other[c].conjugate() * a[c]
     c_other /= n
     if use_coarse:
-        h = np.empty(coarse.shape, dtype=np.complex128)
+        n_u, n_w = coarse.shape
+        h = np.empty((n_u, n_w), dtype=np.complex128)
         _grid_beams(e_other, coarse_u, coarse_w, group, h)
-        crit = np.empty(coarse.shape)
+        crit = np.empty((n_u, n_w))
         _criterion(coarse, h, c_other, n, min_sep, crit)
-        for i in range(crit.shape[0]):
-            for j in range(crit.shape[1]):
+        for i in range(n_u):
+            for j in range(n_w):
                 crit[i, j] *= 1.0 if coarse_ok[i, j] else 0.0
         i0, j0 = _argmax(crit)
         near_u, near_w = grid_u[i0], grid_w[j0]

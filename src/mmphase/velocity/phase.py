@@ -252,7 +252,6 @@ class PhaseEstimator(Estimator):
             else 0.0
         )
         self.split_directions = vec.split_directions
-        self._splitter: DirectionSplitter | None = None
         self.unseen_elevation_sigma = vec.unseen_elevation_sigma
         self.previous_vector: np.ndarray | None = None
         self.previous_yaw_rate: float | None = None
@@ -289,6 +288,20 @@ class PhaseEstimator(Estimator):
         self.tracker = ReflectorTracker(self.bin_m, gate_bins=o.gate_bins)
         self.previous: float | None = None
         self._previous_frame = -1
+        self._splitter = self._loaded_splitter()
+
+    def _loaded_splitter(self) -> DirectionSplitter | None:
+        """With the numba kernels and a vector motion that splits cells: the direction
+        splitter, its compiled search loaded now (compiled, the first time): before the
+        first frame, not at the first cell of two directions in the middle of a live
+        stream. None otherwise (the splitter is made when first needed)."""
+        if kernels.compiled() is None or self.dims == 1:
+            return None
+        if not (self.use_angle and self.split_directions):
+            return None
+        splitter = DirectionSplitter(self.positions, elevation=self.elevation)
+        splitter.fit(splitter.steering(0.0, 0.0)[0], 0.0)
+        return splitter
 
     def reset(self) -> None:
         self.tracker.reset()

@@ -328,10 +328,8 @@ class DirectionSplitter:
         e = np.asarray(steering)
         b = np.asarray(amplitude)
         d = -1j * np.pi * self.x[:, None] * e  # de/du, (C, 2)
-        if gram_inverse is None:
-            proj = e @ np.linalg.pinv(e)
-        else:
-            proj = e @ (gram_inverse @ e.conj().T)
+        pinv = np.linalg.pinv(e) if gram_inverse is None else gram_inverse @ e.conj().T
+        proj = e @ pinv
         pd = d - proj @ d
         g = (np.conj(b)[:, None] * b[None, :] * (d.conj().T @ pd)).real  # Fisher / (2/s^2)
         alone = np.abs(b) ** 2 * np.pi**2 * self._spread
