@@ -9,10 +9,15 @@ CPU ratio to the reference's forward estimate and to the reference's same motion
 (median, min-max over rounds). Same-process interleaving makes a few per cent visible
 on a loaded machine, which sequential runs cannot.
 
+``--scenario NAME`` runs on a recording of that built-in scenario (``--loops`` per
+frame) instead of a waveform's straight run: the ``default`` scene has cells of two
+directions, which the vector models split (the straight runs have none).
+
 Run::
 
     python benchmarks/bench_ab.py                       # working tree vs HEAD, paper
     python benchmarks/bench_ab.py --against eec5724 --waveform paper --waveform demo
+    python benchmarks/bench_ab.py --against a357568 --scenario default --loops 64
 """
 
 from __future__ import annotations
@@ -138,6 +143,21 @@ def output_differences(ref_est, cur_est, cap, n: int) -> dict[str, float]:
     return worst
 
 
+def scenario_recording(
+    directory: Path, name: str, frames: int, loops: int | None
+) -> tuple[Path, Path]:
+    """Simulate ``frames`` frames of the built-in scenario ``name`` (``loops`` per frame
+    when given) into ``directory``: its capture and config."""
+    from mmphase.sim import get_scenario, simulate
+    from mmphase.sim.scenario import replace_config
+
+    scenario = get_scenario(name)
+    if loops is not None:
+        scenario = replace_config(scenario, scenario.config.replace(loops_per_frame=loops))
+    simulate(scenario, directory, frames=frames, seed=1)
+    return directory / "adc_data.bin", directory / "radar.cfg"
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--against", default="HEAD", help="git revision of the reference")
@@ -147,9 +167,13 @@ def main(argv=None) -> int:
     p.add_argument("--round-frames", type=int, default=12)
     p.add_argument("--warmup", type=int, default=2)
     p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--scenario", action="append", help="a built-in scenario's recording")
+    p.add_argument("--loops", type=int, default=None, help="loops per frame of --scenario")
     args = p.parse_args(argv)
     if args.rounds < 1 or args.round_frames < 1 or args.warmup < 0:
         p.error("--rounds and --round-frames must be >= 1, --warmup >= 0")
+    if args.loops is not None and not 4 <= args.loops <= 255:
+        p.error("--loops must be 4-255")
     motions = args.motion or ["forward", "planar", "3d"]
     if "forward" not in motions:
         motions.insert(0, "forward")
@@ -166,11 +190,16 @@ def main(argv=None) -> int:
             f"working tree vs {args.against}; {args.rounds} rounds x {args.round_frames} "
             f"frames; load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}\n"
         )
-        for waveform in args.waveform or ["paper"]:
+        sources = [("scenario", s) for s in args.scenario or []]
+        sources += [("waveform", w) for w in args.waveform or ([] if sources else ["paper"])]
+        for kind, waveform in sources:
             d = tmp / waveform
             d.mkdir()
             n = args.warmup + args.round_frames
-            adc, cfg_path = be.make_recording(d, n, n, waveform)
+            if kind == "scenario":
+                adc, cfg_path = scenario_recording(d, waveform, n, args.loops)
+            else:
+                adc, cfg_path = be.make_recording(d, n, n, waveform)
             cfg, ref_cfg = load_config(cfg_path), ref_load(cfg_path)
             with open_capture(adc, cfg) as cap:
                 named = []

@@ -251,10 +251,12 @@ def line_of_sight(az_deg: np.ndarray, el_deg: np.ndarray, dims: int = 2) -> np.n
     az = np.radians(np.asarray(az_deg, dtype=np.float64))
     el = np.radians(np.asarray(el_deg, dtype=np.float64))
     ce = np.cos(el)
-    cols = [np.cos(az) * ce, -np.sin(az) * ce]
+    out = np.empty((*np.broadcast_shapes(az.shape, el.shape), 3 if dims == 3 else 2))
+    np.multiply(np.cos(az), ce, out=out[..., 0])
+    np.multiply(np.negative(np.sin(az)), ce, out=out[..., 1])
     if dims == 3:
-        cols.append(np.sin(el))
-    return np.stack(cols, axis=-1)
+        np.sin(el, out=out[..., 2])
+    return out
 
 
 def angle_velocity_sigma(
@@ -476,12 +478,15 @@ class _RadialModel:
         self._s_vr2 = s_vr**2
 
     def sigma_at(self, v: np.ndarray) -> np.ndarray:
-        """``(h, k)`` radial-velocity errors at the proposals ``v`` ``(h, p)``."""
-        return np.sqrt(self._s_vr2[None, :] + self._angle_sens(v) ** 2)
+        """``(h, k)`` radial-velocity errors at the proposals ``v`` ``(h, p)`` (``(k,)``
+        at one velocity ``(p,)``)."""
+        return np.sqrt(self._s_vr2 + self._angle_sens(v) ** 2)
 
 
 def _tolerance(v: np.ndarray, sig: np.ndarray, options: FusionOptions) -> np.ndarray:
-    speed = np.linalg.norm(v, axis=-1)[:, None]
+    """The consensus tolerance ``(h, k)`` at the proposals ``v`` ``(h, p)`` of errors
+    ``sig`` ``(h, k)`` (``(k,)`` at one velocity ``(p,)``)."""
+    speed = np.sqrt((v * v).sum(axis=-1))[..., None]
     return np.maximum(options.k_sigma * sig, options.abs_tol_mps + options.rel_tol * speed)
 
 
@@ -536,12 +541,14 @@ def _least_squares(
     a, vr, p = model.a, model.vr, model.p
     v0 = prev if prev is not None else np.zeros(p)
     info0 = np.eye(p) / options.prior_sigma_mps**2
+    prior_rhs = info0 @ v0
+    a_t = a.T
     for _ in range(3):
         w = q * inlier / sig**2
-        aw = (a * w[:, None]).T
-        v = np.linalg.solve(info0 + aw @ a, info0 @ v0 + aw @ vr)
-        sig = model.sigma_at(v[None, :])[0]
-        tol = _tolerance(v[None, :], sig[None, :], options.fusion)[0]
+        aw = a_t * w
+        v = np.linalg.solve(info0 + aw @ a, prior_rhs + aw @ vr)
+        sig = model.sigma_at(v)
+        tol = _tolerance(v, sig, options.fusion)
         new = (np.abs(a @ v - vr) <= tol) & fit_rows
         if not new.any():
             break
@@ -555,7 +562,8 @@ def _least_squares(
     ai = a[inlier]
     info_data = (ai * w[inlier, None]).T @ ai
     info = info0 + info_data
-    v = np.linalg.solve(info, info0 @ v0 + (a * w[:, None]).T @ vr)
+    aw = a_t * w
+    v = np.linalg.solve(info, prior_rhs + aw @ vr)
     n = int(inlier.sum())
     scale = 1.0
     if n > p:
@@ -565,7 +573,7 @@ def _least_squares(
     cov = np.linalg.inv(info0 + info_data / scale)
     eig = np.linalg.eigvalsh(info_data) if n else np.zeros(p)
     observable = bool(eig.min() > 1.0 / options.prior_sigma_mps**2 * 100.0)
-    sensitivity = np.linalg.solve(info, (a * w[:, None]).T)
+    sensitivity = np.linalg.solve(info, aw)
     return VectorFit(v, cov, inlier, observable, sensitivity)
 
 
