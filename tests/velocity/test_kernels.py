@@ -422,3 +422,60 @@ def test_vector_estimator_loads_the_splitter_kernel_before_any_frame(numba_or_sk
     assert make_estimator(cfg, "phase", {"motion": "forward"})._splitter is None
     backend("numpy")
     assert make_estimator(cfg, "phase", {"motion": "planar"})._splitter is None
+
+
+@SETTINGS
+@given(
+    seed=st.integers(0, 2**31),
+    k=st.integers(0, 12),
+    dims=st.sampled_from([2, 3]),
+    with_prev=st.booleans(),
+    with_el_sigma=st.booleans(),
+    movers=st.integers(0, 3),
+)
+def test_vector_fit_kernel_agrees(
+    numba_or_skip, backend, seed, k, dims, with_prev, with_el_sigma, movers
+):
+    """The compiled consensus and least squares give the numpy fit: the same inliers and
+    observability, velocities and covariances to rounding, on static scenes with movers,
+    a previous velocity or none, returns that only vote, measured elevations or not."""
+    from mmphase.velocity.motion import Returns, Votes, fit_velocity_vector, line_of_sight
+
+    rng = np.random.default_rng(seed)
+    az = rng.uniform(-70, 70, k)
+    el = rng.uniform(-20, 20, k)
+    v_true = rng.uniform(-0.5, 0.5, dims)
+    vr = -line_of_sight(az, el, dims) @ v_true + rng.normal(0, 1e-3, k)
+    vr[: min(movers, k)] += rng.uniform(0.2, 1.0, min(movers, k))
+    returns = Returns(
+        vr,
+        rng.uniform(5e-4, 0.2, k),
+        az,
+        el,
+        rng.uniform(1e-3, 0.05, k),
+        rng.uniform(1e-3, 0.1, k) if with_el_sigma else None,
+    )
+    votes = Votes(rng.uniform(0, 1, k), rng.uniform(0, 1, k), rng.integers(1, 3, k), vr < 0.01)
+
+    def fit():
+        return fit_velocity_vector(
+            returns,
+            dims=dims,
+            votes=votes,
+            previous=v_true + 0.01 if with_prev else None,
+            vote_only=rng.uniform(size=k) < 0.2 if k else None,
+        )
+
+    state = rng.bit_generator.state
+    assert backend("numpy") == "numpy"
+    ref = fit()
+    rng.bit_generator.state = state
+    assert backend("numba") == "numba"
+    got = fit()
+    assert np.array_equal(got.inlier, ref.inlier) and got.observable == ref.observable
+    for name in ("velocity", "covariance", "sensitivity"):
+        r, g = getattr(ref, name), getattr(got, name)
+        if r is None:
+            assert g is None
+            continue
+        np.testing.assert_allclose(g, r, rtol=1e-9, atol=1e-12)

@@ -19,8 +19,10 @@ import numba
 import numpy as np
 
 from mmphase.velocity.compiled_split import two_directions
+from mmphase.velocity.compiled_vector import fit_vector
 
-__all__ = ["two_directions"]  # the splitter's search, compiled in its own module
+# the splitter's search and the vector fit, compiled in modules of their own
+__all__ = ["fit_vector", "two_directions"]
 
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 

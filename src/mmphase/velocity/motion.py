@@ -6,10 +6,12 @@ import functools
 import itertools
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from mmphase.radar.mount import Mount
+from mmphase.velocity import kernels
 from mmphase.velocity.options import FusionOptions, VectorFitOptions
 
 FUSION_DEFAULTS = FusionOptions()
@@ -446,10 +448,54 @@ def fit_velocity_vector(
     if previous is not None and np.all(np.isfinite(previous)):
         prev = np.asarray(previous, dtype=np.float64).reshape(p)
     fit_rows = np.ones(k, dtype=bool) if vote_only is None else ~np.asarray(vote_only, dtype=bool)
+    fast = kernels.compiled()
+    if fast is not None:
+        return _fit_compiled(fast, model, (prior, q), prev, fit_rows, options)
     found = _consensus(model, (prior, q), prev, fit_rows, options)
     if found is None:
         return _no_fit(p, k)
     return _least_squares(model, q, prev, found, options)
+
+
+def _fit_compiled(
+    fast: Any,
+    model: _RadialModel,
+    votes: tuple[np.ndarray, np.ndarray],
+    prev: np.ndarray | None,
+    fit_rows: np.ndarray,
+    options: VectorFitOptions,
+) -> VectorFit:
+    """:func:`fit_velocity_vector`'s consensus and least squares on the numba kernel
+    (:func:`mmphase.velocity.compiled_vector.fit_vector`)."""
+    p, k = model.p, model.vr.size
+    f = options.fusion
+    found, v, cov, inlier, observable, sensitivity = fast.fit_vector(
+        (
+            model.a,
+            np.ascontiguousarray(model.vr),
+            model.s_vr2,
+            model.kernel_sensitivity(),
+            model.combos(),
+        ),
+        (np.ascontiguousarray(votes[0]), np.ascontiguousarray(votes[1])),
+        np.zeros(p) if prev is None else prev,
+        prev is not None,
+        np.ascontiguousarray(fit_rows),
+        (
+            f.k_sigma,
+            f.abs_tol_mps,
+            f.rel_tol,
+            f.precision_mps,
+            f.prior_bonus,
+            f.previous_bonus,
+            f.previous_gate_mps,
+            options.uninformative_mps,
+            options.prior_sigma_mps,
+        ),
+    )
+    if not found:
+        return _no_fit(p, k)
+    return VectorFit(v, cov, inlier, bool(observable), sensitivity)
 
 
 def _no_fit(p: int, k: int) -> VectorFit:
@@ -475,12 +521,28 @@ class _RadialModel:
         )
         self.a = -line_of_sight(az, el, p)  # v_r = a . v
         self._angle_sens = _AngleSensitivity(az, el, s_az, s_el)
-        self._s_vr2 = s_vr**2
+        self.s_vr2 = s_vr**2
+
+    def kernel_sensitivity(self) -> tuple:
+        """The angle sensitivities as the compiled fit takes them: ``(ax, ay, ex, ey, ce,
+        s_az, s_el, use_el)``, contiguous float64 (``s_el`` zeros when not measured)."""
+        sens = self._angle_sens
+        use_el = self.p == 3 and sens.s_el is not None
+        arrays = [
+            np.ascontiguousarray(x, dtype=np.float64)
+            for x in (sens.ax, sens.ay, sens.ex, sens.ey, sens.ce, sens.s_az)
+        ]
+        s_el = sens.s_el if use_el and sens.s_el is not None else np.zeros(self.vr.size)
+        return (*arrays, np.ascontiguousarray(s_el, dtype=np.float64), use_el)
+
+    def combos(self) -> np.ndarray:
+        """Every ``p``-subset of the reflectors, ``(c, p)`` (read-only)."""
+        return _combinations(self.vr.size, self.p).reshape(-1, self.p)
 
     def sigma_at(self, v: np.ndarray) -> np.ndarray:
         """``(h, k)`` radial-velocity errors at the proposals ``v`` ``(h, p)`` (``(k,)``
         at one velocity ``(p,)``)."""
-        return np.sqrt(self._s_vr2 + self._angle_sens(v) ** 2)
+        return np.sqrt(self.s_vr2 + self._angle_sens(v) ** 2)
 
 
 def _tolerance(v: np.ndarray, sig: np.ndarray, options: FusionOptions) -> np.ndarray:
