@@ -143,21 +143,6 @@ def output_differences(ref_est, cur_est, cap, n: int) -> dict[str, float]:
     return worst
 
 
-def scenario_recording(
-    directory: Path, name: str, frames: int, loops: int | None
-) -> tuple[Path, Path]:
-    """Simulate ``frames`` frames of the built-in scenario ``name`` (``loops`` per frame
-    when given) into ``directory``: its capture and config."""
-    from mmphase.sim import get_scenario, simulate
-    from mmphase.sim.scenario import replace_config
-
-    scenario = get_scenario(name)
-    if loops is not None:
-        scenario = replace_config(scenario, scenario.config.replace(loops_per_frame=loops))
-    simulate(scenario, directory, frames=frames, seed=1)
-    return directory / "adc_data.bin", directory / "radar.cfg"
-
-
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--against", default="HEAD", help="git revision of the reference")
@@ -197,7 +182,8 @@ def main(argv=None) -> int:
             d.mkdir()
             n = args.warmup + args.round_frames
             if kind == "scenario":
-                adc, cfg_path = scenario_recording(d, waveform, n, args.loops)
+                be.simulate_scenario(d, waveform, n, args.loops)
+                adc, cfg_path = d / "adc_data.bin", d / "radar.cfg"
             else:
                 adc, cfg_path = be.make_recording(d, n, n, waveform)
             cfg, ref_cfg = load_config(cfg_path), ref_load(cfg_path)

@@ -113,6 +113,19 @@ def make_recording(
     return adc, cfg_path
 
 
+def simulate_scenario(out: Path, scenario_name: str, frames: int, loops: int | None = None) -> Path:
+    """Simulate ``frames`` frames of the built-in scenario ``scenario_name`` (``loops``
+    per frame when given) into the directory ``out`` (``adc_data.bin``, ``radar.cfg``)."""
+    from mmphase.sim import get_scenario, simulate
+    from mmphase.sim.scenario import replace_config
+
+    scenario = get_scenario(scenario_name)
+    if loops is not None:
+        scenario = replace_config(scenario, scenario.config.replace(loops_per_frame=loops))
+    simulate(scenario, out, frames=frames, seed=1)
+    return out
+
+
 # ---------------------------------------------------------------- statistics (pure)
 def shuffled_orders(n_chains: int, steps: int, seed: int = 0) -> list[list[int]]:
     """The order of the chains at each step (frame): a random permutation per step.

@@ -43,19 +43,11 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 from mmphase.live.loop import LiveStream, estimate_live, frame_estimator, warm_up  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import bench_estimate as be  # noqa: E402
 from mmphase.radar.load import load_config  # noqa: E402
 from mmphase.velocity import kernels, make_estimator  # noqa: E402
-
-
-def _simulate(out: Path, scenario_name: str, frames: int, loops: int | None = None) -> Path:
-    from mmphase.sim import get_scenario, simulate
-    from mmphase.sim.scenario import replace_config
-
-    scenario = get_scenario(scenario_name)
-    if loops is not None:
-        scenario = replace_config(scenario, scenario.config.replace(loops_per_frame=loops))
-    simulate(scenario, out, frames=frames, seed=1)
-    return out
 
 
 def _replay(rec: Path, port: int, *extra: str) -> subprocess.Popen:
@@ -182,7 +174,7 @@ def main(argv: list[str] | None = None) -> int:
             parser.error("--frames must be >= 10")
         return live_planar_foxglove(args.frames, args.json)
     with tempfile.TemporaryDirectory() as tmp:
-        small = _simulate(Path(tmp) / "small", "default", 10, loops=64)
+        small = be.simulate_scenario(Path(tmp) / "small", "default", 10, loops=64)
         n = 30 if args.quick else 60
         fb = load_config(small / "radar.cfg").frame_bytes
         per = fb / 1456
@@ -211,7 +203,7 @@ def main(argv: list[str] | None = None) -> int:
             f"{r['estimate_median_ms']:.1f} ms)"
         )
 
-        paper = _simulate(Path(tmp) / "paper", "paper", 10 if args.quick else 25)
+        paper = be.simulate_scenario(Path(tmp) / "paper", "paper", 10 if args.quick else 25)
         n = 10 if args.quick else 25
         r = run_once(paper, frames=n, replay_args=["--rate", "1"])
         results["paper_real_rate"] = r
@@ -267,7 +259,7 @@ def live_planar_foxglove(frames: int, json_path: Path | None) -> int:
     latency per frame (last packet -> estimate) p50 / p99, and the estimate's own time."""
     results: dict = {"cpu_count": os.cpu_count(), "load_average": os.getloadavg()}
     with tempfile.TemporaryDirectory() as tmp:
-        small = _simulate(Path(tmp) / "small", "default", 10, loops=64)
+        small = be.simulate_scenario(Path(tmp) / "small", "default", 10, loops=64)
         print(
             "| live path, 10 FPS | frames | rows | latency p50 (ms) | latency p99 (ms) "
             "| estimate p50 (ms) | estimate p99 (ms) | estimate CPU p50 (ms, one core) |\n"

@@ -409,19 +409,32 @@ def test_splitter_kernel_solves_nearly_parallel_steering_as_numpy(numba_or_skip)
     assert not compiled_split._solve(np.zeros((2, 2)), np.ones(2))[1]
 
 
-def test_vector_estimator_loads_the_splitter_kernel_before_any_frame(numba_or_skip, backend):
-    """With the kernels, a planar estimator loads the splitter's compiled search when it
-    is made (a first compile in a live stream's middle would stall it); the forward
-    model and the numpy path make no splitter up front."""
+def test_vector_estimator_loads_its_kernels_before_any_frame(numba_or_skip, backend, monkeypatch):
+    """With the kernels, a planar estimator calls (so loads, or compiles) the vector
+    fit's, the origin correction's and the splitter's kernels when it is made: a first
+    compile during a live stream would stall it and drop frames. The forward model and
+    the numpy path call none up front."""
     from mmphase.radar.config import example_config
     from mmphase.velocity import make_estimator
 
-    cfg = example_config(loops_per_frame=16)
+    names = ("fit_vector", "origin_step_correction", "two_directions")
     backend("numba")
-    assert make_estimator(cfg, "phase", {"motion": "planar"})._splitter is not None
-    assert make_estimator(cfg, "phase", {"motion": "forward"})._splitter is None
+    fast = kernels.compiled()
+    calls: list[str] = []
+    for name in names:
+        fn = getattr(fast, name)
+        monkeypatch.setattr(
+            fast, name, lambda *a, _fn=fn, _name=name: (calls.append(_name), _fn(*a))[1]
+        )
+    cfg = example_config(loops_per_frame=16)
+    make_estimator(cfg, "phase", {"motion": "forward"})
+    assert calls == []
+    est = make_estimator(cfg, "phase", {"motion": "planar"})
+    assert sorted(set(calls)) == sorted(names) and est._splitter is not None
+    calls.clear()
     backend("numpy")
     assert make_estimator(cfg, "phase", {"motion": "planar"})._splitter is None
+    assert calls == []
 
 
 @SETTINGS

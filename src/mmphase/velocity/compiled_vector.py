@@ -61,6 +61,7 @@ def _tolerance(
 
 @_jit
 def _dot_row(a: np.ndarray, i: int, v: np.ndarray) -> float:  # pragma: no cover - compiled
+    """``a[i] . v``, summed in order."""
     s = 0.0
     for j in range(v.size):
         s += a[i, j] * v[j]

@@ -288,15 +288,24 @@ class PhaseEstimator(Estimator):
         self.tracker = ReflectorTracker(self.bin_m, gate_bins=o.gate_bins)
         self.previous: float | None = None
         self._previous_frame = -1
-        self._splitter = self._loaded_splitter()
+        self._splitter = self._load_vector_kernels()
 
-    def _loaded_splitter(self) -> DirectionSplitter | None:
-        """With the numba kernels and a vector motion that splits cells: the direction
-        splitter, its compiled search loaded now (compiled, the first time): before the
-        first frame, not at the first cell of two directions in the middle of a live
-        stream. None otherwise (the splitter is made when first needed)."""
+    def _load_vector_kernels(self) -> DirectionSplitter | None:
+        """With the numba kernels and a vector motion: its kernels (the vector fit, the
+        origin correction and, when cells are split, the direction splitter) loaded
+        now, compiled the first time, by one call each on a tiny input: before the first
+        frame, not during the first frames of a live stream (or at its first cell of two
+        directions). Returns the splitter so made (None: made when first needed)."""
         if kernels.compiled() is None or self.dims == 1:
             return None
+        k = self.dims + 1
+        az = np.linspace(-30.0, 30.0, k)
+        fit_velocity_vector(
+            Returns(np.zeros(k), np.full(k, 1e-3), az, np.zeros(k), np.full(k, 1e-2)),
+            dims=self.dims,
+        )
+        z = np.ones((*self.times.shape, 1), np.complex64)
+        origin_step_correction(z, self.times, np.zeros(1), self.positions[:, 0])
         if not (self.use_angle and self.split_directions):
             return None
         splitter = DirectionSplitter(self.positions, elevation=self.elevation)
@@ -529,8 +538,8 @@ class PhaseEstimator(Estimator):
             (pairs along ``axis``) and the second ones appended."""
             if old is None or new is None:
                 return None
-            both = np.concatenate((np.asarray(old), np.asarray(new)), axis=axis)
-            return np.take(both, order, axis=axis)
+            joined = np.concatenate((np.asarray(old), np.asarray(new)), axis=axis)
+            return np.take(joined, order, axis=axis)
 
         def pairs(first: np.ndarray, second: np.ndarray) -> np.ndarray:
             return np.stack((first, second), axis=1).reshape(-1)
