@@ -264,7 +264,9 @@ def test_live_estimates_equal_offline_with_the_real_estimator(tmp_path):
 def test_memory_stays_bounded_under_a_long_stream_with_a_slow_consumer(config, frames):
     import tracemalloc
 
-    n = 120  # 49 MB through the receiver (at 200 Mb/s: the test is about memory, not rate)
+    # 49 MB through the receiver, at 100 Mb/s: the test is about memory, not rate (at 200
+    # Mb/s a CI run on a contended host lost 18 % of the frames in the kernel's buffer)
+    n = 120
     tracemalloc.start()
     try:
         with LiveStream(
@@ -272,7 +274,7 @@ def test_memory_stays_bounded_under_a_long_stream_with_a_slow_consumer(config, f
         ) as stream:
             stream.start()
             sender = StreamSender.for_config(
-                lambda i: frames[i % N_FRAMES], n, config, stream.address, rate=0, mbps=200
+                lambda i: frames[i % N_FRAMES], n, config, stream.address, rate=0, mbps=100
             )
             thread = threading.Thread(target=sender.run)
             thread.start()
