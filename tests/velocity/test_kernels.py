@@ -492,3 +492,28 @@ def test_vector_fit_kernel_agrees(
             assert g is None
             continue
         np.testing.assert_allclose(g, r, rtol=1e-9, atol=1e-12)
+
+
+def test_vector_kernels_leave_non_finite_inputs_to_the_numpy_path(numba_or_skip, backend):
+    """A NaN error term gives the numpy path's NaN fit with the kernels on (their LAPACK
+    calls would raise on it), and a NaN array vector the splitter's numpy behaviour (its
+    least squares raises; the estimator never splits a cell of non-finite energy)."""
+    from mmphase.radar.config import example_config
+    from mmphase.velocity.motion import Returns, fit_velocity_vector
+    from mmphase.velocity.split import DirectionSplitter
+
+    az = np.array([-30.0, -10.0, 5.0, 20.0, 40.0])
+    vr = -np.cos(np.radians(az)) * 0.3
+    s_az = np.full(5, 1e-2)
+    s_az[2] = np.nan
+    returns = Returns(vr, np.full(5, 1e-3), az, np.zeros(5), s_az)
+    sp = DirectionSplitter(example_config().virtual_positions.reshape(-1, 2))
+    a = sp.steering(np.array([-0.2, 0.3]), np.zeros(2)).T @ np.array([1.0, 0.5])
+    a[3] = np.nan
+    ref, got = both(backend, lambda: fit_velocity_vector(returns))
+    assert np.isnan(ref.velocity).all() and np.isnan(got.velocity).all()
+    assert np.array_equal(ref.inlier, got.inlier)
+    for mode in ("numpy", "numba"):
+        backend(mode)
+        with pytest.raises(np.linalg.LinAlgError, match="SVD did not converge"):
+            sp.fit(a, 0.05)

@@ -449,7 +449,8 @@ def fit_velocity_vector(
         prev = np.asarray(previous, dtype=np.float64).reshape(p)
     fit_rows = np.ones(k, dtype=bool) if vote_only is None else ~np.asarray(vote_only, dtype=bool)
     fast = kernels.compiled()
-    if fast is not None:
+    if fast is not None and model.finite() and np.isfinite(prior).all() and np.isfinite(q).all():
+        # (non-finite inputs: the numpy path's NaN fit; the kernel's LAPACK would raise)
         return _fit_compiled(fast, model, (prior, q), prev, fit_rows, options)
     found = _consensus(model, (prior, q), prev, fit_rows, options)
     if found is None:
@@ -534,6 +535,14 @@ class _RadialModel:
         ]
         s_el = sens.s_el if use_el and sens.s_el is not None else np.zeros(self.vr.size)
         return (*arrays, np.ascontiguousarray(s_el, dtype=np.float64), use_el)
+
+    def finite(self) -> bool:
+        """Every design row, radial velocity and error term is finite."""
+        sens = self._angle_sens
+        parts = (self.a, self.vr, self.s_vr2, sens.ax, sens.ay, sens.ex, sens.ey, sens.s_az)
+        return all(np.isfinite(x).all() for x in parts) and (
+            sens.s_el is None or bool(np.isfinite(sens.s_el).all())
+        )
 
     def combos(self) -> np.ndarray:
         """Every ``p``-subset of the reflectors, ``(c, p)`` (read-only)."""
