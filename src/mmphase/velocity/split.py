@@ -227,8 +227,8 @@ class DirectionSplitter:
         energy = float(np.vdot(a, a).real)
         r1 = max(energy - abs(np.vdot(e1, a)) ** 2 / n, 0.0)
         fast = kernels.compiled()
-        finite = np.isfinite(a).all() and np.isfinite(u0) and np.isfinite(w0)
-        if fast is not None and finite:  # (the numpy path's NaN fit; the kernel would raise)
+        # non-finite inputs on the numpy path (its NaN fit; the kernel's LAPACK would raise)
+        if fast is not None and np.isfinite(a).all() and np.isfinite(u0) and np.isfinite(w0):
             grid, geometry = self._kernel_args
             u, w = fast.two_directions(
                 a, float(u0), float(w0), grid, geometry, self.iterations, self.tolerance, GRAM_MIN
