@@ -310,6 +310,10 @@ def write_finetune(out: Path, runs: int) -> None:
     print(f"{out}: tune/ and test/ written")
 
 
+WIDE_SEED_OFFSETS = {"wide": 0, "far": 3000, "bounce": 4000, "id-test": 5000, "walk": 6000}
+"""The kinds written by ``learned_wide.write_wide``, and what each adds to ``--seed``."""
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument(
@@ -334,22 +338,21 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--part", default="0/1", help="wide: this process's share, i/n")
     p.add_argument("--keep-adc", action="store_true", help="wide: keep adc_data.bin")
     a = p.parse_args(argv)
-    if a.which in ("wide", "far", "bounce", "walk", "id-test"):
+    if a.runs < 1 or not math.isfinite(a.seed):
+        p.error("--runs must be >= 1")
+    if a.which in WIDE_SEED_OFFSETS:
         from learned_wide import write_wide
 
         i, n = (int(x) for x in a.part.split("/"))
-        offset = {"wide": 0, "far": 3000, "bounce": 4000, "walk": 6000, "id-test": 5000}[a.which]
         write_wide(
             a.out,
             a.runs,
-            a.seed + offset,
+            a.seed + WIDE_SEED_OFFSETS[a.which],
             part=(i, n),
             keep_adc=a.keep_adc or a.which == "id-test",
             kind="wide" if a.which == "id-test" else a.which,
         )
         return 0
-    if a.runs < 1 or not math.isfinite(a.seed):
-        p.error("--runs must be >= 1")
     if a.which == "train":
         write_train(a.out, a.runs, a.seed)
     elif a.which == "planar":
