@@ -144,6 +144,8 @@ def output_differences(ref_est, cur_est, cap, n: int) -> dict[str, float]:
 
 
 def main(argv=None) -> int:
+    from mmphase.sim import list_scenarios
+
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--against", default="HEAD", help="git revision of the reference")
     p.add_argument("--waveform", action="append", choices=be.WAVEFORMS)
@@ -152,7 +154,12 @@ def main(argv=None) -> int:
     p.add_argument("--round-frames", type=int, default=12)
     p.add_argument("--warmup", type=int, default=2)
     p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--scenario", action="append", help="a built-in scenario's recording")
+    p.add_argument(
+        "--scenario",
+        action="append",
+        choices=[name for name, _ in list_scenarios()],
+        help="a built-in scenario's recording",
+    )
     p.add_argument("--loops", type=int, default=None, help="loops per frame of --scenario")
     args = p.parse_args(argv)
     if args.rounds < 1 or args.round_frames < 1 or args.warmup < 0:
