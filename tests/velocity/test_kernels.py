@@ -411,13 +411,20 @@ def test_splitter_kernel_solves_nearly_parallel_steering_as_numpy(numba_or_skip)
 
 def test_vector_estimator_loads_its_kernels_before_any_frame(numba_or_skip, backend, monkeypatch):
     """With the kernels, a planar estimator calls (so loads, or compiles) the vector
-    fit's, the origin correction's and the splitter's kernels when it is made: a first
+    fit's, its error terms', the origin correction's and the splitter's kernels when it
+    is made: a first
     compile during a live stream would stall it and drop frames. The forward model and
     the numpy path call none up front."""
     from mmphase.radar.config import example_config
     from mmphase.velocity import make_estimator
 
-    names = ("fit_vector", "origin_step_correction", "two_directions")
+    names = (
+        "angle_sigma",
+        "fit_covariance",
+        "fit_vector",
+        "origin_step_correction",
+        "two_directions",
+    )
     backend("numba")
     fast = kernels.compiled()
     calls: list[str] = []
@@ -517,3 +524,91 @@ def test_vector_kernels_leave_non_finite_inputs_to_the_numpy_path(numba_or_skip,
         backend(mode)
         with pytest.raises(np.linalg.LinAlgError, match="SVD did not converge"):
             sp.fit(a, 0.05)
+
+
+@SETTINGS
+@given(
+    seed=st.integers(0, 2**31),
+    k=st.integers(0, 16),
+    n_chan=st.sampled_from([1, 4, 12, 16]),
+    scaled=st.booleans(),
+    reference=st.sampled_from([None, 0.97, 1.0, float("nan")]),
+)
+def test_angle_error_kernel_agrees(numba_or_skip, backend, seed, k, n_chan, scaled, reference):
+    """The compiled angle errors are the numpy ones, value for value (NaN and infinite
+    where they are: no aperture, a NaN angle), with and without a reference coherence,
+    per-cell scales, NaN coherences, arrays of one row or one channel."""
+    from mmphase.velocity.measure import AngleCells, angle_sigma
+
+    rng = np.random.default_rng(seed)
+    pos = np.stack([rng.integers(0, 8, n_chan), rng.integers(0, 2, n_chan)], 1).astype(float)
+    a = (rng.standard_normal((n_chan, k)) + 1j * rng.standard_normal((n_chan, k))) * 10 ** (
+        rng.uniform(-2, 2, k)
+    )
+    coh = rng.uniform(0.9, 1.0, k)
+    coh[rng.random(k) < 0.2] = np.nan
+    az, el = rng.uniform(-80, 80, k), rng.uniform(-40, 40, k)
+    el[rng.random(k) < 0.1] = np.nan
+    scales = (rng.uniform(1, 5, k), rng.uniform(1, 5, k)) if scaled else (None, None)
+    cells = AngleCells(a, pos, float(rng.uniform(0, 1e-2)), 64, az, el, coh, *scales)
+    ref, got = both(
+        backend,
+        lambda: angle_sigma(
+            cells, u_floor=0.0015, incoherence_scale=1.3, reference_coherence=reference
+        ),
+    )
+    for r, g in zip(ref, got, strict=True):
+        np.testing.assert_array_equal(g, r)
+
+
+@SETTINGS
+@given(
+    seed=st.integers(0, 2**31),
+    k=st.integers(1, 16),
+    dims=st.sampled_from([2, 3]),
+    common=st.sampled_from([(0.0, 0.0), (0.0063, 0.0), (0.0, 0.01), (0.0063, 0.01)]),
+)
+def test_angle_covariance_kernel_agrees(numba_or_skip, backend, seed, k, dims, common):
+    """The compiled covariance terms of a vector fit (the planar fit's elevation errors,
+    the common elevation and azimuth offsets) give the numpy sums to rounding, with NaN
+    elevations and infinite or NaN elevation errors among the cells."""
+    from mmphase.velocity.motion import VectorFit, angle_covariances
+
+    rng = np.random.default_rng(seed)
+    a = rng.standard_normal((dims, dims))
+    fit = VectorFit(
+        rng.uniform(-1, 1, dims),
+        a @ a.T * 1e-6,
+        np.ones(k, bool),
+        True,
+        rng.standard_normal((dims, k)) * 0.1,
+    )
+    az, el = rng.uniform(-80, 80, k), rng.uniform(-40, 40, k)
+    el[rng.random(k) < 0.1] = np.nan
+    el_sigma = rng.uniform(0, 0.2, k)
+    el_sigma[rng.random(k) < 0.1] = np.inf
+    el_sigma[rng.random(k) < 0.1] = np.nan
+    ref, got = both(backend, lambda: angle_covariances(fit, az, el, el_sigma, common))
+    for r, g in zip(ref, got, strict=True):
+        np.testing.assert_allclose(g, r, rtol=1e-12, atol=1e-12 * np.abs(r).max())
+    if dims == 3:
+        np.testing.assert_array_equal(got[0], fit.covariance)
+    # each term adds a covariance: the sums only grow
+    for more, less in ((got[0], fit.covariance), (got[1], got[0])):
+        assert np.linalg.eigvalsh(more - less).min() >= -1e-12 * np.abs(more).max()
+
+
+def test_finite_copy_is_nan_to_num():
+    """``dsp.finite_copy`` gives ``np.nan_to_num``'s values and dtype in a new array."""
+    rng = np.random.default_rng(3)
+    for _ in range(500):
+        x = rng.standard_normal(int(rng.integers(0, 9))).astype(
+            rng.choice([np.float64, np.float32])
+        )
+        for bad in (np.nan, np.inf, -np.inf):
+            x[rng.random(x.size) < 0.2] = bad
+        for kw in ({}, {"nan": 1.0}, {"posinf": 0.0}):
+            got = dsp.finite_copy(x, **kw)
+            ref = np.nan_to_num(x, **kw)
+            assert got is not x and got.dtype == ref.dtype
+            np.testing.assert_array_equal(got, ref)

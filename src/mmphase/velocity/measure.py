@@ -36,11 +36,13 @@ to all of its reflectors and frames and passes to the velocity as a tilt,
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from mmphase.velocity import kernels
+from mmphase.velocity import dsp, kernels
 
 __all__ = ["AngleCells", "angle_sigma", "elevation_offset_sigma", "origin_step_correction"]
 
@@ -124,7 +126,12 @@ def angle_sigma(
     pos = np.asarray(cells.positions, dtype=np.float64).reshape(-1, 2)
     amp2 = np.mean(np.abs(a) ** 2, axis=0)  # (k,)
     var_a = max(float(cells.noise_variance), 0.0) / max(int(cells.n_loops), 1)
-    coh = np.clip(np.nan_to_num(np.asarray(cells.coherence, dtype=np.float64), nan=1.0), 0.0, 1.0)
+    fast = kernels.compiled()
+    if fast is not None and amp2.dtype == np.float64:  # (float32 powers: numpy's rounding)
+        return _angle_sigma_compiled(
+            fast, cells, amp2, pos, (var_a, u_floor, incoherence_scale, reference_coherence)
+        )
+    coh = np.clip(dsp.finite_copy(np.asarray(cells.coherence, dtype=np.float64), nan=1.0), 0.0, 1.0)
     n_chan = pos.shape[0]
     loss = 1.0 - coh
     excess = np.zeros_like(loss)
@@ -139,7 +146,7 @@ def angle_sigma(
     f_scale = 1.0 if floor_scale is None else np.asarray(floor_scale, dtype=np.float64)
 
     def cosine_sigma(coord: np.ndarray) -> np.ndarray:
-        spread = float(((coord - coord.mean()) ** 2).sum())
+        spread = _spread(coord)
         if spread <= 0:
             return np.full(amp2.shape, np.inf)
         with np.errstate(divide="ignore"):
@@ -154,6 +161,40 @@ def angle_sigma(
     s_az = cosine_sigma(pos[:, 0]) / np.maximum(np.cos(az) * np.cos(el), 0.05)
     s_el = cosine_sigma(pos[:, 1]) / np.maximum(np.cos(el), 0.05)
     return s_az, s_el
+
+
+def _spread(coord: np.ndarray) -> float:
+    """Squared deviations of the channels' coordinates from their mean, summed."""
+    return float(((coord - coord.mean()) ** 2).sum())
+
+
+def _angle_sigma_compiled(
+    fast: Any, cells: AngleCells, amp2: np.ndarray, pos: np.ndarray, opts: tuple
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`angle_sigma` on the numba kernel
+    (:func:`mmphase.velocity.compiled_errors.angle_sigma`)."""
+    var_a, u_floor, incoherence_scale, reference = opts
+    k = amp2.size
+
+    def per_cell(x: Any, default: float = 1.0) -> np.ndarray:
+        if x is None:
+            return np.full(k, default)
+        return np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=np.float64), (k,)))
+
+    return fast.angle_sigma(
+        np.ascontiguousarray(amp2),
+        per_cell(cells.coherence),
+        (per_cell(cells.az_deg), per_cell(cells.el_deg)),
+        (per_cell(cells.crb_scale), per_cell(cells.floor_scale)),
+        (int(pos.shape[0]), _spread(pos[:, 0]), _spread(pos[:, 1])),
+        (
+            float(var_a),
+            float(u_floor),
+            float(incoherence_scale),
+            math.nan if reference is None else float(reference),
+            reference is not None,
+        ),
+    )
 
 
 def elevation_offset_sigma(positions: np.ndarray, u_floor: float) -> float:
@@ -190,8 +231,7 @@ def elevation_offset_sigma(positions: np.ndarray, u_floor: float) -> float:
     0.0063
     """
     pos = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
-    s_x = float(((pos[:, 0] - pos[:, 0].mean()) ** 2).sum())
-    s_z = float(((pos[:, 1] - pos[:, 1].mean()) ** 2).sum())
+    s_x, s_z = _spread(pos[:, 0]), _spread(pos[:, 1])
     if not (s_x > 0 and s_z > 0 and u_floor > 0):
         return 0.0
     return float(u_floor) * float(np.sqrt(s_x / s_z))

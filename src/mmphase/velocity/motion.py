@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from mmphase.radar.mount import Mount
-from mmphase.velocity import kernels
+from mmphase.velocity import dsp, kernels
 from mmphase.velocity.options import FusionOptions, VectorFitOptions
 
 FUSION_DEFAULTS = FusionOptions()
@@ -798,8 +798,8 @@ def planar_elevation_covariance(
     cov = np.asarray(fit.covariance, dtype=np.float64)
     if fit.velocity.size != 2 or fit.sensitivity is None or not np.all(np.isfinite(fit.velocity)):
         return cov
-    s = np.nan_to_num(np.asarray(el_sigma_rad, dtype=np.float64), nan=0.0, posinf=0.0)
-    el = np.radians(np.nan_to_num(np.asarray(el_deg, dtype=np.float64)))
+    s = dsp.finite_copy(np.asarray(el_sigma_rad, dtype=np.float64), posinf=0.0)
+    el = np.radians(dsp.finite_copy(np.asarray(el_deg, dtype=np.float64)))
     a = -line_of_sight(az_deg, np.degrees(el), 2)
     along = a @ fit.velocity  # (k,): the modelled radial velocities, cos(el) u_h . v
     first = np.tan(el) * along * s  # d(cos(el) u_h . v) = -sin(el) d u_h . v
@@ -851,7 +851,7 @@ def common_elevation_covariance(
         return cov
     p = fit.velocity.size
     az = np.asarray(az_deg, dtype=np.float64)
-    el = np.radians(np.nan_to_num(np.asarray(el_deg, dtype=np.float64)))
+    el = np.radians(dsp.finite_copy(np.asarray(el_deg, dtype=np.float64)))
     a0 = -line_of_sight(az, np.degrees(el), p)
     extra = np.zeros((p, p))
     w = np.sin(el)
@@ -860,3 +860,54 @@ def common_elevation_covariance(
         dv = fit.sensitivity @ ((a1 - a0) @ fit.velocity)
         extra += 0.5 * np.outer(dv, dv)
     return cov + extra
+
+
+def angle_covariances(
+    fit: VectorFit,
+    az_deg: np.ndarray,
+    el_deg: np.ndarray,
+    el_sigma_rad: np.ndarray,
+    common_sigma_rad: tuple[float, float],
+) -> tuple[np.ndarray, np.ndarray]:
+    """A finite vector fit's covariance with the errors of its directions added.
+
+    Parameters
+    ----------
+    fit : VectorFit
+        With a finite velocity.
+    az_deg, el_deg : ndarray, shape ``(k,)``
+        The directions the fit used, degrees.
+    el_sigma_rad : ndarray, shape ``(k,)``
+        Each elevation's error, radians (a planar fit's
+        :func:`planar_elevation_covariance`).
+    common_sigma_rad : (float, float)
+        Errors of an elevation and of an azimuth offset common to every reflector,
+        radians (:func:`common_elevation_covariance`, :func:`common_angle_covariance`).
+
+    Returns
+    -------
+    planar, total : ndarray, shape ``(dims, dims)``
+        The fit's covariance with the elevations' errors (a planar fit; the fit's own in
+        3-D), and that with both common offsets added too.
+    """
+    el_common, az_common = common_sigma_rad
+    sens = fit.sensitivity
+    fast = kernels.compiled()
+    if fast is not None and sens is not None and np.isfinite(sens).all():
+        return fast.fit_covariance(
+            np.ascontiguousarray(fit.covariance, dtype=np.float64),
+            np.ascontiguousarray(fit.velocity, dtype=np.float64),
+            np.ascontiguousarray(sens, dtype=np.float64),
+            (
+                np.ascontiguousarray(az_deg, dtype=np.float64),
+                np.ascontiguousarray(el_deg, dtype=np.float64),
+            ),
+            np.ascontiguousarray(el_sigma_rad, dtype=np.float64),
+            (float(el_common), float(az_common)),
+        )
+    planar = fit.covariance
+    if fit.velocity.size == 2:
+        planar = planar_elevation_covariance(fit, az_deg, el_deg, el_sigma_rad)
+    with_planar = VectorFit(fit.velocity, planar, fit.inlier, fit.observable, sens)
+    total = common_elevation_covariance(with_planar, az_deg, el_deg, el_common)
+    return planar, common_angle_covariance(fit.velocity, total, az_common)

@@ -23,15 +23,13 @@ from mmphase.velocity.motion import (
     Returns,
     VectorFit,
     Votes,
+    angle_covariances,
     angle_velocity_sigma,
-    common_angle_covariance,
-    common_elevation_covariance,
     diff_drive_map,
     diff_drive_motion,
     fit_velocity_vector,
     fuse_velocities,
     line_of_sight,
-    planar_elevation_covariance,
 )
 from mmphase.velocity.options import PhaseOptions
 from mmphase.velocity.reflectors import ReflectorTracker
@@ -135,9 +133,9 @@ class _Measured:
         with np.errstate(divide="ignore", invalid="ignore"):
             v = np.where(cosb > 1e-6, -self.vr / np.where(cosb > 1e-6, cosb, 1.0), np.nan)
         put(self, "v", v)
-        # NaN angles as 0 (np.nan_to_num, once a frame) and the 3-D lines of sight
-        put(self, "az0", np.nan_to_num(self.az))
-        put(self, "dirs", line_of_sight(self.az0, np.nan_to_num(self.el), 3))
+        # NaN angles as 0 (once a frame) and the 3-D lines of sight
+        put(self, "az0", dsp.finite_copy(self.az))
+        put(self, "dirs", line_of_sight(self.az0, dsp.finite_copy(self.el), 3))
 
     def reflectors(self) -> list[ReflectorEstimate]:
         """One :class:`ReflectorEstimate` per cell (tracks and use filled in later)."""
@@ -291,18 +289,22 @@ class PhaseEstimator(Estimator):
         self._splitter = self._load_vector_kernels()
 
     def _load_vector_kernels(self) -> DirectionSplitter | None:
-        """With the numba kernels and a vector motion: its kernels (the vector fit, the
-        origin correction and, when cells are split, the direction splitter) loaded
+        """With the numba kernels and a vector motion: its kernels (the vector fit, its
+        error terms, the origin correction and, when cells are split, the splitter) loaded
         now, compiled the first time, by one call each on a tiny input: before the first
         frame, not during the first frames of a live stream (or at its first cell of two
         directions). Returns the splitter so made (None: made when first needed)."""
         if kernels.compiled() is None or self.dims == 1:
             return None
         k = self.dims + 1
-        az = np.linspace(-30.0, 30.0, k)
-        fit_velocity_vector(
-            Returns(np.zeros(k), np.full(k, 1e-3), az, np.zeros(k), np.full(k, 1e-2)),
-            dims=self.dims,
+        az, el = np.linspace(-30.0, 30.0, k), np.zeros(k)
+        fit = fit_velocity_vector(
+            Returns(np.zeros(k), np.full(k, 1e-3), az, el, np.full(k, 1e-2)), dims=self.dims
+        )
+        angle_covariances(fit, az, el, np.full(k, 0.05), (0.01, 0.01))
+        vectors = np.ones((len(self.positions), k), complex)
+        angle_sigma(
+            AngleCells(vectors, self.positions, 1.0, 8, az, el, np.ones(k)), reference_coherence=1.0
         )
         z = np.ones((*self.times.shape, 1), np.complex64)
         origin_step_correction(z, self.times, np.zeros(1), self.positions[:, 0])
@@ -471,7 +473,7 @@ class PhaseEstimator(Estimator):
         n_chan = a.shape[0]
         energy = (np.abs(a) ** 2).sum(axis=0)
         var_a = max(float(noise_var), 0.0) / max(int(n_loop), 1)
-        loss = 1.0 - np.clip(np.nan_to_num(cells.coh, nan=1.0), 0.0, 1.0)
+        loss = 1.0 - np.clip(dsp.finite_copy(cells.coh, nan=1.0), 0.0, 1.0)
         noise_loss = (n_chan - 1) / n_chan * var_a / (energy / n_chan + var_a + 1e-300)
         own = np.maximum(loss - noise_loss, 0.0)
         # the calibration's loss: the best other reflector's (or, alone, the loss of a
@@ -938,18 +940,14 @@ class PhaseEstimator(Estimator):
         )
         if not np.all(np.isfinite(fit.velocity)):
             return None
-        if p == 2:
-            fit = replace(
-                fit,
-                covariance=planar_elevation_covariance(fit, az_a[idx], el_use[idx], s_el_fit[idx]),
-            )
-        cov = common_elevation_covariance(
+        planar, cov = angle_covariances(
             fit,
             az_a[idx],
             el_use[idx],
-            max(self.elevation_bias_sigma, self.elevation_floor_sigma),
+            s_el_fit[idx],
+            (max(self.elevation_bias_sigma, self.elevation_floor_sigma), self.angle_bias_sigma),
         )
-        return fit, common_angle_covariance(fit.velocity, cov, self.angle_bias_sigma)
+        return replace(fit, covariance=planar), cov
 
     def _accept_vector(
         self,
