@@ -433,9 +433,12 @@ def test_vector_estimator_loads_its_kernels_before_any_frame(numba_or_skip, back
         monkeypatch.setattr(
             fast, name, lambda *a, _fn=fn, _name=name: (calls.append(_name), _fn(*a))[1]
         )
+    fn = fast.fuse_forward
+    monkeypatch.setattr(fast, "fuse_forward", lambda *a: (calls.append("fuse_forward"), fn(*a))[1])
     cfg = example_config(loops_per_frame=16)
     make_estimator(cfg, "phase", {"motion": "forward"})
-    assert calls == []
+    assert calls == ["fuse_forward"]
+    calls.clear()
     est = make_estimator(cfg, "phase", {"motion": "planar"})
     assert sorted(set(calls)) == sorted(names) and est._splitter is not None
     calls.clear()
@@ -612,3 +615,37 @@ def test_finite_copy_is_nan_to_num():
             ref = np.nan_to_num(x, **kw)
             assert got is not x and got.dtype == ref.dtype
             np.testing.assert_array_equal(got, ref)
+
+
+@SETTINGS
+@given(
+    seed=st.integers(0, 2**31),
+    k=st.integers(1, 40),
+    movers=st.integers(0, 6),
+    with_prev=st.booleans(),
+    duplicates=st.booleans(),
+)
+def test_forward_consensus_kernel_agrees(
+    numba_or_skip, backend, seed, k, movers, with_prev, duplicates
+):
+    """The compiled forward consensus picks the numpy one's inliers and gives its
+    velocity and error to rounding: static scenes with movers, exact ties (duplicated
+    velocities), a previous velocity or none, more reflectors than the short median's
+    64."""
+    from mmphase.velocity.motion import Votes, fuse_velocities
+
+    rng = np.random.default_rng(seed)
+    v = 0.3 + rng.normal(0, 1e-3, k)
+    m = min(movers, k)
+    v[:m] += rng.uniform(-1, 1, m)
+    if duplicates:
+        v[rng.integers(0, k, k // 3)] = v[-1]
+    if k > 30:
+        v = np.tile(v, 2)
+    n = v.size
+    sig = 10 ** rng.uniform(-4, -1, n)
+    votes = Votes(rng.uniform(0, 1, n), rng.uniform(0, 1, n), rng.integers(1, 3, n), sig > 0.05)
+    prev = 0.3 + rng.normal(0, 0.05) if with_prev else None
+    ref, got = both(backend, lambda: fuse_velocities(v, sig, votes=votes, previous=prev))
+    assert np.array_equal(got[2], ref[2])
+    np.testing.assert_allclose(got[:2], ref[:2], rtol=1e-13)

@@ -126,6 +126,7 @@ CORE_KERNELS = (
     "reflector_major",
     "alias_steps",
     "fit_phase_slope",
+    "fuse_forward",
 )
 """The kernels every phase estimate from raw values calls: compiled once, the cache is
 warm (another array or motion model may still compile one of its own, a few seconds

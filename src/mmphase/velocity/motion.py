@@ -185,6 +185,9 @@ def fuse_velocities(
     if k == 0:
         return float("nan"), float("nan"), np.zeros(0, dtype=bool)
     prior, q = votes.weights(k)
+    fast = kernels.compiled()
+    if fast is not None and all(np.isfinite(x).all() for x in (v, s, prior, q)):
+        return _fuse_compiled(fast, (v, s), (prior, q), previous, options)
     k_sigma, abs_tol_mps, rel_tol = options.k_sigma, options.abs_tol_mps, options.rel_tol
 
     def tolerance(center: float, si: np.ndarray, sj: np.ndarray | float) -> np.ndarray:
@@ -225,6 +228,30 @@ def fuse_velocities(
     else:
         scatter = 0.0
     return center, max(internal, scatter), inlier
+
+
+def _fuse_compiled(
+    fast: Any,
+    measured: tuple[np.ndarray, np.ndarray],
+    votes: tuple[np.ndarray, np.ndarray],
+    previous: float | None,
+    options: FusionOptions,
+) -> tuple[float, float, np.ndarray]:
+    """:func:`fuse_velocities` of finite inputs on the numba kernel
+    (:func:`mmphase.velocity.compiled_fusion.fuse_forward`)."""
+    o = options
+    center, std, inlier = fast.fuse_forward(
+        *(np.ascontiguousarray(x) for x in (*measured, *votes)),
+        (
+            *(float(x) for x in (o.k_sigma, o.abs_tol_mps, o.rel_tol, o.precision_mps)),
+            float(o.prior_bonus),
+            math.nan if previous is None else float(previous),
+            previous is not None,
+            float(o.previous_gate_mps),
+            float(o.previous_bonus),
+        ),
+    )
+    return float(center), float(std), inlier
 
 
 # ====================================================================== vector motion

@@ -286,15 +286,19 @@ class PhaseEstimator(Estimator):
         self.tracker = ReflectorTracker(self.bin_m, gate_bins=o.gate_bins)
         self.previous: float | None = None
         self._previous_frame = -1
-        self._splitter = self._load_vector_kernels()
+        self._splitter = self._load_kernels()
 
-    def _load_vector_kernels(self) -> DirectionSplitter | None:
-        """With the numba kernels and a vector motion: its kernels (the vector fit, its
-        error terms, the origin correction and, when cells are split, the splitter) loaded
-        now, compiled the first time, by one call each on a tiny input: before the first
-        frame, not during the first frames of a live stream (or at its first cell of two
-        directions). Returns the splitter so made (None: made when first needed)."""
-        if kernels.compiled() is None or self.dims == 1:
+    def _load_kernels(self) -> DirectionSplitter | None:
+        """With the numba kernels: the motion model's own (the forward consensus; the
+        vector fit, its error terms, the origin correction and, when cells are split,
+        the splitter) loaded now, compiled the first time, by one call each on a tiny
+        input: before the first frame, not during the first frames of a live stream (or
+        at its first cell of two directions). Returns the splitter so made (None: made
+        when first needed)."""
+        if kernels.compiled() is None:
+            return None
+        if self.dims == 1:
+            fuse_velocities(np.zeros(2), np.ones(2))  # the forward consensus
             return None
         k = self.dims + 1
         az, el = np.linspace(-30.0, 30.0, k), np.zeros(k)
