@@ -430,25 +430,52 @@ def range_doppler_maxima(
 
 @_jit
 def raw_coefficients(
-    m: np.ndarray, sample_of: np.ndarray, imag_of: np.ndarray
+    bins: np.ndarray,
+    window: np.ndarray,
+    n_fft: int,
+    remove_dc: bool,
+    raw_map: tuple,
 ) -> np.ndarray:  # pragma: no cover - compiled
     """``FrontEnd.bins_raw``'s real coefficient matrix ``(block, 2 k)`` float32 of the
-    DFT matrix ``m`` ``(sample, k)`` complex64: per raw value of an RX block (sample
-    ``sample_of``, an imaginary part where ``imag_of``) the real and imaginary parts of
-    its contribution (``m`` or ``1j m``)."""
-    n_block = sample_of.size
-    k = m.shape[1]
-    mr = np.empty((n_block, 2 * k), dtype=np.float32)
-    for r in range(n_block):
-        row = m[sample_of[r]]
+    DFT at the fractional ``bins`` ``(k,)`` (:func:`mmphase.velocity.dsp.dft_matrix` of
+    the float64 ``window`` ``(sample,)``, the same operations in the same order, so the
+    same float32 values): per raw value of an RX block (``raw_map``: its sample
+    ``sample_of`` and whether it is an imaginary part, ``imag_of``) the real and
+    imaginary parts of its contribution (``m`` or ``1j m``)."""
+    sample_of, imag_of = raw_map
+    n = window.size
+    k = bins.size
+    re = np.empty((n, k))
+    im = np.empty((n, k))
+    for s in range(n):
+        t = -2 * math.pi * (s - (n - 1) / 2)
+        for j in range(k):
+            y = t * bins[j] / n_fft
+            re[s, j] = window[s] * math.cos(y)
+            im[s, j] = window[s] * math.sin(y)
+    if remove_dc:
+        for j in range(k):
+            mr = 0.0
+            mi = 0.0
+            for s in range(n):
+                mr += re[s, j]
+                mi += im[s, j]
+            mr /= n
+            mi /= n
+            for s in range(n):
+                re[s, j] -= mr
+                im[s, j] -= mi
+    out = np.empty((sample_of.size, 2 * k), dtype=np.float32)
+    for r in range(sample_of.size):
+        s = sample_of[r]
         for j in range(k):
             if imag_of[r]:
-                mr[r, j] = -row[j].imag
-                mr[r, k + j] = row[j].real
+                out[r, j] = -np.float32(im[s, j])
+                out[r, k + j] = re[s, j]
             else:
-                mr[r, j] = row[j].real
-                mr[r, k + j] = row[j].imag
-    return mr
+                out[r, j] = re[s, j]
+                out[r, k + j] = im[s, j]
+    return out
 
 
 @_jit

@@ -56,6 +56,7 @@ class FrontEnd:
         signs = config.channel_signs
         self._signs = None if signs is None else signs.astype(np.complex64)
         self._window = dsp.window(config.num_samples, window_kind)
+        self._window64 = self._window.astype(np.float64)  # dft_matrix's
         # per-frame work buffers, reused: a fresh MB-sized array per frame costs its page
         # faults (more than the arithmetic on it)
         self._loops_buf = np.empty(self._sub_config.cube_shape, dtype=np.complex128)
@@ -189,18 +190,24 @@ class FrontEnd:
 
             return self.bins(decode_frame(values, cfg), bins)
         sample_of, imag_of, n_block = self._raw_map
-        m = dsp.dft_matrix(
-            cfg.num_samples, bins, window_kind=self.window_kind, remove_dc=self.remove_dc
-        )
-        k = m.shape[1]
         fast = kernels.compiled()
         if fast is not None:
-            mr = fast.raw_coefficients(m, sample_of, imag_of)
+            mr = fast.raw_coefficients(
+                np.ascontiguousarray(bins, dtype=np.float64).reshape(-1),
+                self._window64,
+                int(cfg.num_samples),
+                bool(self.remove_dc),
+                (sample_of, imag_of),
+            )
             out = self._raw_product(np.asarray(values).reshape(-1, n_block), mr)
             zt = fast.reflector_major(
                 out, cfg.loops_per_frame, cfg.chirps_per_loop, cfg.n_rx, self._slot_of_tx
             )
             return self._undo_inversions(np.moveaxis(zt, 0, -1))
+        m = dsp.dft_matrix(
+            cfg.num_samples, bins, window_kind=self.window_kind, remove_dc=self.remove_dc
+        )
+        k = m.shape[1]
         # coefficient of each raw value of one RX block: the DFT row (a real part) or 1j
         # times it (an imaginary part), as real and imaginary columns
         mc = m[sample_of]
