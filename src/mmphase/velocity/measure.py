@@ -36,6 +36,7 @@ to all of its reflectors and frames and passes to the velocity as a tilt,
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -168,6 +169,14 @@ def _spread(coord: np.ndarray) -> float:
     return float(((coord - coord.mean()) ** 2).sum())
 
 
+@functools.lru_cache(maxsize=16)
+def _array_spreads(positions: bytes) -> tuple[int, float, float]:
+    """``(channels, spread x, spread z)`` of the ``(channel, 2)`` float64 positions (as
+    bytes: one array's, computed once)."""
+    pos = np.frombuffer(positions, dtype=np.float64).reshape(-1, 2)
+    return pos.shape[0], _spread(pos[:, 0]), _spread(pos[:, 1])
+
+
 def _angle_sigma_compiled(
     fast: Any, cells: AngleCells, amp2: np.ndarray, pos: np.ndarray, opts: tuple
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -186,7 +195,7 @@ def _angle_sigma_compiled(
         per_cell(cells.coherence),
         (per_cell(cells.az_deg), per_cell(cells.el_deg)),
         (per_cell(cells.crb_scale), per_cell(cells.floor_scale)),
-        (int(pos.shape[0]), _spread(pos[:, 0]), _spread(pos[:, 1])),
+        _array_spreads(np.ascontiguousarray(pos).tobytes()),
         (
             float(var_a),
             float(u_floor),
