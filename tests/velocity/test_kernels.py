@@ -676,3 +676,18 @@ def test_raw_dft_kernel_is_bit_for_bit_the_numpy_path(
         fe = FrontEnd(cfg, window_kind=window_kind, remove_dc=remove_dc)
         ref, got = both(backend, lambda fe=fe, values=values, bins=bins: fe.bins_raw(values, bins))
         assert np.array_equal(got, ref)
+
+
+def test_median_is_numpy_median():
+    """``dsp.median`` is ``np.median`` of every element: odd and even sizes, float32,
+    float64 and integers, 2-D slices, NaN anywhere."""
+    rng = np.random.default_rng(4)
+    for _ in range(400):
+        shape = (int(rng.integers(1, 6)), int(rng.integers(1, 40)))
+        dtype = rng.choice([np.float32, np.float64, np.int16])
+        x = (rng.standard_normal(shape) * 100).astype(dtype)[:, 1:]
+        if dtype != np.int16 and rng.random() < 0.2 and x.size:
+            x[rng.integers(0, x.shape[0]), rng.integers(0, x.shape[1])] = np.nan
+        ref = float(np.median(x)) if x.size else float("nan")
+        got = dsp.median(x)
+        assert got == ref or (np.isnan(got) and np.isnan(ref))

@@ -43,6 +43,7 @@ __all__ = [
     "finite_copy",
     "fit_phase_slope",
     "local_maxima",
+    "median",
     "noise_floor",
     "range_doppler_maxima",
     "range_doppler_power",
@@ -176,10 +177,34 @@ def range_profile(spectrum: np.ndarray) -> np.ndarray:
     return np.abs(s).reshape(-1, s.shape[-1]).mean(axis=0, dtype=np.float64)
 
 
+def median(x: np.ndarray) -> float:
+    """``float(np.median(x))`` over every element (NaN when any is NaN, for an empty
+    array too), without its overhead: one partition, the two middle values averaged in
+    the array's precision as numpy does.
+
+    >>> median(np.array([3.0, 1.0, 2.0, 10.0]))
+    2.5
+    """
+    flat = np.ravel(x)
+    n = flat.size
+    if n == 0:
+        return float("nan")
+    if flat.dtype.kind not in "fiu":
+        return float(np.median(flat))
+    m = n // 2
+    kth = [m - 1, m] if n % 2 == 0 else [m]
+    if flat.dtype.kind == "f":
+        kth.append(n - 1)  # NaN sorts last: the largest value tells
+    part = np.partition(flat, kth)
+    if flat.dtype.kind == "f" and np.isnan(part[-1]):
+        return float("nan")
+    return float(part[m]) if n % 2 else float(np.mean(part[m - 1 : m + 1]))
+
+
 def noise_floor(profile: np.ndarray, lo: int = 0, hi: int | None = None) -> float:
     """Median of a magnitude profile in ``[lo, hi)``: a robust noise-floor estimate."""
     p = np.asarray(profile)[lo:hi]
-    return float(np.median(p)) if p.size else float("nan")
+    return median(p) if p.size else float("nan")
 
 
 def local_maxima(

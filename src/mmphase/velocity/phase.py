@@ -444,7 +444,7 @@ class PhaseEstimator(Estimator):
         ``loops x variance``)."""
         n_chan = self.config.n_tx * self.config.n_rx
         cells = rd_map[:, self.min_bin : self.max_bin + 1]
-        med = float(np.median(cells)) if cells.size else float("nan")
+        med = dsp.median(cells) if cells.size else float("nan")
         # median of Gamma(c, 1) ~ c - 1/3 (within 1 % for c >= 2)
         return med / (len(self.front.profile_idx) * max(n_chan - 1.0 / 3.0, 0.5))
 
