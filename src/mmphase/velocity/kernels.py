@@ -3,17 +3,17 @@
 The numpy functions of :mod:`mmphase.velocity.dsp` are the reference; with numba
 installed (``pip install 'mmphase[fast]'``) the per-reflector stages (the phase-slope
 fit, the first phase step, the angle search of a two-level array, the origin
-correction), the vector models' robust fit and direction splitter, and the small
-front-end steps around the FFTs and products run as compiled kernels
-(:mod:`mmphase.velocity.compiled`) that give the same values to about 1e-13 (other
-summation orders). The environment variable ``MMPHASE_KERNELS`` chooses:
+correction), the forward consensus, the vector models' robust fit, error terms and
+direction splitter, and the small front-end steps around the FFTs and products run as
+compiled kernels (:mod:`mmphase.velocity.compiled`) that give the same values to about
+1e-13 (other summation orders). The environment variable ``MMPHASE_KERNELS`` chooses:
 
 - unset, empty or ``default``: numba only where it pays: when the process said it is
   about to estimate a long run (:func:`expect_frames`, called by ``mmphase estimate``,
   a ``mmphase batch`` task and ``mmphase stream``: at least
   :data:`LONG_RUN_FRAMES` frames, or an open-ended live stream), numba is installed and
   its on-disk cache of the kernels is warm (compiled before: compiling them costs
-  15-30 s of CPU once, loading them about 0.7 s a process); the numpy path otherwise;
+  15-60 s of CPU once, loading them about 0.7-1.2 s a process); the numpy path otherwise;
 - ``numpy``: never numba;
 - ``auto``: numba whenever it imports (compiling the kernels the first time);
 - ``numba``: numba, an error when it is missing.
