@@ -277,7 +277,9 @@ def test_inference_runs_the_pose_lstms_over_the_training_window_only():
     assert training_window({"training": {"seq_len": 6}}) == 6 and training_window({}) == 4
 
 
-def test_estimate_writes_vy_only_for_a_model_trained_with_lateral_truth(turn_run, tmp_path, capsys):
+def test_estimate_writes_vy_only_for_a_model_trained_with_lateral_truth(
+    turn_run, tmp_path, capsys
+):
     from mmphase.io.tables import read_estimates
     from mmphase.learned.model import MilliEgo, save_model
 

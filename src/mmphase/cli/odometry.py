@@ -151,7 +151,8 @@ def _add_6dof_arguments(parser: argparse.ArgumentParser) -> None:
         (
             "--accel-walk",
             "M_S3",
-            "with --motion 6dof: the accelerometer bias random walk, m/s^3/sqrt(Hz) (default 3e-3)",
+            "with --motion 6dof: the accelerometer bias random walk, m/s^3/sqrt(Hz) (default "
+            "3e-3)",
         ),
     ):
         six.add_argument(
