@@ -653,29 +653,32 @@ def test_forward_consensus_kernel_agrees(
 
 @pytest.mark.parametrize("window_kind", ["hann", "blackman", "rect"])
 @pytest.mark.parametrize("remove_dc", [True, False])
-def test_raw_dft_kernel_is_bit_for_bit_the_numpy_path(
-    numba_or_skip, backend, window_kind, remove_dc
-):
+def test_raw_dft_kernel_agrees(numba_or_skip, backend, window_kind, remove_dc):
     """The compiled coefficients of the raw-value DFT (built from the bins, without the
-    complex DFT matrix) give the numpy path's float32 values exactly, so the same
-    per-chirp values at every fractional bin, on 2 and 3 TX slots in a TX order that is
-    not the identity."""
+    complex DFT matrix) give the numpy path's per-chirp values at every fractional bin
+    to float32 rounding (bit for bit but for numpy's pairwise sum of the mean, which
+    takes another order on some sizes), on 2 and 3 TX slots in a TX order that is not
+    the identity, one bin or several."""
     from mmphase.radar.capture_writer import encode_frame
     from mmphase.radar.config import example_config
     from mmphase.velocity.detect import FrontEnd
 
     rng = np.random.default_rng(7)
-    for masks in ((1, 4, 2), (2, 1)):
+    for masks, n_samples, k in (((1, 4, 2), 64, 9), ((2, 1), 192, 1), ((1, 4, 2), 192, 5)):
         cfg = example_config(
-            num_samples=64, rx_mask=0b1111, chirp_tx_masks=masks, loops_per_frame=16
+            num_samples=n_samples, rx_mask=0b1111, chirp_tx_masks=masks, loops_per_frame=16
         )
         shape = cfg.cube_shape
         cube = rng.integers(-2000, 2000, shape) + 1j * rng.integers(-2000, 2000, shape)
         values = encode_frame(cube.astype(np.complex64), cfg)
-        bins = rng.uniform(0.5, 31.5, 9)
+        bins = rng.uniform(0.5, n_samples / 2 - 0.5, k)
         fe = FrontEnd(cfg, window_kind=window_kind, remove_dc=remove_dc)
         ref, got = both(backend, lambda fe=fe, values=values, bins=bins: fe.bins_raw(values, bins))
-        assert np.array_equal(got, ref)
+        assert got.dtype == ref.dtype and got.shape == ref.shape
+        scale = np.abs(ref).max()
+        assert np.abs(got - ref).max() <= 1e-6 * scale  # a float32 last bit of a coefficient
+        if n_samples == 64:
+            assert np.array_equal(got, ref)
 
 
 def test_median_is_numpy_median():

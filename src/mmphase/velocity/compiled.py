@@ -438,8 +438,9 @@ def raw_coefficients(
 ) -> np.ndarray:  # pragma: no cover - compiled
     """``FrontEnd.bins_raw``'s real coefficient matrix ``(block, 2 k)`` float32 of the
     DFT at the fractional ``bins`` ``(k,)`` (:func:`mmphase.velocity.dsp.dft_matrix` of
-    the float64 ``window`` ``(sample,)``, the same operations in the same order, so the
-    same float32 values): per raw value of an RX block (``raw_map``: its sample
+    the float64 ``window`` ``(sample,)``, the same operations; its mean summed in order
+    where numpy's may be pairwise, so the float32 values agree but for a last bit now and
+    then, 1e-14 on coefficients of order 1): per raw value of an RX block (``raw_map``: its sample
     ``sample_of`` and whether it is an imaginary part, ``imag_of``) the real and
     imaginary parts of its contribution (``m`` or ``1j m``)."""
     sample_of, imag_of = raw_map
