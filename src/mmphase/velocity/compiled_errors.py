@@ -18,19 +18,13 @@ import math
 import numba
 import numpy as np
 
+from mmphase.velocity.compiled_vector import nan_maximum
+
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 _BIG = float(np.finfo(np.float64).max)
 _DEG = math.pi / 180.0  # numpy's radians: x * (pi / 180)
 _RAD = 180.0 / math.pi  # numpy's degrees: x * (180 / pi)
-
-
-@_jit
-def _maximum(x: float, y: float) -> float:  # pragma: no cover - compiled
-    """``np.maximum`` of two floats (NaN wins)."""
-    if x != x or y != y:
-        return math.nan
-    return x if x >= y else y
 
 
 @_jit
@@ -54,7 +48,7 @@ def _sigma(
     loss, excess, c_scale, f_scale, u_floor, inc, n_chan = terms
     if spread <= 0:
         return math.inf
-    crb = var_a / (2 * math.pi**2 * _maximum(amp2, 1e-300) * spread)
+    crb = var_a / (2 * math.pi**2 * nan_maximum(amp2, 1e-300) * spread)
     mismatch = inc * math.sqrt(loss) / (math.pi * math.sqrt(spread))
     directions = math.sqrt(n_chan * excess) / (math.pi * math.sqrt(spread))
     return math.sqrt(c_scale * crb + f_scale * (u_floor**2 + mismatch**2) + directions**2)
@@ -93,15 +87,15 @@ def angle_sigma(
         excess = 0.0
         if use_ref:
             noise_loss = noise_scale / (amp2[i] + var_a + 1e-300)
-            excess = _maximum(loss - ref_loss - noise_loss, 0.0)
+            excess = nan_maximum(loss - ref_loss - noise_loss, 0.0)
             loss = loss - excess
         terms = (loss, excess, c_scale[i], f_scale[i], u_floor, inc, float(n_chan))
         az = az_deg[i] * _DEG
         el = el_deg[i] * _DEG
-        s_az[i] = _sigma(spread_x, var_a, amp2[i], terms) / _maximum(
+        s_az[i] = _sigma(spread_x, var_a, amp2[i], terms) / nan_maximum(
             math.cos(az) * math.cos(el), 0.05
         )
-        s_el[i] = _sigma(spread_z, var_a, amp2[i], terms) / _maximum(math.cos(el), 0.05)
+        s_el[i] = _sigma(spread_z, var_a, amp2[i], terms) / nan_maximum(math.cos(el), 0.05)
     return s_az, s_el
 
 

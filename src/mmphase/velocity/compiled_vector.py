@@ -20,7 +20,7 @@ _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 
 @_jit
-def _maximum(x: float, y: float) -> float:  # pragma: no cover - compiled
+def nan_maximum(x: float, y: float) -> float:  # pragma: no cover - compiled
     """``np.maximum`` of two floats (NaN wins)."""
     if x != x or y != y:
         return math.nan
@@ -56,7 +56,7 @@ def _tolerance(
         sq += v[j] * v[j]
     floor = abs_tol + rel_tol * math.sqrt(sq)
     for i in range(sig.size):
-        out[i] = _maximum(k_sigma * sig[i], floor)
+        out[i] = nan_maximum(k_sigma * sig[i], floor)
 
 
 @_jit
@@ -80,7 +80,7 @@ def _hypotheses(
         nrm = 0.0
         for j in range(p):
             nrm += a[i, j] * a[i, j]
-        f = (b[i] - _dot_row(a, i, v0)) / _maximum(nrm, 1e-12)
+        f = (b[i] - _dot_row(a, i, v0)) / nan_maximum(nrm, 1e-12)
         for j in range(p):
             hyp[1 + i, j] = v0[j] + a[i, j] * f
     h = 1 + k
@@ -147,7 +147,7 @@ def _consensus(
             if math.sqrt(sq) <= gate:
                 support[r] += previous_bonus
         spread[r] = s_res / n_close
-    top = _maximum(spread.max(), 1e-12)
+    top = nan_maximum(spread.max(), 1e-12)
     best = np.argmax(support - 1e-3 * spread / top)
     rows = fit_rows.copy()
     informative = 0
