@@ -21,11 +21,18 @@ import numpy as np
 from mmphase.velocity.compiled_errors import angle_sigma, fit_covariance
 from mmphase.velocity.compiled_fusion import fuse_forward
 from mmphase.velocity.compiled_split import two_directions
-from mmphase.velocity.compiled_vector import fit_vector
+from mmphase.velocity.compiled_vector import fit_vector, radial_model
 
-# the forward consensus, the splitter's search, the vector fit and its error terms,
-# compiled in modules of their own
-__all__ = ["angle_sigma", "fit_covariance", "fit_vector", "fuse_forward", "two_directions"]
+# the forward consensus, the splitter's search, the vector fit (its model, its search)
+# and its error terms, compiled in modules of their own
+__all__ = [
+    "angle_sigma",
+    "fit_covariance",
+    "fit_vector",
+    "fuse_forward",
+    "radial_model",
+    "two_directions",
+]
 
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 

@@ -27,6 +27,58 @@ def nan_maximum(x: float, y: float) -> float:  # pragma: no cover - compiled
     return x if x >= y else y
 
 
+_DEG = math.pi / 180.0  # numpy's radians: x * (pi / 180)
+
+
+@_jit
+def _all_finite(x: tuple) -> bool:  # pragma: no cover - compiled
+    """Every value of the tuple of floats is finite (a loop: numba compiles no generator
+    into ``all``)."""
+    for v in x:  # noqa: SIM110
+        if not math.isfinite(v):
+            return False
+    return True
+
+
+@_jit
+def radial_model(
+    vr: np.ndarray, s_vr: np.ndarray, angles: tuple, s_el: np.ndarray, has_el: bool, p: int
+) -> tuple:  # pragma: no cover - compiled
+    """``motion._RadialModel`` of ``k`` reflectors, as :func:`fit_vector` takes it.
+
+    ``angles``: ``(az_deg, el_deg, s_az)``; ``s_el`` the elevations' errors (read when
+    ``has_el``). Returns ``(finite, a (k, p), s_vr2 (k,), sens)``: ``finite`` as
+    ``_RadialModel.finite``, the design rows, the squared radial errors and the angle
+    sensitivities ``(ax, ay, ex, ey, ce, s_az, s_el, use_el)`` (``s_el`` zeros unless
+    ``p == 3`` and measured), each value by numpy's operations in numpy's order.
+    """
+    az_deg, el_deg, s_az = angles
+    k = vr.size
+    a = np.empty((k, p))
+    s_vr2 = np.empty(k)
+    ax, ay, ex, ey, ce = np.empty(k), np.empty(k), np.empty(k), np.empty(k), np.empty(k)
+    finite = True
+    for i in range(k):
+        az = az_deg[i] * _DEG
+        el = el_deg[i] * _DEG
+        c_el, s_e = math.cos(el), math.sin(el)
+        sa, ca = math.sin(az), math.cos(az)
+        a[i, 0] = -(ca * c_el)
+        a[i, 1] = -(-sa * c_el)
+        last = a[i, 1]
+        if p == 3:
+            a[i, 2] = -s_e
+            last = a[i, 2]
+        s_vr2[i] = nan_maximum(s_vr[i], 1e-6) ** 2
+        ax[i], ay[i] = -sa * c_el, ca * c_el
+        ex[i], ey[i], ce[i] = -ca * s_e, sa * s_e, c_el
+        row = (a[i, 0], a[i, 1], last, vr[i], s_vr2[i], ax[i], ay[i], ex[i], ey[i], s_az[i])
+        finite = finite and _all_finite(row) and (not has_el or math.isfinite(s_el[i]))
+    use_el = p == 3 and has_el
+    s_el_fit = s_el.copy() if use_el else np.zeros(k)
+    return finite, a, s_vr2, (ax, ay, ex, ey, ce, s_az.copy(), s_el_fit, use_el)
+
+
 @_jit
 def _sigma_at(
     v: np.ndarray, s_vr2: np.ndarray, sens: tuple, out: np.ndarray

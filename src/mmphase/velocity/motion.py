@@ -469,42 +469,58 @@ def fit_velocity_vector(
     p = int(dims)
     if k == 0:
         return _no_fit(p, k)
-    model = _RadialModel(returns, vr, p)
     prior, q = votes.weights(k)
     prev = None
     if previous is not None and np.all(np.isfinite(previous)):
         prev = np.asarray(previous, dtype=np.float64).reshape(p)
     fit_rows = np.ones(k, dtype=bool) if vote_only is None else ~np.asarray(vote_only, dtype=bool)
     fast = kernels.compiled()
-    if fast is not None and model.finite() and np.isfinite(prior).all() and np.isfinite(q).all():
-        # (non-finite inputs: the numpy path's NaN fit; the kernel's LAPACK would raise)
-        return _fit_compiled(fast, model, (prior, q), prev, fit_rows, options)
+    if fast is not None and np.isfinite(prior).all() and np.isfinite(q).all():
+        finite, *prepared = _model_compiled(fast, returns, vr, p)
+        if finite:  # (else the numpy path's NaN fit: the kernel's LAPACK would raise)
+            return _fit_compiled(fast, (vr, *prepared), (prior, q), prev, fit_rows, options)
+    model = _RadialModel(returns, vr, p)
     found = _consensus(model, (prior, q), prev, fit_rows, options)
     if found is None:
         return _no_fit(p, k)
     return _least_squares(model, q, prev, found, options)
 
 
+def _model_compiled(fast: Any, returns: Returns, vr: np.ndarray, p: int) -> tuple:
+    """``_RadialModel`` of ``returns`` on the numba kernel
+    (:func:`mmphase.velocity.compiled_vector.radial_model`): ``(finite, a, s_vr2,
+    sensitivities)``."""
+
+    def column(x: Any) -> np.ndarray:
+        return np.ascontiguousarray(np.asarray(x, dtype=np.float64).reshape(-1))
+
+    s_el = returns.el_sigma_rad
+    return fast.radial_model(
+        column(vr),
+        column(returns.radial_sigma),
+        (column(returns.az_deg), column(returns.el_deg), column(returns.az_sigma_rad)),
+        np.zeros(vr.size) if s_el is None else column(s_el),
+        s_el is not None,
+        p,
+    )
+
+
 def _fit_compiled(
     fast: Any,
-    model: _RadialModel,
+    model: tuple[np.ndarray, np.ndarray, np.ndarray, tuple],
     votes: tuple[np.ndarray, np.ndarray],
     prev: np.ndarray | None,
     fit_rows: np.ndarray,
     options: VectorFitOptions,
 ) -> VectorFit:
     """:func:`fit_velocity_vector`'s consensus and least squares on the numba kernel
-    (:func:`mmphase.velocity.compiled_vector.fit_vector`)."""
-    p, k = model.p, model.vr.size
+    (:func:`mmphase.velocity.compiled_vector.fit_vector`) of the model ``(vr, a, s_vr2,
+    sensitivities)`` of :func:`_model_compiled`."""
+    vr, a, s_vr2, sens = model
+    k, p = a.shape
     f = options.fusion
     found, v, cov, inlier, observable, sensitivity = fast.fit_vector(
-        (
-            model.a,
-            np.ascontiguousarray(model.vr),
-            model.s_vr2,
-            model.kernel_sensitivity(),
-            model.combos(),
-        ),
+        (a, np.ascontiguousarray(vr), s_vr2, sens, _combinations(k, p).reshape(-1, p)),
         (np.ascontiguousarray(votes[0]), np.ascontiguousarray(votes[1])),
         np.zeros(p) if prev is None else prev,
         prev is not None,
@@ -550,30 +566,6 @@ class _RadialModel:
         self.a = -line_of_sight(az, el, p)  # v_r = a . v
         self._angle_sens = _AngleSensitivity(az, el, s_az, s_el)
         self.s_vr2 = s_vr**2
-
-    def kernel_sensitivity(self) -> tuple:
-        """The angle sensitivities as the compiled fit takes them: ``(ax, ay, ex, ey, ce,
-        s_az, s_el, use_el)``, contiguous float64 (``s_el`` zeros when not measured)."""
-        sens = self._angle_sens
-        use_el = self.p == 3 and sens.s_el is not None
-        arrays = [
-            np.ascontiguousarray(x, dtype=np.float64)
-            for x in (sens.ax, sens.ay, sens.ex, sens.ey, sens.ce, sens.s_az)
-        ]
-        s_el = sens.s_el if use_el and sens.s_el is not None else np.zeros(self.vr.size)
-        return (*arrays, np.ascontiguousarray(s_el, dtype=np.float64), use_el)
-
-    def finite(self) -> bool:
-        """Every design row, radial velocity and error term is finite."""
-        sens = self._angle_sens
-        parts = (self.a, self.vr, self.s_vr2, sens.ax, sens.ay, sens.ex, sens.ey, sens.s_az)
-        return all(np.isfinite(x).all() for x in parts) and (
-            sens.s_el is None or bool(np.isfinite(sens.s_el).all())
-        )
-
-    def combos(self) -> np.ndarray:
-        """Every ``p``-subset of the reflectors, ``(c, p)`` (read-only)."""
-        return _combinations(self.vr.size, self.p).reshape(-1, self.p)
 
     def sigma_at(self, v: np.ndarray) -> np.ndarray:
         """``(h, k)`` radial-velocity errors at the proposals ``v`` ``(h, p)`` (``(k,)``
