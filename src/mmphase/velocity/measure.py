@@ -185,10 +185,13 @@ def _angle_sigma_compiled(
     var_a, u_floor, incoherence_scale, reference = opts
     k = amp2.size
 
-    def per_cell(x: Any, default: float = 1.0) -> np.ndarray:
+    def per_cell(x: Any) -> np.ndarray:
         if x is None:
-            return np.full(k, default)
-        return np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=np.float64), (k,)))
+            return np.ones(k)
+        values = np.asarray(x, dtype=np.float64)
+        if values.shape != (k,):
+            values = np.broadcast_to(values, (k,))
+        return np.ascontiguousarray(values)
 
     return fast.angle_sigma(
         np.ascontiguousarray(amp2),

@@ -304,23 +304,32 @@ class ReflectorTracker:
             Unit line of sight of each peak in the radar frame (x forward, y left, z up).
         """
         seen = set()
+        # Python floats of the rows, once (the same values as float() of each element)
+        ranges = np.asarray(ranges_m, dtype=np.float64).reshape(-1).tolist()
+        vr = np.asarray(radial_velocity_mps, dtype=np.float64).reshape(-1).tolist()
+        cos_b = np.asarray(cos_boresight, dtype=np.float64).reshape(-1).tolist()
+        agrees = None if inlier is None else np.asarray(inlier, dtype=float).tolist()
+        rows = dir_ok = None
+        if directions is not None:
+            rows = np.asarray(directions, dtype=np.float64).tolist()
+            dir_ok = np.isfinite(directions).all(axis=1).tolist()
         for i, tid in enumerate(association.track_ids.tolist()):
             seen.add(tid)
             tr = self.tracks.get(tid)
             if tr is None:
-                tr = Track(tid, float(ranges_m[i]), time_s)
+                tr = Track(tid, ranges[i], time_s)
                 self.tracks[tid] = tr
             else:
                 tr.hits += 1
                 tr.misses = 0
-                tr.range_m = float(ranges_m[i])
+                tr.range_m = ranges[i]
                 tr.time_s = time_s
-            tr.radial_velocity_mps = float(radial_velocity_mps[i])
-            tr.cos_boresight = float(cos_boresight[i])
-            if directions is not None and np.all(np.isfinite(directions[i])):
-                tr.direction = tuple(float(x) for x in directions[i])
-            if inlier is not None:
-                tr.agreement += self.agreement_rate * (float(inlier[i]) - tr.agreement)
+            tr.radial_velocity_mps = vr[i]
+            tr.cos_boresight = cos_b[i]
+            if rows is not None and dir_ok is not None and dir_ok[i]:
+                tr.direction = tuple(rows[i])
+            if agrees is not None:
+                tr.agreement += self.agreement_rate * (agrees[i] - tr.agreement)
         for tid in list(self.tracks):
             if tid not in seen:
                 tr = self.tracks[tid]
