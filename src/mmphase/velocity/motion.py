@@ -476,9 +476,9 @@ def fit_velocity_vector(
     fit_rows = np.ones(k, dtype=bool) if vote_only is None else ~np.asarray(vote_only, dtype=bool)
     fast = kernels.compiled()
     if fast is not None and np.isfinite(prior).all() and np.isfinite(q).all():
-        finite, *prepared = _model_compiled(fast, returns, vr, p)
+        finite, a, s_vr2, sens = _model_compiled(fast, returns, vr, p)
         if finite:  # (else the numpy path's NaN fit: the kernel's LAPACK would raise)
-            return _fit_compiled(fast, (vr, *prepared), (prior, q), prev, fit_rows, options)
+            return _fit_compiled(fast, (vr, a, s_vr2, sens), (prior, q), prev, fit_rows, options)
     model = _RadialModel(returns, vr, p)
     found = _consensus(model, (prior, q), prev, fit_rows, options)
     if found is None:
