@@ -694,3 +694,30 @@ def test_median_is_numpy_median():
         ref = float(np.median(x)) if x.size else float("nan")
         got = dsp.median(x)
         assert got == ref or (np.isnan(got) and np.isnan(ref))
+
+
+def test_kernels_take_only_full_columns(numba_or_skip, backend):
+    """The kernels index without bounds checks: an input that is not a ``(k,)`` column (a
+    scalar vote, which numpy broadcasts; a scalar error, on which the numpy fit raises)
+    goes the numpy path's way, with the kernels on as off."""
+    from mmphase.velocity.motion import Returns, Votes, fit_velocity_vector, fuse_velocities
+
+    rng = np.random.default_rng(11)
+    az = rng.uniform(-50, 50, 9)
+    vr = -np.cos(np.radians(az)) * 0.3 + rng.normal(0, 1e-3, 9)
+    v = -vr / np.cos(np.radians(az))
+    ref, got = both(backend, lambda: fuse_velocities(v, np.full(9, 2e-3), votes=Votes(quality=0.9)))
+    assert np.array_equal(got[2], ref[2]) and got[2].all()
+    assert got[:2] == ref[:2] and abs(got[0] - 0.3) < 2e-3
+    scalar_error = Returns(vr, 1e-3, az, np.zeros(9), np.full(9, 0.01))
+
+    def outcome(votes):
+        try:
+            fit = fit_velocity_vector(scalar_error, votes=votes)
+        except Exception as exc:  # the numpy path's own failure, whichever it is
+            return type(exc).__name__
+        return fit.velocity.round(12).tolist(), fit.inlier.tolist()
+
+    for votes in (Votes(), Votes(quality=0.9)):
+        ref, got = both(backend, lambda votes=votes: outcome(votes))
+        assert got == ref

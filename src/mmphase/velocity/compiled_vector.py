@@ -47,10 +47,11 @@ def radial_model(
     """``motion._RadialModel`` of ``k`` reflectors, as :func:`fit_vector` takes it.
 
     ``angles``: ``(az_deg, el_deg, s_az)``; ``s_el`` the elevations' errors (read when
-    ``has_el``). Returns ``(finite, a (k, p), s_vr2 (k,), sens)``: ``finite`` as
-    ``_RadialModel.finite``, the design rows, the squared radial errors and the angle
-    sensitivities ``(ax, ay, ex, ey, ce, s_az, s_el, use_el)`` (``s_el`` zeros unless
-    ``p == 3`` and measured), each value by numpy's operations in numpy's order.
+    ``has_el``). Returns ``(finite, a (k, p), s_vr2 (k,), sens)``: whether every design
+    row, radial velocity and error term is finite, the design rows, the squared radial
+    errors and the angle sensitivities ``(ax, ay, ex, ey, ce, s_az, s_el, use_el)``
+    (``s_el`` zeros unless ``p == 3`` and measured), each value by numpy's operations in
+    numpy's order.
     """
     az_deg, el_deg, s_az = angles
     k = vr.size

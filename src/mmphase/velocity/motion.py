@@ -186,8 +186,9 @@ def fuse_velocities(
         return float("nan"), float("nan"), np.zeros(0, dtype=bool)
     prior, q = votes.weights(k)
     fast = kernels.compiled()
-    if fast is not None and all(np.isfinite(x).all() for x in (v, s, prior, q)):
-        return _fuse_compiled(fast, (v, s), (prior, q), previous, options)
+    cols = None if fast is None else _columns(k, v, s, prior, q)
+    if cols is not None and all(np.isfinite(x).all() for x in cols):
+        return _fuse_compiled(fast, cols[:2], cols[2:], previous, options)
     k_sigma, abs_tol_mps, rel_tol = options.k_sigma, options.abs_tol_mps, options.rel_tol
 
     def tolerance(center: float, si: np.ndarray, sj: np.ndarray | float) -> np.ndarray:
@@ -230,6 +231,16 @@ def fuse_velocities(
     return center, max(internal, scatter), inlier
 
 
+def _columns(k: int, *arrays: Any) -> Any:
+    """``arrays`` as contiguous float64 ``(k,)`` columns for a kernel, which indexes them
+    without bounds checks; None when one has another shape (the numpy path then
+    broadcasts it, or raises, as it always did)."""
+    out = tuple(np.asarray(x, dtype=np.float64) for x in arrays)
+    if any(a.shape != (k,) for a in out):
+        return None
+    return tuple(np.ascontiguousarray(a) for a in out)
+
+
 def _fuse_compiled(
     fast: Any,
     measured: tuple[np.ndarray, np.ndarray],
@@ -241,7 +252,8 @@ def _fuse_compiled(
     (:func:`mmphase.velocity.compiled_fusion.fuse_forward`)."""
     o = options
     center, std, inlier = fast.fuse_forward(
-        *(np.ascontiguousarray(x) for x in (*measured, *votes)),
+        *measured,
+        *votes,
         (
             *(float(x) for x in (o.k_sigma, o.abs_tol_mps, o.rel_tol, o.precision_mps)),
             float(o.prior_bonus),
@@ -475,10 +487,13 @@ def fit_velocity_vector(
         prev = np.asarray(previous, dtype=np.float64).reshape(p)
     fit_rows = np.ones(k, dtype=bool) if vote_only is None else ~np.asarray(vote_only, dtype=bool)
     fast = kernels.compiled()
-    if fast is not None and np.isfinite(prior).all() and np.isfinite(q).all():
-        finite, a, s_vr2, sens = _model_compiled(fast, returns, vr, p)
-        if finite:  # (else the numpy path's NaN fit: the kernel's LAPACK would raise)
-            return _fit_compiled(fast, (vr, a, s_vr2, sens), (prior, q), prev, fit_rows, options)
+    cols = None if fast is None else _columns(k, prior, q, fit_rows)
+    if cols is not None and np.isfinite(cols[0]).all() and np.isfinite(cols[1]).all():
+        built = _model_compiled(fast, returns, vr, p)
+        if built is not None and built[0]:  # (not finite: the numpy path's NaN fit; the
+            # kernel's LAPACK would raise)
+            model_k = (vr, built[1], built[2], built[3])
+            return _fit_compiled(fast, model_k, cols[:2], prev, fit_rows, options)
     model = _RadialModel(returns, vr, p)
     found = _consensus(model, (prior, q), prev, fit_rows, options)
     if found is None:
@@ -486,23 +501,23 @@ def fit_velocity_vector(
     return _least_squares(model, q, prev, found, options)
 
 
-def _model_compiled(fast: Any, returns: Returns, vr: np.ndarray, p: int) -> tuple:
+def _model_compiled(fast: Any, returns: Returns, vr: np.ndarray, p: int) -> Any:
     """``_RadialModel`` of ``returns`` on the numba kernel
     (:func:`mmphase.velocity.compiled_vector.radial_model`): ``(finite, a, s_vr2,
-    sensitivities)``."""
-
-    def column(x: Any) -> np.ndarray:
-        return np.ascontiguousarray(np.asarray(x, dtype=np.float64).reshape(-1))
-
+    sensitivities)``; None when a field is not a ``(k,)`` array."""
     s_el = returns.el_sigma_rad
-    return fast.radial_model(
-        column(vr),
-        column(returns.radial_sigma),
-        (column(returns.az_deg), column(returns.el_deg), column(returns.az_sigma_rad)),
-        np.zeros(vr.size) if s_el is None else column(s_el),
-        s_el is not None,
-        p,
+    cols = _columns(
+        vr.size,
+        vr,
+        returns.radial_sigma,
+        returns.az_deg,
+        returns.el_deg,
+        returns.az_sigma_rad,
+        np.zeros(vr.size) if s_el is None else s_el,
     )
+    if cols is None:
+        return None
+    return fast.radial_model(*cols[:2], cols[2:5], cols[5], s_el is not None, p)
 
 
 def _fit_compiled(
@@ -521,10 +536,10 @@ def _fit_compiled(
     f = options.fusion
     found, v, cov, inlier, observable, sensitivity = fast.fit_vector(
         (a, np.ascontiguousarray(vr), s_vr2, sens, _combinations(k, p).reshape(-1, p)),
-        (np.ascontiguousarray(votes[0]), np.ascontiguousarray(votes[1])),
+        votes,
         np.zeros(p) if prev is None else prev,
         prev is not None,
-        np.ascontiguousarray(fit_rows),
+        np.ascontiguousarray(fit_rows, dtype=bool),
         (
             f.k_sigma,
             f.abs_tol_mps,
