@@ -698,8 +698,9 @@ def test_median_is_numpy_median():
 
 def test_kernels_take_only_full_columns(numba_or_skip, backend):
     """The kernels index without bounds checks: an input that is not a ``(k,)`` column (a
-    scalar vote, which numpy broadcasts; a scalar error, on which the numpy fit raises)
-    goes the numpy path's way, with the kernels on as off."""
+    scalar vote, which numpy broadcasts; a scalar error, on which the numpy fit raises; a
+    scalar elevation of the angle errors) goes the numpy path's way, with the kernels on
+    as off."""
     from mmphase.velocity.motion import Returns, Votes, fit_velocity_vector, fuse_velocities
 
     rng = np.random.default_rng(11)
@@ -721,3 +722,11 @@ def test_kernels_take_only_full_columns(numba_or_skip, backend):
     for votes in (Votes(), Votes(quality=0.9)):
         ref, got = both(backend, lambda votes=votes: outcome(votes))
         assert got == ref
+    from mmphase.velocity.measure import AngleCells, angle_sigma
+
+    pos = np.stack([np.arange(8.0), np.zeros(8)], axis=1)
+    vectors = np.exp(-1j * np.pi * np.outer(pos[:, 0], np.sin(np.radians(az))))
+    scalar_el = AngleCells(vectors, pos, 1e-4, 64, az, 0.0, np.full(9, 0.99))
+    ref, got = both(backend, lambda: angle_sigma(scalar_el, reference_coherence=0.999))
+    for r, g in zip(ref, got, strict=True):
+        np.testing.assert_array_equal(g, r)

@@ -18,12 +18,11 @@ import math
 import numba
 import numpy as np
 
-from mmphase.velocity.compiled_vector import nan_maximum
+from mmphase.velocity.compiled_vector import DEG_TO_RAD, nan_maximum
 
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 _BIG = float(np.finfo(np.float64).max)
-_DEG = math.pi / 180.0  # numpy's radians: x * (pi / 180)
 _RAD = 180.0 / math.pi  # numpy's degrees: x * (180 / pi)
 
 
@@ -90,8 +89,8 @@ def angle_sigma(
             excess = nan_maximum(loss - ref_loss - noise_loss, 0.0)
             loss = loss - excess
         terms = (loss, excess, c_scale[i], f_scale[i], u_floor, inc, float(n_chan))
-        az = az_deg[i] * _DEG
-        el = el_deg[i] * _DEG
+        az = az_deg[i] * DEG_TO_RAD
+        el = el_deg[i] * DEG_TO_RAD
         s_az[i] = _sigma(spread_x, var_a, amp2[i], terms) / nan_maximum(
             math.cos(az) * math.cos(el), 0.05
         )
@@ -107,8 +106,8 @@ def _radial_rows(
     k = az_deg.size
     a = np.empty((k, p))
     for i in range(k):
-        az = az_deg[i] * _DEG
-        el = el_rad[i] * _RAD * _DEG
+        az = az_deg[i] * DEG_TO_RAD
+        el = el_rad[i] * _RAD * DEG_TO_RAD
         ce = math.cos(el)
         a[i, 0] = -(math.cos(az) * ce)
         a[i, 1] = -(-math.sin(az) * ce)
@@ -212,7 +211,7 @@ def fit_covariance(
     p, k = sens.shape
     el_rad = np.empty(k)
     for i in range(k):
-        el_rad[i] = _finite(el_deg[i], 0.0, _BIG, -_BIG) * _DEG
+        el_rad[i] = _finite(el_deg[i], 0.0, _BIG, -_BIG) * DEG_TO_RAD
     planar = cov.copy()
     if p == 2:
         s = np.empty(k)

@@ -27,7 +27,7 @@ def nan_maximum(x: float, y: float) -> float:  # pragma: no cover - compiled
     return x if x >= y else y
 
 
-_DEG = math.pi / 180.0  # numpy's radians: x * (pi / 180)
+DEG_TO_RAD = math.pi / 180.0  # numpy's radians: x * (pi / 180)
 
 
 @_jit
@@ -60,8 +60,8 @@ def radial_model(
     ax, ay, ex, ey, ce = np.empty(k), np.empty(k), np.empty(k), np.empty(k), np.empty(k)
     finite = True
     for i in range(k):
-        az = az_deg[i] * _DEG
-        el = el_deg[i] * _DEG
+        az = az_deg[i] * DEG_TO_RAD
+        el = el_deg[i] * DEG_TO_RAD
         c_el, s_e = math.cos(el), math.sin(el)
         sa, ca = math.sin(az), math.cos(az)
         a[i, 0] = -(ca * c_el)

@@ -32,6 +32,9 @@ import importlib
 import importlib.util
 import os
 from types import ModuleType
+from typing import Any
+
+import numpy as np
 
 from mmphase.errors import ConfigError
 
@@ -144,6 +147,16 @@ def cache_is_warm(module: ModuleType, names: tuple[str, ...] = CORE_KERNELS) -> 
         except Exception:  # another numba's internals: treat as not compiled
             return False
     return True
+
+
+def columns(k: int, *arrays: Any) -> tuple[np.ndarray, ...] | None:
+    """``arrays`` as contiguous float64 ``(k,)`` columns for a kernel, which indexes them
+    without bounds checks; None when one has another shape (the caller's numpy path then
+    broadcasts it, or raises, as it always did)."""
+    out = tuple(np.asarray(x, dtype=np.float64) for x in arrays)
+    if any(a.shape != (k,) for a in out):
+        return None
+    return tuple(np.ascontiguousarray(a) for a in out)
 
 
 def backend() -> str:

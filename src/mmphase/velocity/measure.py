@@ -129,9 +129,11 @@ def angle_sigma(
     var_a = max(float(cells.noise_variance), 0.0) / max(int(cells.n_loops), 1)
     fast = kernels.compiled()
     if fast is not None and amp2.dtype == np.float64:  # (float32 powers: numpy's rounding)
-        return _angle_sigma_compiled(
+        found = _angle_sigma_compiled(
             fast, cells, amp2, pos, (var_a, u_floor, incoherence_scale, reference_coherence)
         )
+        if found is not None:
+            return found
     coh = np.clip(dsp.finite_copy(np.asarray(cells.coherence, dtype=np.float64), nan=1.0), 0.0, 1.0)
     n_chan = pos.shape[0]
     loss = 1.0 - coh
@@ -179,25 +181,29 @@ def _array_spreads(positions: bytes) -> tuple[int, float, float]:
 
 def _angle_sigma_compiled(
     fast: Any, cells: AngleCells, amp2: np.ndarray, pos: np.ndarray, opts: tuple
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray] | None:
     """:func:`angle_sigma` on the numba kernel
-    (:func:`mmphase.velocity.compiled_errors.angle_sigma`)."""
+    (:func:`mmphase.velocity.compiled_errors.angle_sigma`); None when a per-cell field
+    is not a ``(k,)`` array (the numpy path broadcasts it)."""
     var_a, u_floor, incoherence_scale, reference = opts
     k = amp2.size
-
-    def per_cell(x: Any) -> np.ndarray:
-        if x is None:
-            return np.ones(k)
-        values = np.asarray(x, dtype=np.float64)
-        if values.shape != (k,):
-            values = np.broadcast_to(values, (k,))
-        return np.ascontiguousarray(values)
-
+    ones = np.ones(k)
+    per_cell = kernels.columns(
+        k,
+        amp2,
+        cells.coherence,
+        cells.az_deg,
+        cells.el_deg,
+        ones if cells.crb_scale is None else cells.crb_scale,
+        ones if cells.floor_scale is None else cells.floor_scale,
+    )
+    if per_cell is None:
+        return None
     return fast.angle_sigma(
-        np.ascontiguousarray(amp2),
-        per_cell(cells.coherence),
-        (per_cell(cells.az_deg), per_cell(cells.el_deg)),
-        (per_cell(cells.crb_scale), per_cell(cells.floor_scale)),
+        per_cell[0],
+        per_cell[1],
+        per_cell[2:4],
+        per_cell[4:6],
         _array_spreads(np.ascontiguousarray(pos).tobytes()),
         (
             float(var_a),

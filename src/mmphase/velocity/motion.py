@@ -186,7 +186,7 @@ def fuse_velocities(
         return float("nan"), float("nan"), np.zeros(0, dtype=bool)
     prior, q = votes.weights(k)
     fast = kernels.compiled()
-    cols = None if fast is None else _columns(k, v, s, prior, q)
+    cols = None if fast is None else kernels.columns(k, v, s, prior, q)
     if cols is not None and all(np.isfinite(x).all() for x in cols):
         return _fuse_compiled(fast, cols[:2], cols[2:], previous, options)
     k_sigma, abs_tol_mps, rel_tol = options.k_sigma, options.abs_tol_mps, options.rel_tol
@@ -231,20 +231,10 @@ def fuse_velocities(
     return center, max(internal, scatter), inlier
 
 
-def _columns(k: int, *arrays: Any) -> Any:
-    """``arrays`` as contiguous float64 ``(k,)`` columns for a kernel, which indexes them
-    without bounds checks; None when one has another shape (the numpy path then
-    broadcasts it, or raises, as it always did)."""
-    out = tuple(np.asarray(x, dtype=np.float64) for x in arrays)
-    if any(a.shape != (k,) for a in out):
-        return None
-    return tuple(np.ascontiguousarray(a) for a in out)
-
-
 def _fuse_compiled(
     fast: Any,
-    measured: tuple[np.ndarray, np.ndarray],
-    votes: tuple[np.ndarray, np.ndarray],
+    measured: tuple[np.ndarray, ...],
+    votes: tuple[np.ndarray, ...],
     previous: float | None,
     options: FusionOptions,
 ) -> tuple[float, float, np.ndarray]:
@@ -487,13 +477,11 @@ def fit_velocity_vector(
         prev = np.asarray(previous, dtype=np.float64).reshape(p)
     fit_rows = np.ones(k, dtype=bool) if vote_only is None else ~np.asarray(vote_only, dtype=bool)
     fast = kernels.compiled()
-    cols = None if fast is None else _columns(k, prior, q, fit_rows)
-    if cols is not None and np.isfinite(cols[0]).all() and np.isfinite(cols[1]).all():
-        built = _model_compiled(fast, returns, vr, p)
-        if built is not None and built[0]:  # (not finite: the numpy path's NaN fit; the
-            # kernel's LAPACK would raise)
-            model_k = (vr, built[1], built[2], built[3])
-            return _fit_compiled(fast, model_k, cols[:2], prev, fit_rows, options)
+    votes_k = None if fast is None or fit_rows.shape != (k,) else kernels.columns(k, prior, q)
+    if votes_k is not None and np.isfinite(votes_k[0]).all() and np.isfinite(votes_k[1]).all():
+        model_k = _model_compiled(fast, returns, vr, p)
+        if model_k is not None:
+            return _fit_compiled(fast, model_k, votes_k, prev, fit_rows, options)
     model = _RadialModel(returns, vr, p)
     found = _consensus(model, (prior, q), prev, fit_rows, options)
     if found is None:
@@ -503,10 +491,11 @@ def fit_velocity_vector(
 
 def _model_compiled(fast: Any, returns: Returns, vr: np.ndarray, p: int) -> Any:
     """``_RadialModel`` of ``returns`` on the numba kernel
-    (:func:`mmphase.velocity.compiled_vector.radial_model`): ``(finite, a, s_vr2,
-    sensitivities)``; None when a field is not a ``(k,)`` array."""
+    (:func:`mmphase.velocity.compiled_vector.radial_model`): ``(vr, a, s_vr2,
+    sensitivities)``; None when a field is not a ``(k,)`` array or a value is not finite
+    (the numpy path's NaN fit: the kernel's LAPACK would raise)."""
     s_el = returns.el_sigma_rad
-    cols = _columns(
+    cols = kernels.columns(
         vr.size,
         vr,
         returns.radial_sigma,
@@ -517,13 +506,16 @@ def _model_compiled(fast: Any, returns: Returns, vr: np.ndarray, p: int) -> Any:
     )
     if cols is None:
         return None
-    return fast.radial_model(*cols[:2], cols[2:5], cols[5], s_el is not None, p)
+    finite, a, s_vr2, sens = fast.radial_model(
+        cols[0], cols[1], cols[2:5], cols[5], s_el is not None, p
+    )
+    return (cols[0], a, s_vr2, sens) if finite else None
 
 
 def _fit_compiled(
     fast: Any,
     model: tuple[np.ndarray, np.ndarray, np.ndarray, tuple],
-    votes: tuple[np.ndarray, np.ndarray],
+    votes: tuple[np.ndarray, ...],
     prev: np.ndarray | None,
     fit_rows: np.ndarray,
     options: VectorFitOptions,
@@ -535,7 +527,7 @@ def _fit_compiled(
     k, p = a.shape
     f = options.fusion
     found, v, cov, inlier, observable, sensitivity = fast.fit_vector(
-        (a, np.ascontiguousarray(vr), s_vr2, sens, _combinations(k, p).reshape(-1, p)),
+        (a, vr, s_vr2, sens, _combinations(k, p).reshape(-1, p)),
         votes,
         np.zeros(p) if prev is None else prev,
         prev is not None,
@@ -927,16 +919,16 @@ def angle_covariances(
     el_common, az_common = common_sigma_rad
     sens = fit.sensitivity
     fast = kernels.compiled()
+    cells = None
     if fast is not None and sens is not None and np.isfinite(sens).all():
+        cells = kernels.columns(sens.shape[-1], az_deg, el_deg, el_sigma_rad)
+    if fast is not None and cells is not None:
         return fast.fit_covariance(
             np.ascontiguousarray(fit.covariance, dtype=np.float64),
             np.ascontiguousarray(fit.velocity, dtype=np.float64),
             np.ascontiguousarray(sens, dtype=np.float64),
-            (
-                np.ascontiguousarray(az_deg, dtype=np.float64),
-                np.ascontiguousarray(el_deg, dtype=np.float64),
-            ),
-            np.ascontiguousarray(el_sigma_rad, dtype=np.float64),
+            cells[:2],
+            cells[2],
             (float(el_common), float(az_common)),
         )
     planar = fit.covariance
