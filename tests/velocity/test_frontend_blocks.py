@@ -37,8 +37,7 @@ def test_bins_raw_equals_the_dft_of_the_decoded_cube(cfg):
     assert np.abs(z - ref).max() <= 1e-5 * scale  # float32 sums of exact integers
     # reflector-major memory: each reflector's (loop, tx, rx) samples are contiguous
     assert np.moveaxis(z, -1, 0).flags.c_contiguous
-    # one product over the whole frame: bit for bit the plain float32 product (row blocks
-    # would round with the BLAS's thread count, and a batch worker runs one thread)
+    # one product over the whole frame: bit for bit the plain float32 product
     raw = values.reshape(-1, 2 * cfg.num_samples)
     m = np.random.default_rng(1).standard_normal((raw.shape[1], 6)).astype(np.float32)
     assert np.array_equal(fe._raw_product(raw, m), raw.astype(np.float32) @ m)

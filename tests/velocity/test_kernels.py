@@ -681,6 +681,32 @@ def test_raw_dft_kernel_agrees(numba_or_skip, backend, window_kind, remove_dc):
             assert np.array_equal(got, ref)
 
 
+@pytest.mark.parametrize("remove_dc", [True, False])
+def test_profile_spectrum_kernel_agrees(numba_or_skip, backend, remove_dc):
+    """The compiled input of the profile loops' range FFT (one gather of each raw value)
+    gives the numpy path's range spectrum and range-Doppler map bit for bit, on sample
+    counts that are and are not a power of two (numpy's complex mean multiplies by the
+    count's reciprocal), 2 and 3 TX slots in a TX order that is not the identity."""
+    from mmphase.radar.capture_writer import encode_frame
+    from mmphase.radar.config import example_config
+    from mmphase.velocity.detect import FrontEnd
+
+    rng = np.random.default_rng(11)
+    for masks, n_samples in (((1, 4, 2), 64), ((2, 1), 192), ((1, 4, 2), 192)):
+        cfg = example_config(
+            num_samples=n_samples, rx_mask=0b1111, chirp_tx_masks=masks, loops_per_frame=40
+        )
+        shape = cfg.cube_shape
+        cube = rng.integers(-2000, 2000, shape) + 1j * rng.integers(-2000, 2000, shape)
+        values = encode_frame(cube.astype(np.complex64), cfg)
+        fe = FrontEnd(cfg, remove_dc=remove_dc, profile_loops=16)
+        ref, got = both(backend, lambda fe=fe, values=values: fe._spectrum_raw(values).copy())
+        assert np.array_equal(got, ref)
+        ref, got = both(backend, lambda fe=fe, values=values: fe.detection_map_raw(values))
+        assert np.array_equal(got, ref)
+        assert np.array_equal(got, fe.detection_map(cube.astype(np.complex64)))
+
+
 def test_median_is_numpy_median():
     """``dsp.median`` is ``np.median`` of every element: odd and even sizes, float32,
     float64 and integers, 2-D slices, NaN anywhere."""

@@ -51,25 +51,30 @@ def profile_spectrum_input(
     before its FFT): loop ``first + l stride`` of the raw int16 ``rows`` ``(loop,
     values)``, gathered by ``take`` (positions of the decoded re, im values in one
     loop's raw values), less its mean over samples (the sums of integers are exact) and
-    times ``window``, into ``out`` ``(profile loop, channel, sample)`` complex128."""
+    times ``window``, into ``out`` ``(profile loop, channel, sample)`` complex128.
+
+    Each value is gathered once (into ``out``, while the sums run), then read back from
+    ``out``: the strided gather is the costly part, the arithmetic is numpy's."""
     n_prof, n_chan, n_samp = out.shape
-    inv = 1.0 / n_samp
+    inv = 1.0 / n_samp  # numpy's complex mean multiplies by the reciprocal of the count
     for lp in range(n_prof):
         row = rows[first + lp * stride]
         for c in range(n_chan):
             base = 2 * n_samp * c
-            mr = 0.0
-            mi = 0.0
-            if remove_dc:
-                for n in range(n_samp):
-                    mr += row[take[base + 2 * n]]
-                    mi += row[take[base + 2 * n + 1]]
-                mr *= inv
-                mi *= inv
+            o = out[lp, c]
+            sr = 0.0
+            si = 0.0
             for n in range(n_samp):
-                re = row[take[base + 2 * n]] - mr
-                im = row[take[base + 2 * n + 1]] - mi
-                out[lp, c, n] = complex(re * window[n], im * window[n])
+                re = float(row[take[base + 2 * n]])
+                im = float(row[take[base + 2 * n + 1]])
+                sr += re
+                si += im
+                o[n] = complex(re, im)
+            mr = sr * inv if remove_dc else 0.0
+            mi = si * inv if remove_dc else 0.0
+            for n in range(n_samp):
+                v = o[n]
+                o[n] = complex((v.real - mr) * window[n], (v.imag - mi) * window[n])
 
 
 @_jit
@@ -106,10 +111,17 @@ def _unwrap_away(out: np.ndarray, mid: int, stop: int, direction: int) -> None: 
 
 @_jit
 def _combine(
-    z: np.ndarray, tl: np.ndarray, frac: np.ndarray, st: float, a: np.ndarray, s: np.ndarray
+    z: np.ndarray,
+    tl: np.ndarray,
+    frac: np.ndarray,
+    st: float,
+    a: np.ndarray,
+    s: np.ndarray,
+    series: bool = True,
 ) -> None:  # pragma: no cover - compiled
-    """Channel vector ``a`` (channel,) and combined series ``s`` (loop,) of one reflector's
-    ``z`` (loop, channel) demodulated by the step ``st`` (``dsp.fit_phase_slope``)."""
+    """Channel vector ``a`` (channel,) and combined series ``s`` (loop,; left as it is
+    unless ``series``) of one reflector's ``z`` (loop, channel) demodulated by the step
+    ``st`` (``dsp.fit_phase_slope``)."""
     n_loop, n_chan = z.shape
     ra = np.empty(n_loop, dtype=np.complex128)
     for i in range(n_loop):
@@ -125,6 +137,8 @@ def _combine(
         rb = complex(math.cos(st * frac[c]), -math.sin(st * frac[c]))
         a[c] = rb * (a[c] / n_loop)
         w[c] = rb * a[c].conjugate()
+    if not series:
+        return
     for i in range(n_loop):
         acc = 0j
         for c in range(n_chan):
@@ -184,7 +198,7 @@ def fit_phase_slope(
             sd = math.sqrt(rr / max(n_loop - 2, 1) / sxx)
             rho = min(max(lag / max(rr, 1e-300), 0.0), 0.95)
             std[j] = sd * math.sqrt((1 + rho) / (1 - rho))
-        _combine(z, tl, frac, step[j], a, s)
+        _combine(z, tl, frac, step[j], a, s, with_phase)
         avec[:, j] = a
         if with_phase:
             _unwrap_centre(s, resid)

@@ -230,8 +230,9 @@ class FrontEnd:
     def _raw_product(self, raw: np.ndarray, mr: np.ndarray) -> np.ndarray:
         """``raw.astype(float32) @ mr``, converting into a reused buffer (a fresh
         frame-sized float32 array per frame costs its page faults). One product over the
-        whole frame: products in row blocks round differently with the BLAS's thread count
-        (a Dask worker runs one thread), and the outputs must not depend on it.
+        whole frame, the plain formula's: its last bits are the BLAS's, and change with
+        the BLAS's thread count as any product's do (the commands and the campaign
+        workers run one BLAS thread; see ``docs/method.md``, *Python API*).
 
         Parameters
         ----------

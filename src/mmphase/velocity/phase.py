@@ -377,16 +377,20 @@ class PhaseEstimator(Estimator):
             threshold=thr,
         )
 
-    def _initial_steps(self, zk: np.ndarray, dop: np.ndarray, n_dop: int) -> np.ndarray:
+    def _initial_steps(
+        self, zk: np.ndarray, dop: np.ndarray, n_dop: int, zt: np.ndarray | None = None
+    ) -> np.ndarray:
         """First estimate of each candidate's phase step per ``Tr``: among the aliases of
         its Doppler bin in the detection map (the profile loops are ``stride`` loops
         apart) and the pulse-pair estimate, the one with the most coherent power over
-        the whole frame (the pulse-pair alone follows whatever dominates the bin)."""
+        the whole frame (the pulse-pair alone follows whatever dominates the bin).
+
+        ``zt``: ``zk`` as finite reflector-major ``(k, loop, channel)`` complex128, for
+        the kernel (None: on the numpy path, or when ``zk`` is not finite)."""
         pulse_pair = dsp.coherent_phase_step(zk)
         stride = self.front.profile_stride
         fast = kernels.compiled()
-        if fast is not None and np.isfinite(zk).all() and np.isfinite(pulse_pair).all():
-            zt = np.ascontiguousarray(np.moveaxis(zk, 2, 0), dtype=np.complex128)
+        if fast is not None and zt is not None and np.isfinite(pulse_pair).all():
             return fast.alias_steps(zt, dop.astype(np.float64), n_dop, stride, pulse_pair)
         d = np.where(dop >= n_dop / 2, dop - n_dop, dop).astype(np.float64)
         base = 2 * np.pi * d / n_dop
@@ -661,9 +665,16 @@ class PhaseEstimator(Estimator):
         zk = z.reshape(n_loop, -1, z.shape[-1])
         scale = self.lam / (4 * math.pi * self.tr)
         self.reflector_phases = []
-        step0 = self._initial_steps(zk, dop, rd_map.shape[0])
+        # the kernels' complex128 reflector-major copy, made once for both fits
+        zt = None
+        if kernels.compiled() is not None and np.isfinite(zk).all():
+            zt = np.ascontiguousarray(np.moveaxis(zk, 2, 0), dtype=np.complex128)
+        step0 = self._initial_steps(zk, dop, rd_map.shape[0], zt)
         steps, steps_std, avec, phases = dsp.fit_phase_slope(
-            zk, self.times, step0, with_phase=self.keep_phase
+            zk if zt is None else np.moveaxis(zt, 0, 2),
+            self.times,
+            step0,
+            with_phase=self.keep_phase,
         )
         k = fbins.size
         noise_var = self._noise_variance(rd_map) if self.dims > 1 or self.incoherence else 0.0
