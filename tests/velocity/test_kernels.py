@@ -651,6 +651,46 @@ def test_forward_consensus_kernel_agrees(
     np.testing.assert_allclose(got[:2], ref[:2], rtol=1e-13)
 
 
+@pytest.mark.filterwarnings("ignore:invalid value encountered")  # numpy's inf * 0
+@SETTINGS
+@given(seed=st.integers(0, 2**31), k=st.integers(1, 12), odd=st.booleans())
+def test_vote_weights_kernel_agrees(numba_or_skip, backend, seed, k, odd):
+    """The compiled consensus weights are the numpy ones bit for bit: reflectors that
+    share a vote (adjacent bins, same radial velocity and direction), an articulated
+    mover beside a static return, azimuth gaps at the thresholds, and (``odd``) NaN and
+    infinite values among the velocities, errors, cosines and coherences."""
+    from types import SimpleNamespace
+
+    from mmphase.radar.config import example_config
+    from mmphase.velocity import make_estimator
+
+    rng = np.random.default_rng(seed)
+    vr = np.round(rng.normal(-0.3, 0.2, k), 2)  # repeated values: shared votes
+    cos = rng.uniform(0.3, 1.0, k)
+    m = SimpleNamespace(
+        vr=vr,
+        vr_sig=10 ** rng.uniform(-4, -1.5, k),
+        cos=cos,
+        v=-vr / cos,
+        coh=rng.uniform(-0.1, 1.1, k),
+        az0=rng.choice([-20.0, -15.0, -9.5, -5.0, 0.0, 0.0, 5.0, 5.5, 15.0, 20.5], k),
+        ranges=np.round(rng.uniform(1, 3, k), 1),
+        cells=SimpleNamespace(fbins=np.round(rng.uniform(20, 30, k))),
+    )
+    if odd:
+        for name, bad in (("v", np.nan), ("vr_sig", np.inf), ("cos", np.nan), ("coh", np.nan)):
+            getattr(m, name)[rng.integers(0, k)] = bad
+        m.v[rng.integers(0, k)] = -np.inf
+        m.vr_sig[rng.integers(0, k)] = np.nan
+        m.vr[rng.integers(0, k)] = rng.choice([np.inf, np.nan])
+    cfg = example_config(rx_mask=0b1111, chirp_tx_masks=(1, 4), loops_per_frame=16)
+    ref, got = both(backend, lambda: make_estimator(cfg, "phase")._votes(m))
+    for r, g in zip(ref, got, strict=True):
+        assert r.dtype == g.dtype
+        np.testing.assert_array_equal(g, r)
+    assert ref[1].max() >= 1 and np.all(ref[1] >= 1)
+
+
 @pytest.mark.parametrize("window_kind", ["hann", "blackman", "rect"])
 @pytest.mark.parametrize("remove_dc", [True, False])
 def test_raw_dft_kernel_agrees(numba_or_skip, backend, window_kind, remove_dc):

@@ -22,9 +22,10 @@ from mmphase.velocity.compiled_errors import angle_sigma, fit_covariance
 from mmphase.velocity.compiled_fusion import fuse_forward
 from mmphase.velocity.compiled_split import two_directions
 from mmphase.velocity.compiled_vector import fit_vector, radial_model
+from mmphase.velocity.compiled_votes import vote_weights
 
-# the forward consensus, the splitter's search, the vector fit (its model, its search)
-# and its error terms, compiled in modules of their own
+# the consensus weights, the forward consensus, the splitter's search, the vector fit
+# (its model, its search) and its error terms, compiled in modules of their own
 __all__ = [
     "angle_sigma",
     "fit_covariance",
@@ -32,6 +33,7 @@ __all__ = [
     "fuse_forward",
     "radial_model",
     "two_directions",
+    "vote_weights",
 ]
 
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")

@@ -129,6 +129,7 @@ CORE_KERNELS = (
     "reflector_major",
     "alias_steps",
     "fit_phase_slope",
+    "vote_weights",
     "fuse_forward",
 )
 """The kernels every phase estimate from raw values calls: compiled once, the cache is

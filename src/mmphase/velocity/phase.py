@@ -289,14 +289,17 @@ class PhaseEstimator(Estimator):
         self._splitter = self._load_kernels()
 
     def _load_kernels(self) -> DirectionSplitter | None:
-        """With the numba kernels: the motion model's own (the forward consensus; the
-        vector fit, its error terms, the origin correction and, when cells are split,
-        the splitter) loaded now, compiled the first time, by one call each on a tiny
-        input: before the first frame, not during the first frames of a live stream (or
-        at its first cell of two directions). Returns the splitter so made (None: made
-        when first needed)."""
-        if kernels.compiled() is None:
+        """With the numba kernels: the consensus weights and the motion model's own (the
+        forward consensus; the vector fit, its error terms, the origin correction and,
+        when cells are split, the splitter) loaded now, compiled the first time, by one
+        call each on a tiny input: before the first frame, not during the first frames
+        of a live stream (or at its first cell of two directions). Returns the splitter
+        so made (None: made when first needed)."""
+        fast = kernels.compiled()
+        if fast is None:
             return None
+        one = np.ones(1)
+        fast.vote_weights(*(one,) * 8, (1.0, 0.5, 1.5, 0.5, 0.5))  # the consensus weights
         if self.dims == 1:
             fuse_velocities(np.zeros(2), np.ones(2))  # the forward consensus
             return None
@@ -719,6 +722,19 @@ class PhaseEstimator(Estimator):
         of an articulated mover), ``share`` (peaks of one object share a vote), forward
         speed error ``sig`` and whether it is ``eligible`` (in the field of view)."""
         v, vr_all, vr_sig, cosb, fbins = m.v, m.vr, m.vr_sig, m.cos, m.cells.fbins
+        fast = kernels.compiled()
+        cols = None if fast is None else kernels.columns(v.size, v, vr_all, vr_sig, cosb, fbins)
+        if cols is not None:
+            opts = (
+                float(self.incoherence_scale),
+                float(self.min_cos),
+                self.min_separation + 0.5,
+                float(self.articulation_m),
+                float(self.articulation_mps),
+            )
+            more = kernels.columns(v.size, m.coh, m.az0, m.ranges)
+            if more is not None:
+                return fast.vote_weights(*cols, *more, opts)  # type: ignore[union-attr]
         # a range bin shared by scatterers in several directions (low array coherence)
         # has a biased angle: its forward speed gets an uncertainty that grows with the
         # incoherence, and less say in the consensus
