@@ -21,24 +21,16 @@ _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 @_jit
 def vote_weights(
-    v: np.ndarray,
-    vr: np.ndarray,
-    vr_sig: np.ndarray,
-    cosb: np.ndarray,
-    fbins: np.ndarray,
-    coh: np.ndarray,
-    az: np.ndarray,
-    ranges: np.ndarray,
-    opts: tuple,
+    cols: tuple, opts: tuple
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover - compiled
     """``PhaseEstimator._votes`` of ``k`` reflectors.
 
     Parameters
     ----------
-    v, vr, vr_sig, cosb, fbins, coh, az, ranges : ndarray of float64, shape ``(k,)``
-        Forward speed, radial velocity and its error (m/s), cosine off boresight,
-        fractional range bin, array coherence (NaN: none), azimuth with NaN as 0 (deg),
-        range (m).
+    cols : tuple of 8 ndarray of float64, shape ``(k,)``
+        ``(v, vr, vr_sig, cosb, fbins, coh, az, ranges)``: forward speed, radial
+        velocity and its error (m/s), cosine off boresight, fractional range bin, array
+        coherence (NaN: none), azimuth with NaN as 0 (deg), range (m).
     opts : tuple of float
         ``(incoherence_scale, min_cos, min_separation + 0.5, articulation_m,
         articulation_mps)``.
@@ -48,6 +40,7 @@ def vote_weights(
     quality, share, sig, eligible : ndarray, shape ``(k,)``
         float64, int64, float64 (m/s), bool.
     """
+    v, vr, vr_sig, cosb, fbins, coh, az, ranges = cols
     scale, min_cos, bin_gap, art_m, art_mps = opts
     k = v.size
     c = np.empty(k)

@@ -299,7 +299,7 @@ class PhaseEstimator(Estimator):
         if fast is None:
             return None
         one = np.ones(1)
-        fast.vote_weights(*(one,) * 8, (1.0, 0.5, 1.5, 0.5, 0.5))  # the consensus weights
+        fast.vote_weights((one,) * 8, (1.0, 0.5, 1.5, 0.5, 0.5))  # the consensus weights
         if self.dims == 1:
             fuse_velocities(np.zeros(2), np.ones(2))  # the forward consensus
             return None
@@ -388,11 +388,13 @@ class PhaseEstimator(Estimator):
         apart) and the pulse-pair estimate, the one with the most coherent power over
         the whole frame (the pulse-pair alone follows whatever dominates the bin).
 
-        ``zt``: ``zk`` as finite reflector-major ``(k, loop, channel)`` complex128, for
-        the kernel (None: on the numpy path, or when ``zk`` is not finite)."""
+        ``zt``: ``zk`` as reflector-major ``(k, loop, channel)`` complex128 for the
+        kernel, when the caller has it (made here otherwise)."""
         pulse_pair = dsp.coherent_phase_step(zk)
         stride = self.front.profile_stride
         fast = kernels.compiled()
+        if fast is not None and zt is None and np.isfinite(zk).all():
+            zt = np.ascontiguousarray(np.moveaxis(zk, 2, 0), dtype=np.complex128)
         if fast is not None and zt is not None and np.isfinite(pulse_pair).all():
             return fast.alias_steps(zt, dop.astype(np.float64), n_dop, stride, pulse_pair)
         d = np.where(dop >= n_dop / 2, dop - n_dop, dop).astype(np.float64)
@@ -723,18 +725,17 @@ class PhaseEstimator(Estimator):
         speed error ``sig`` and whether it is ``eligible`` (in the field of view)."""
         v, vr_all, vr_sig, cosb, fbins = m.v, m.vr, m.vr_sig, m.cos, m.cells.fbins
         fast = kernels.compiled()
-        cols = None if fast is None else kernels.columns(v.size, v, vr_all, vr_sig, cosb, fbins)
-        if cols is not None:
-            opts = (
-                float(self.incoherence_scale),
-                float(self.min_cos),
-                self.min_separation + 0.5,
-                float(self.articulation_m),
-                float(self.articulation_mps),
-            )
-            more = kernels.columns(v.size, m.coh, m.az0, m.ranges)
-            if more is not None:
-                return fast.vote_weights(*cols, *more, opts)  # type: ignore[union-attr]
+        if fast is not None:
+            cols = kernels.columns(v.size, v, vr_all, vr_sig, cosb, fbins, m.coh, m.az0, m.ranges)
+            if cols is not None:
+                opts = (
+                    float(self.incoherence_scale),
+                    float(self.min_cos),
+                    self.min_separation + 0.5,
+                    float(self.articulation_m),
+                    float(self.articulation_mps),
+                )
+                return fast.vote_weights(cols, opts)
         # a range bin shared by scatterers in several directions (low array coherence)
         # has a biased angle: its forward speed gets an uncertainty that grows with the
         # incoherence, and less say in the consensus
