@@ -198,7 +198,11 @@ def median(x: np.ndarray) -> float:
     part = np.partition(flat, kth)
     if flat.dtype.kind == "f" and np.isnan(part[-1]):
         return float("nan")
-    return float(part[m]) if n % 2 else float(np.mean(part[m - 1 : m + 1]))
+    if n % 2:
+        return float(part[m])
+    if flat.dtype.kind == "f":  # np.mean of the two: their sum halved, in their precision
+        return float((part[m - 1] + part[m]) / 2)
+    return float(np.mean(part[m - 1 : m + 1]))
 
 
 def noise_floor(profile: np.ndarray, lo: int = 0, hi: int | None = None) -> float:

@@ -241,6 +241,11 @@ class PhaseEstimator(Estimator):
             )
         self.channel_calibration: np.ndarray | None = cal
         self.angle_floor = vec.angle_floor
+        x = self.positions[:, 0]
+        # the calibration loss of a phase error that shifts u by the angle floor
+        self._split_loss_floor = (np.pi * self.angle_floor) ** 2 * float(
+            ((x - x.mean()) ** 2).sum()
+        )
         self.angle_bias_sigma = vec.angle_bias_sigma
         self.elevation_bias_sigma = vec.elevation_bias_sigma
         # the raised row's phase error as the calibration floor has it (0 without elevation)
@@ -491,17 +496,21 @@ class PhaseEstimator(Estimator):
         own = np.maximum(loss - noise_loss, 0.0)
         # the calibration's loss: the best other reflector's (or, alone, the loss of a
         # phase error that shifts u by the assumed floor)
-        x = self.positions[:, 0]
-        default = (np.pi * self.angle_floor) ** 2 * float(((x - x.mean()) ** 2).sum())
+        default = self._split_loss_floor
         residual = energy * loss
         out: list[tuple[int, TwoDirections, np.ndarray]] = []
         order = np.argsort(own)
+        # each cell's best other reflector (none when alone) and what its split must beat
+        other = np.where(np.arange(k) != order[0], order[0], order[1] if k > 1 else -1)
+        refs = np.where(other >= 0, np.maximum(own[other], default), default)
+        needs = 16 * var_a + 2 * refs * energy
+        worth = np.isfinite(residual) & (residual > needs)
+        if not worth.any():
+            return out
         for i in np.argsort(-residual):
-            j = order[0] if order[0] != i else (order[1] if k > 1 else -1)
-            ref = max(float(own[j]), default) if j >= 0 else default
-            need = 16 * var_a + 2 * ref * energy[i]
-            if not (np.isfinite(residual[i]) and residual[i] > need):
+            if not worth[i]:
                 continue
+            ref, need = float(refs[i]), float(needs[i])
             if self._splitter is None:
                 self._splitter = DirectionSplitter(self.positions, elevation=self.elevation)
             el = math.radians(float(cells.el[i]))
@@ -695,6 +704,8 @@ class PhaseEstimator(Estimator):
         )
         if self.dims > 1 and self.use_angle and self.split_directions:
             cells = self._resolve_directions(cells, noise_var, n_loop)
+        # the kernels' complex128 copy stands for the cells while none was split
+        z_c128 = None if zt is None or cells.z is not zk else np.moveaxis(zt, 0, 2)
         zk, steps, steps_std = cells.z, cells.steps, cells.std
         if self.incoherence:
             incoh = dsp.rank_one_excess(zk, self.times, steps, cells.avec, noise_var)
@@ -704,7 +715,9 @@ class PhaseEstimator(Estimator):
             self.reflector_phases = [cells.phases[:, i] for i in range(cells.fbins.size)]
         if self.dims > 1:
             # a turning radar: the range rate of the origin, not of the phase centre
-            d_step, d_std = origin_step_correction(zk, self.times, steps, self.positions[:, 0])
+            d_step, d_std = origin_step_correction(
+                zk if z_c128 is None else z_c128, self.times, steps, self.positions[:, 0]
+            )
             steps = steps + d_step
             steps_std = np.hypot(steps_std, d_std)
         # the array vectors as measured (``mmphase calibrate`` fits the channels to them)
