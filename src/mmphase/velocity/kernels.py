@@ -3,10 +3,11 @@
 The numpy functions of :mod:`mmphase.velocity.dsp` are the reference; with numba
 installed (``pip install 'mmphase[fast]'``) the per-reflector stages (the phase-slope
 fit, the first phase step, the angle search of a two-level array, the origin
-correction), the forward consensus, the vector models' robust fit, error terms and
-direction splitter, and the small front-end steps around the FFTs and products run as
-compiled kernels (:mod:`mmphase.velocity.compiled`) that give the same values to about
-1e-13 (other summation orders). The environment variable ``MMPHASE_KERNELS`` chooses:
+correction), the consensus weights, the forward consensus, the vector models' robust
+fit, error terms and direction splitter, and the small front-end steps around the FFTs
+and products run as compiled kernels (:mod:`mmphase.velocity.compiled`) that give the
+same values to about 1e-13 (other summation orders). The environment variable
+``MMPHASE_KERNELS`` chooses:
 
 - unset, empty or ``default``: numba only where it pays: when the process said it is
   about to estimate a long run (:func:`expect_frames`, called by ``mmphase estimate``,
