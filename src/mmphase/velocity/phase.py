@@ -385,6 +385,15 @@ class PhaseEstimator(Estimator):
             threshold=thr,
         )
 
+    @staticmethod
+    def _kernel_copy(zk: np.ndarray) -> np.ndarray | None:
+        """``zk`` ``(loop, channel, k)`` as the kernels read it: reflector-major ``(k,
+        loop, channel)`` complex128; None on the numpy path or when a value is not
+        finite (the numpy path takes those)."""
+        if kernels.compiled() is None or not np.isfinite(zk).all():
+            return None
+        return np.ascontiguousarray(np.moveaxis(zk, 2, 0), dtype=np.complex128)
+
     def _initial_steps(
         self, zk: np.ndarray, dop: np.ndarray, n_dop: int, zt: np.ndarray | None = None
     ) -> np.ndarray:
@@ -398,8 +407,8 @@ class PhaseEstimator(Estimator):
         pulse_pair = dsp.coherent_phase_step(zk)
         stride = self.front.profile_stride
         fast = kernels.compiled()
-        if fast is not None and zt is None and np.isfinite(zk).all():
-            zt = np.ascontiguousarray(np.moveaxis(zk, 2, 0), dtype=np.complex128)
+        if zt is None:
+            zt = self._kernel_copy(zk)
         if fast is not None and zt is not None and np.isfinite(pulse_pair).all():
             return fast.alias_steps(zt, dop.astype(np.float64), n_dop, stride, pulse_pair)
         d = np.where(dop >= n_dop / 2, dop - n_dop, dop).astype(np.float64)
@@ -679,10 +688,7 @@ class PhaseEstimator(Estimator):
         zk = z.reshape(n_loop, -1, z.shape[-1])
         scale = self.lam / (4 * math.pi * self.tr)
         self.reflector_phases = []
-        # the kernels' complex128 reflector-major copy, made once for both fits
-        zt = None
-        if kernels.compiled() is not None and np.isfinite(zk).all():
-            zt = np.ascontiguousarray(np.moveaxis(zk, 2, 0), dtype=np.complex128)
+        zt = self._kernel_copy(zk)  # made once for both fits
         step0 = self._initial_steps(zk, dop, rd_map.shape[0], zt)
         steps, steps_std, avec, phases = dsp.fit_phase_slope(
             zk if zt is None else np.moveaxis(zt, 0, 2),
