@@ -177,6 +177,32 @@ def test_a_signal_in_a_garbage_collector_callback_is_delivered_again() -> None:
     assert threading.current_thread() is threading.main_thread()
 
 
+def test_a_signal_in_an_extension_modules_initialisation_is_delivered_again(monkeypatch):
+    """A compiled module that runs Python code as it starts (matplotlib's ``ft2font``)
+    is left half made by an exception raised there, and the interpreter aborts at its
+    exit: the handler defers a signal that comes then. The frame is caught where the
+    extension loader hands the module's initialisation to the interpreter."""
+    import importlib._bootstrap as bootstrap
+    import importlib.machinery
+
+    from mmphase.cli import _swallowing
+
+    frames = []
+
+    def initialise(fn, *args):
+        frames.append(sys._getframe())
+        raise ImportError("not loaded")
+
+    monkeypatch.setattr(bootstrap, "_call_with_frames_removed", initialise)
+    spec = importlib.machinery.ModuleSpec("not_a_module", None)
+    loader = importlib.machinery.ExtensionFileLoader("not_a_module", "/nonexistent.so")
+    for step in (loader.create_module, loader.exec_module):
+        with pytest.raises(ImportError):
+            step(spec) if step == loader.create_module else step(object())
+    assert len(frames) == 2 and all(_swallowing(f) for f in frames)
+    assert not _swallowing(sys._getframe())
+
+
 def test_a_signal_a_library_swallows_still_stops_the_command(monkeypatch, capsys, tmp_path):
     """A library's ``except BaseException`` eats Terminated: main still exits 143 and no
     output is moved into place after the signal."""

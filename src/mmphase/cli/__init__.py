@@ -21,6 +21,7 @@ import contextlib
 import errno
 import gc
 import importlib
+import importlib.machinery
 import os
 import signal
 import sys
@@ -109,11 +110,21 @@ status 128 + the signal's number)."""
 _NOTING = True
 
 
+_EXTENSION_INIT = frozenset(
+    getattr(importlib.machinery.ExtensionFileLoader, name).__code__
+    for name in ("create_module", "exec_module")
+)
+"""The import machinery's frames around a compiled extension module's initialisation."""
+
+
 def _swallowing(frame: FrameType | None) -> bool:
-    """True when ``frame`` runs inside a garbage-collector callback or a ``__del__``,
-    where Python prints an exception and drops it ("Exception ignored in ..."): JAX's
-    ``_xla_gc_callback`` would swallow a SIGTERM there."""
-    codes = {getattr(cb, "__code__", None) for cb in gc.callbacks}
+    """True when ``frame`` runs where an exception must not be raised: inside a
+    garbage-collector callback or a ``__del__``, where Python prints an exception and
+    drops it ("Exception ignored in ..."; JAX's ``_xla_gc_callback`` would swallow a
+    SIGTERM there), or inside the initialisation of a compiled extension module, which
+    an exception leaves half made (matplotlib's ``ft2font`` runs Python code as it
+    starts: a SIGHUP there failed the import and aborted the interpreter at its exit)."""
+    codes = {getattr(cb, "__code__", None) for cb in gc.callbacks} | _EXTENSION_INIT
     while frame is not None:
         if frame.f_code in codes or frame.f_code.co_name == "__del__":
             return True
