@@ -748,8 +748,8 @@ def test_profile_spectrum_kernel_agrees(numba_or_skip, backend, remove_dc):
 
 
 def test_median_is_numpy_median():
-    """``dsp.median`` is ``np.median`` of every element: odd and even sizes, float32,
-    float64 and integers, 2-D slices, NaN anywhere."""
+    """``dsp.median`` is ``np.median`` of every element: odd and even sizes, float16,
+    float32, float64 and integers, 2-D slices, NaN anywhere."""
     rng = np.random.default_rng(4)
     for _ in range(400):
         shape = (int(rng.integers(1, 6)), int(rng.integers(1, 40)))
@@ -760,6 +760,9 @@ def test_median_is_numpy_median():
         ref = float(np.median(x)) if x.size else float("nan")
         got = dsp.median(x)
         assert got == ref or (np.isnan(got) and np.isnan(ref))
+    # float16: numpy averages the middle pair in float32 (their float16 sum overflows)
+    x = np.array([60000.0, 60000.0, 60000.0, 1.0], dtype=np.float16)
+    assert dsp.median(x) == float(np.median(x)) == 60000.0
 
 
 def test_kernels_take_only_full_columns(numba_or_skip, backend):

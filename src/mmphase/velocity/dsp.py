@@ -200,8 +200,8 @@ def median(x: np.ndarray) -> float:
         return float("nan")
     if n % 2:
         return float(part[m])
-    if flat.dtype.kind == "f":  # np.mean of the two: their sum halved, in their precision
-        return float((part[m - 1] + part[m]) / 2)
+    if flat.dtype in (np.float32, np.float64):  # np.mean of two: their sum halved, in
+        return float((part[m - 1] + part[m]) / 2)  # their precision (float16: in float32)
     return float(np.mean(part[m - 1 : m + 1]))
 
 
