@@ -688,13 +688,11 @@ class PhaseEstimator(Estimator):
         zk = z.reshape(n_loop, -1, z.shape[-1])
         scale = self.lam / (4 * math.pi * self.tr)
         self.reflector_phases = []
-        zt = self._kernel_copy(zk)  # made once for both fits
+        zt = self._kernel_copy(zk)  # made once for both fits and the origin correction
+        z_fit = zk if zt is None else np.moveaxis(zt, 0, 2)
         step0 = self._initial_steps(zk, dop, rd_map.shape[0], zt)
         steps, steps_std, avec, phases = dsp.fit_phase_slope(
-            zk if zt is None else np.moveaxis(zt, 0, 2),
-            self.times,
-            step0,
-            with_phase=self.keep_phase,
+            z_fit, self.times, step0, with_phase=self.keep_phase
         )
         k = fbins.size
         noise_var = self._noise_variance(rd_map) if self.dims > 1 or self.incoherence else 0.0
@@ -710,8 +708,8 @@ class PhaseEstimator(Estimator):
         )
         if self.dims > 1 and self.use_angle and self.split_directions:
             cells = self._resolve_directions(cells, noise_var, n_loop)
-        # the kernels' complex128 copy stands for the cells while none was split
-        z_c128 = None if zt is None or cells.z is not zk else np.moveaxis(zt, 0, 2)
+        # the fits' data stands for the cells while none was split
+        z_origin = z_fit if cells.z is zk else cells.z
         zk, steps, steps_std = cells.z, cells.steps, cells.std
         if self.incoherence:
             incoh = dsp.rank_one_excess(zk, self.times, steps, cells.avec, noise_var)
@@ -722,7 +720,7 @@ class PhaseEstimator(Estimator):
         if self.dims > 1:
             # a turning radar: the range rate of the origin, not of the phase centre
             d_step, d_std = origin_step_correction(
-                zk if z_c128 is None else z_c128, self.times, steps, self.positions[:, 0]
+                z_origin, self.times, steps, self.positions[:, 0]
             )
             steps = steps + d_step
             steps_std = np.hypot(steps_std, d_std)
