@@ -100,6 +100,25 @@ def test_unwrap_phase_centre_recovers_a_ramp_in_both_directions():
     assert -np.pi < got[50] <= np.pi
 
 
+def test_pulse_pair_step_does_not_depend_on_the_memory_layout():
+    """The same values in loop-major and in reflector-major memory (what the raw-value
+    DFT returns, a view) give the same bits: the sum runs in one order whatever the
+    layout, so the first step, and the fit that starts from it, are the reference's.
+    (A sum in memory order moved one reflector's radial velocity by 1.8e-8 m/s and its
+    angle by 1.3e-6 deg on the ``diff-drive-turn`` scene against ``cda179c``.)"""
+    rng = np.random.default_rng(3)
+    for n_loop, n_chan, k in ((182, 12, 7), (64, 12, 5), (255, 8, 9), (33, 3, 1)):
+        shape = (n_loop, n_chan, k)
+        chan = np.exp(1j * rng.uniform(0, 2 * np.pi, (1, n_chan, k)))
+        noise = 0.3 * (rng.standard_normal(shape) + 1j * rng.standard_normal(shape))
+        z = (chan * np.exp(0.7j * np.arange(n_loop))[:, None, None] + noise).astype(np.complex64)
+        reflector_major = np.moveaxis(np.ascontiguousarray(np.moveaxis(z, 2, 0)), 0, 2)
+        assert np.array_equal(reflector_major, z)
+        ref = dsp.coherent_phase_step(z)
+        assert np.array_equal(dsp.coherent_phase_step(reflector_major), ref)
+        np.testing.assert_allclose(ref, 0.7, atol=0.05)  # the step of the series
+
+
 @settings(max_examples=30, deadline=None)
 @given(st.floats(-0.92 * math.pi, 0.92 * math.pi), st.integers(0, 2**16))
 def test_phase_slope_fit_recovers_any_unambiguous_step(step, seed):
