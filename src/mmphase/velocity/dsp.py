@@ -444,7 +444,8 @@ def coherent_phase_step(z: np.ndarray, axis: int = 0) -> np.ndarray:
     -------
     ndarray, shape ``()`` or ``(k,)``
     """
-    # C order first: the sum's order (so its last bits) follows the memory layout
+    # in C order first: numpy sums in memory order, and a view of other memory (the
+    # raw-value DFT's reflector-major one) would round differently
     x = np.ascontiguousarray(np.moveaxis(np.asarray(z), axis, 0))
     prod = (np.conj(x[:-1]) * x[1:]).sum(axis=(0, 1))
     return np.angle(prod)
