@@ -65,6 +65,7 @@ MAX_MB = 300.0
 # ---------------------------------------------------------------- value classes
 BAD_VALUES: dict[str, list[str]] = {
     "finite": ["nan", "inf", "-inf", "abc"],
+    "db": ["nan", "inf", "-inf", "abc", "1e308", "-1e308", "201", "-101"],
     "finite>=0": ["nan", "inf", "-1", "abc"],
     "finite>0": ["nan", "inf", "0", "-1", "x"],
     "count>=1": ["0", "-1", "1.5", "1e3", "abc"],
@@ -123,7 +124,7 @@ _ESTIMATOR = [
     ("--min-range", "finite>=0"),
     ("--max-range", "finite>0"),
     ("--gate-bins", "finite>0"),
-    ("--min-snr", "finite"),
+    ("--min-snr", "db"),
     ("--max-angle", "angle"),
     ("--profile-loops", "count>=1"),
     ("--workers", "count>=1"),
@@ -1015,7 +1016,7 @@ def test_generated_min_range_values(ws, capsys, value):
 
 
 _FLOAT_OPTIONS = [
-    (c, o) for c, o, cls in OPTIONS if cls.startswith(("finite", "probability", "angle"))
+    (c, o) for c, o, cls in OPTIONS if cls.startswith(("finite", "db", "probability", "angle"))
 ]
 
 

@@ -363,6 +363,21 @@ def test_cfar_detector_and_boresight_option(cfg3):
         make_estimator(cfg3, "phase", {"detector": "music"})
 
 
+def test_detection_threshold_is_refused_outside_its_bounds(cfg3):
+    """``min_snr_db`` beyond +-100..200 dB is an error before any frame (1e308 dB used
+    to overflow the power ratio in the first frame); the bounds themselves are taken."""
+    from mmphase.velocity.names import MIN_SNR_DB_RANGE
+
+    for bad in (1e308, -1e308, 200.5, -100.5, float("nan")):
+        with pytest.raises(ConfigError, match="min_snr_db"):
+            make_estimator(cfg3, "phase", {"min_snr_db": bad})
+    cube = synth(cfg3, SCENE, 0.25, noise=0.02)
+    low, high = MIN_SNR_DB_RANGE
+    assert make_estimator(cfg3, "phase", {"min_snr_db": high}).process(cube, 0).n_reflectors == 0
+    every = make_estimator(cfg3, "phase", {"min_snr_db": low}).process(cube, 0)
+    assert every.velocity_mps == pytest.approx(0.25, abs=3e-4)
+
+
 def test_fuse_two_agreeing_reflectors_beat_one_trusted_with_bonus():
     # the walker frame of benchmarks/accuracy.py: a person's track (fully trusted, at the
     # previous velocity) against two fresh static reflectors that agree with each other

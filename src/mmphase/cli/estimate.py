@@ -34,7 +34,7 @@ from mmphase.cli.stamp_args import (
     stamp_function,
 )
 from mmphase.errors import CaptureError, ConfigError
-from mmphase.velocity.names import METHODS
+from mmphase.velocity.names import METHODS, MIN_SNR_DB_RANGE
 
 DESCRIPTION = """\
 Estimate the platform's forward velocity in every frame of a raw ADC recording.
@@ -264,7 +264,7 @@ def add_method_arguments(parser: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--min-snr",
-        type=finite_float(),
+        type=finite_float(*MIN_SNR_DB_RANGE),
         default=None,
         metavar="DB",
         help="minimum peak power over the median of the detection profile, dB "

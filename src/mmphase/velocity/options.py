@@ -31,7 +31,7 @@ import numpy as np
 
 from mmphase.errors import ConfigError
 from mmphase.radar.mount import Mount
-from mmphase.velocity.names import METHODS, MOTIONS, PLATFORMS
+from mmphase.velocity.names import METHODS, MIN_SNR_DB_RANGE, MOTIONS, PLATFORMS
 
 __all__ = [
     "DopplerOptions",
@@ -113,7 +113,8 @@ class FrontEndOptions:
     profile_loops : int
         Loops used for the range profile (the detection map).
     min_snr_db : float
-        Peaks below this SNR over the profile's noise floor are ignored, dB.
+        Peaks below this SNR over the profile's noise floor are ignored, dB
+        (:data:`MIN_SNR_DB_RANGE`).
     workers : int, optional
         FFT threads.
     """
@@ -130,7 +131,9 @@ class FrontEndOptions:
         if self.max_range_m is not None:
             top = check_range("max_range_m", self.max_range_m, low=0, low_open=True)
             object.__setattr__(self, "max_range_m", top)
-        object.__setattr__(self, "min_snr_db", check_range("min_snr_db", self.min_snr_db))
+        low, high = MIN_SNR_DB_RANGE
+        snr = check_range("min_snr_db", self.min_snr_db, low=low, high=high, unit="dB")
+        object.__setattr__(self, "min_snr_db", snr)
 
 
 @dataclass(frozen=True)
