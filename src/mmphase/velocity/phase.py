@@ -358,10 +358,10 @@ class PhaseEstimator(Estimator):
         return self.front.detection_map_raw(values)
 
     def _candidates(
-        self, rd_map: np.ndarray, power: np.ndarray, floor: float
+        self, rd_map: np.ndarray, power: np.ndarray, thr: float
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Range bins and Doppler bins of the candidates, strongest first."""
-        thr = floor * 10 ** (self.min_snr_db / 10)
+        """Range bins and Doppler bins of the candidates above the power ``thr``,
+        strongest first."""
         if self.detector == "cfar":
             det = dsp.ca_cfar(power)
             det[: self.min_bin] = False
@@ -422,7 +422,7 @@ class PhaseEstimator(Estimator):
     def _keep_tracked(
         self,
         power: np.ndarray,
-        floor: float,
+        thr: float,
         peaks: np.ndarray,
         time_s: float,
         previous: float | np.ndarray | None,
@@ -431,12 +431,11 @@ class PhaseEstimator(Estimator):
 
         A track seen in at least two frames that mostly agreed with the consensus is
         looked for within the gate around its predicted range; its local maximum there
-        (above the SNR threshold) joins the candidates, so a walker's or a ghost's peaks
+        (above the power ``thr``) joins the candidates, so a walker's or a ghost's peaks
         cannot crowd the static reflectors out of the strongest few.
         """
         if not self.keep_tracks:
             return peaks
-        thr = floor * 10 ** (self.min_snr_db / 10)
         pred = self.tracker.predict(time_s, previous)
         extra: list[int] = []
         taken = [int(b) for b in peaks]
@@ -654,10 +653,11 @@ class PhaseEstimator(Estimator):
         is no candidate."""
         power = rd_map.max(axis=0).astype(np.float64)  # peak over Doppler of each range bin
         floor = max(dsp.noise_floor(power, self.min_bin, self.max_bin + 1), 1e-30)
-        peaks, peak_dop = self._candidates(rd_map, power, floor)
+        thr = floor * 10 ** (self.min_snr_db / 10)  # the SNR threshold as a power
+        peaks, peak_dop = self._candidates(rd_map, power, thr)
         # the tracks move with the platform: a vector velocity when there is one
         n_detected = peaks.size
-        peaks = self._keep_tracked(power, floor, peaks, frame.time_s, frame.predicted(self.dims))
+        peaks = self._keep_tracked(power, thr, peaks, frame.time_s, frame.predicted(self.dims))
         if peaks.size == 0:
             self.tracker.update(
                 self.tracker.associate(np.zeros(0), frame.time_s),
